@@ -1,0 +1,133 @@
+"""Compile CasADi functions to C once, cache the shared library, and call it with low overhead.
+
+A CasADi ``Function`` called from Python costs 15-45 us of conversion overhead, more than the
+arithmetic of the whole biped model. :class:`CompiledFunction` generates C with CasADi's code
+generator, compiles it with the system C compiler into a cache folder (keyed by a hash of the C
+source, so each distinct function compiles once per machine), and calls the symbol through
+``ctypes`` on preallocated numpy buffers. Without a C compiler it falls back to CasADi's own
+virtual machine (same results, slower) and says so once.
+
+The cache folder is ``$WALKBMI_CACHE`` or ``~/.cache/walkbmi``.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import warnings
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+_CASADI_INT = ctypes.c_longlong
+
+
+def cache_dir() -> Path:
+    """Folder for compiled functions (created on demand)."""
+    d = Path(os.environ.get("WALKBMI_CACHE", Path.home() / ".cache" / "walkbmi"))
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def _compiler() -> str | None:
+    return os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+
+
+def compile_library(fn: ca.Function, flags=("-O1",)) -> Path | None:
+    """Generate C for ``fn`` and compile it to a cached shared library; None without a compiler."""
+    cc = _compiler()
+    if cc is None:
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
+        cg.add(fn)
+        cg.generate(tmp + os.sep)
+        source = (Path(tmp) / f"{fn.name()}.c").read_text()
+    key = hashlib.sha256((source + " ".join(flags) + cc).encode()).hexdigest()[:16]
+    lib = cache_dir() / f"{fn.name()}_{key}.so"
+    if lib.exists():
+        return lib
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp) / f"{fn.name()}.c"
+        src.write_text(source)
+        out = Path(tmp) / "out.so"
+        proc = subprocess.run([cc, *flags, "-shared", "-fPIC", str(src), "-o", str(out)],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            warnings.warn(f"compiling {fn.name()} failed, using CasADi's VM: {proc.stderr[-500:]}")
+            return None
+        partial = lib.with_suffix(f".{os.getpid()}.part")
+        shutil.copyfile(out, partial)
+        partial.replace(lib)  # atomic, so concurrent processes never load half a library
+    return lib
+
+
+class CompiledFunction:
+    """A CasADi function with dense inputs and outputs, evaluated through compiled C.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        Function with dense inputs and outputs (SX or MX).
+    compile : bool
+        If False, or no C compiler is found, evaluate with CasADi's VM instead.
+
+    Calling it with numpy arrays returns a tuple of numpy arrays shaped like the outputs
+    (vectors as 1-D arrays). The returned arrays are fresh copies.
+    """
+
+    def __init__(self, fn: ca.Function, compile: bool = True):
+        self.fn = fn
+        self.name = fn.name()
+        for i in range(fn.n_in()):
+            if not fn.sparsity_in(i).is_dense():
+                raise ValueError(f"{self.name}: input {i} must be dense")
+        self._in_shapes = [fn.size_in(i) for i in range(fn.n_in())]
+        self._out_shapes = [fn.size_out(i) for i in range(fn.n_out())]
+        self._out_dense = [fn.sparsity_out(i).is_dense() for i in range(fn.n_out())]
+        lib = compile_library(fn) if compile else None
+        self.compiled = lib is not None
+        if not self.compiled:
+            return
+        self._lib = ctypes.CDLL(str(lib))
+        self._c = getattr(self._lib, self.name)
+        self._c.restype = ctypes.c_int
+        self._in = [np.zeros(r * c) for r, c in self._in_shapes]
+        self._out = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        arg = (ctypes.c_void_p * max(fn.sz_arg(), 1))()
+        res = (ctypes.c_void_p * max(fn.sz_res(), 1))()
+        for i, b in enumerate(self._in):
+            arg[i] = b.ctypes.data
+        for i, b in enumerate(self._out):
+            res[i] = b.ctypes.data
+        self._iw = (_CASADI_INT * max(fn.sz_iw(), 1))()
+        self._w = np.zeros(max(fn.sz_w(), 1))
+        self._args = (arg, res, self._iw, self._w.ctypes.data_as(ctypes.c_void_p), ctypes.c_int(0))
+
+    def _shape_out(self, i, flat):
+        r, c = self._out_shapes[i]
+        if not self._out_dense[i]:
+            return np.array(ca.DM(self.fn.sparsity_out(i), flat).full())
+        if c == 1:
+            return flat.copy()
+        return flat.reshape((c, r)).T.copy()  # CasADi is column-major
+
+    def __call__(self, *inputs):
+        if len(inputs) != len(self._in_shapes):
+            raise TypeError(f"{self.name} takes {len(self._in_shapes)} inputs, got {len(inputs)}")
+        if not self.compiled:
+            outs = self.fn.call([np.asarray(x, dtype=float) for x in inputs])
+            return tuple(np.array(o.full()).squeeze(axis=1) if o.size2() == 1
+                         else np.array(o.full()) for o in outs)
+        for buf, x, (r, c) in zip(self._in, inputs, self._in_shapes):
+            x = np.asarray(x, dtype=float)
+            if x.size != buf.size:
+                raise ValueError(f"{self.name}: input of size {x.size}, expected {r}x{c}")
+            buf[:] = x.ravel(order="F")
+        if self._c(*self._args) != 0:
+            raise RuntimeError(f"{self.name}: evaluation failed")
+        return tuple(self._shape_out(i, b) for i, b in enumerate(self._out))

@@ -1,0 +1,95 @@
+"""The kinematic tree of the biped, written once and read by the derivation and the URDF export.
+
+Each :class:`Body` is attached to its parent by one joint (or rigidly, ``joint=None``): the joint
+frame sits at ``offset`` in the parent frame, with all frames aligned in the zero configuration,
+and rotates (``revolute``) or slides (``prismatic``) about its own ``axis``. The six floating-base
+coordinates are a chain of massless bodies (x, y, z slides, then yaw, roll, pitch rotations), which
+realizes ``R = Rz(yaw) Ry(roll) Rx(pitch)`` of :mod:`walkbmi.coordinates`.
+
+The functions take a parameter mapping whose values may be numbers or symbols, so the same tree
+serves the symbolic derivation and the numeric URDF.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from walkbmi.coordinates import IDX, LEG_JOINTS, LEGS
+
+AXES = {"x": (1, 0, 0), "y": (0, 1, 0), "z": (0, 0, 1)}
+
+
+@dataclass(frozen=True)
+class Joint:
+    """A one-DOF joint driven by generalized coordinate ``q[index]``."""
+
+    name: str
+    kind: str  # "revolute" or "prismatic"
+    axis: str  # "x", "y" or "z", in the body's own (joint) frame
+    index: int
+
+
+@dataclass(frozen=True)
+class Body:
+    """A rigid body of the tree: mass, COM and principal inertia in its own frame."""
+
+    name: str
+    parent: str | None
+    joint: Joint | None
+    offset: tuple
+    mass: object = 0
+    com: tuple = (0, 0, 0)
+    inertia: tuple = (0, 0, 0)  # principal moments about the body axes through the COM
+
+
+@dataclass(frozen=True)
+class Point:
+    """A contact point fixed in a body (heel and toe points of the feet)."""
+
+    name: str
+    body: str
+    position: tuple
+
+
+def bodies(p) -> list[Body]:
+    """The bodies in tree order (every parent before its children)."""
+    out = [
+        Body("base_x", None, Joint("x", "prismatic", "x", IDX["x"]), (0, 0, 0)),
+        Body("base_y", "base_x", Joint("y", "prismatic", "y", IDX["y"]), (0, 0, 0)),
+        Body("base_z", "base_y", Joint("z", "prismatic", "z", IDX["z"]), (0, 0, 0)),
+        Body("base_yaw", "base_z", Joint("yaw", "revolute", "z", IDX["yaw"]), (0, 0, 0)),
+        Body("base_roll", "base_yaw", Joint("roll", "revolute", "y", IDX["roll"]), (0, 0, 0)),
+        Body("torso", "base_roll", Joint("pitch", "revolute", "x", IDX["pitch"]), (0, 0, 0),
+             p["m_torso"], (0, 0, p["c_torso"]),
+             (p["Ixx_torso"], p["Iyy_torso"], p["Izz_torso"])),
+    ]
+    for leg, side in zip(LEGS, (1, -1)):  # the stance leg is the model's right leg (+x)
+        j = {name: IDX[f"{leg}_{name}"] for name in LEG_JOINTS}
+        out += [
+            Body(f"{leg}_hip", "torso", Joint(f"{leg}_hip_roll", "revolute", "y", j["hip_roll"]),
+                 (side * p["hip_half_width"], 0, 0)),
+            Body(f"{leg}_thigh", f"{leg}_hip",
+                 Joint(f"{leg}_hip_pitch", "revolute", "x", j["hip_pitch"]), (0, 0, 0),
+                 p["m_thigh"], (0, 0, -p["c_thigh"]),
+                 (p["Ixx_thigh"], p["Iyy_thigh"], p["Izz_thigh"])),
+            Body(f"{leg}_shank", f"{leg}_thigh", Joint(f"{leg}_knee", "revolute", "x", j["knee"]),
+                 (0, 0, -p["l_thigh"]), p["m_shank"], (0, 0, -p["c_shank"]),
+                 (p["Ixx_shank"], p["Iyy_shank"], p["Izz_shank"])),
+            Body(f"{leg}_foot", f"{leg}_shank", Joint(f"{leg}_ankle", "revolute", "x", j["ankle"]),
+                 (0, 0, -p["l_shank"]), p["m_foot"], (0, p["foot_com_y"], p["foot_com_z"]),
+                 (p["Ixx_foot"], p["Iyy_foot"], p["Izz_foot"])),
+        ]
+    return out
+
+
+def points(p) -> list[Point]:
+    """Heel (``h``), right toe (``rt``) and left toe (``lt``) of each foot, on the sole."""
+    out = []
+    for leg in LEGS:
+        out += [
+            Point(f"{leg}_h", f"{leg}_foot", (0, -p["heel_back"], -p["ankle_height"])),
+            Point(f"{leg}_rt", f"{leg}_foot", (p["toe_half_width"], p["toe_front"],
+                                               -p["ankle_height"])),
+            Point(f"{leg}_lt", f"{leg}_foot", (-p["toe_half_width"], p["toe_front"],
+                                               -p["ankle_height"])),
+        ]
+    return out
