@@ -93,3 +93,35 @@ def points(p) -> list[Point]:
                                                -p["ankle_height"])),
         ]
     return out
+
+
+def _rotation(axis: str, a: float):
+    import numpy as np
+
+    c, s = np.cos(a), np.sin(a)
+    if axis == "x":
+        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    if axis == "y":
+        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def forward_kinematics(p, q) -> dict:
+    """Numeric world pose of every body frame: name -> (origin (3,), rotation (3, 3)).
+
+    A plain numpy walk down the tree, for drawing (stick figures, Meshcat); the generated code
+    is the reference for dynamics.
+    """
+    import numpy as np
+
+    poses = {}
+    for b in bodies(p):
+        o0, R0 = poses[b.parent] if b.parent else (np.zeros(3), np.eye(3))
+        o = o0 + R0 @ np.asarray(b.offset, dtype=float)
+        R = R0
+        if b.joint.kind == "prismatic":
+            o = o + R0 @ np.asarray(AXES[b.joint.axis], dtype=float) * q[b.joint.index]
+        else:
+            R = R0 @ _rotation(b.joint.axis, q[b.joint.index])
+        poses[b.name] = (o, R)
+    return poses

@@ -55,7 +55,10 @@ def load_generated(params: BipedParameters, data_path=None, derive_if_missing: b
     if not _is_default(data_path) and not path.exists() and derive_if_missing:
         write_module(params, path)
     if _is_default(data_path):
-        module = importlib.import_module("walkbmi.model.generated.biped_default")
+        name = "walkbmi.model.generated.biped_default"
+        module = importlib.import_module(name)
+        if getattr(module, "__file__", None) and module.INPUT_HASH != input_hash(params):
+            module = importlib.reload(module)  # regenerated in this process
     else:
         spec = importlib.util.spec_from_file_location(path.stem, path)
         module = importlib.util.module_from_spec(spec)

@@ -1,0 +1,108 @@
+"""Command line: ``walkbmi <stage> [--json] [--out DIR]``.
+
+Stages read the previous stage's artifacts from the output folder and write their own there, so
+a run can resume. With ``--json`` the last line of stdout is one JSON object with the stage's
+figures. Errors print one line naming the problem and exit with status 2.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+#: the stages of the full design, in order (the ones implemented so far)
+DESIGN_STAGES = ("model",)
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return obj
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, default=Path("out"), help="output folder (default: out)")
+    p.add_argument("--json", action="store_true", help="last stdout line: one JSON summary")
+    p.add_argument("--data", type=Path, default=None,
+                   help="model data file (default: the packaged 1.75 m / 75 kg human)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="walkbmi", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="stage", required=True)
+    m = sub.add_parser("model", help="build/check the biped model, export URDF")
+    _common(m)
+    m.add_argument("--regenerate", action="store_true",
+                   help="re-derive the dynamics and rewrite the generated code")
+    m.add_argument("--urdf", type=Path, default=None, help="where to write the URDF")
+    m.add_argument("--states", type=int, default=20,
+                   help="random states for the Pinocchio cross-check (default 20)")
+    m.add_argument("--seed", type=int, default=None, help="seed of the cross-check states")
+    d = sub.add_parser("design", help="run every stage in order (resumes from --out)")
+    _common(d)
+    return parser
+
+
+def _print_summary(stage: str, summary: dict, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(_jsonable(summary)))
+        return
+    print(f"walkbmi {stage}:")
+    for k, v in summary.items():
+        if isinstance(v, dict):
+            print(f"  {k}:")
+            for kk, vv in v.items():
+                print(f"    {kk}: {vv:.3g}" if isinstance(vv, float) else f"    {kk}: {vv}")
+        else:
+            print(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")
+
+
+def run(args) -> dict:
+    from walkbmi import stages
+
+    if args.stage == "model":
+        return stages.model_stage(args.out, data=args.data, regenerate=args.regenerate,
+                                  urdf=args.urdf, n_states=args.states, seed=args.seed)
+    if args.stage == "design":
+        from tqdm import tqdm
+
+        t0 = time.perf_counter()
+        summary, seconds = {}, {}
+        for stage in tqdm(DESIGN_STAGES, desc="walkbmi design", file=sys.stderr):
+            t = time.perf_counter()
+            if stage == "model":
+                summary["model"] = stages.model_stage(args.out, data=args.data)
+            seconds[stage] = time.perf_counter() - t
+        summary["stage_seconds"] = seconds
+        summary["stages"] = list(DESIGN_STAGES)
+        summary["total_seconds"] = time.perf_counter() - t0
+        return summary
+    raise AssertionError(args.stage)
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    from walkbmi.model.anthropometry import ModelDataError
+    from walkbmi.model.numeric import StaleModelError
+
+    try:
+        summary = run(args)
+    except (ModelDataError, StaleModelError, OSError, ValueError) as exc:
+        print(f"walkbmi {args.stage}: error: {exc}", file=sys.stderr)
+        return 2
+    _print_summary(args.stage, summary, args.json)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

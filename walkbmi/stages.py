@@ -1,0 +1,89 @@
+"""The pipeline's stages as functions: each reads its inputs from the output folder, writes its
+artifacts there, and returns a dict of figures (the ``--json`` summary of the command line).
+"""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from walkbmi.coordinates import N_Q, N_U
+
+
+def _write_json(path: Path, obj) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(obj, indent=2))
+    tmp.replace(path)
+
+
+def check_writable(out: Path) -> Path:
+    """Create the output folder and make sure it is writable, with a clear error if not."""
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".walkbmi_write_test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise OSError(f"output folder {out} is not writable: {exc.strerror or exc}") from None
+    return out
+
+
+def model_stage(out: Path, data=None, regenerate: bool = False, urdf=None,
+                n_states: int = 20, seed=None, progress=None) -> dict:
+    """Build (or regenerate) the model, export the URDF, cross-check against Pinocchio.
+
+    Writes ``model.json`` (this summary), ``walkbmi_biped.urdf`` and ``figures/model.png`` to
+    ``out``. Returns the summary: ``n_q``, ``m``, ``mass_kg``, ``height_m``, ``generated_hash``,
+    ``crosscheck`` (or None without Pinocchio), ``derive_seconds`` when it derived.
+    """
+    from walkbmi.model.anthropometry import load_parameters
+    from walkbmi.model.codegen import write_module
+    from walkbmi.model.numeric import BipedModel, generated_module_path
+    from walkbmi.model.urdf import write_urdf
+
+    out = check_writable(out)
+    summary = {}
+    params = load_parameters(data)
+    if regenerate:
+        info = write_module(params, generated_module_path(params, data))
+        summary.update(derive_seconds=info["derive_seconds"], cse_seconds=info["cse_seconds"],
+                       codegen_seconds=info["codegen_seconds"],
+                       n_subexpressions=info["n_subexpressions"], generated_module=info["path"])
+    t0 = time.perf_counter()
+    model = BipedModel(data)
+    summary["load_seconds"] = time.perf_counter() - t0
+    urdf_path = write_urdf(params, urdf if urdf else out / "walkbmi_biped.urdf")
+    try:
+        from walkbmi.model.crosscheck import crosscheck
+
+        summary["crosscheck"] = crosscheck(model, n_states=n_states, seed=seed)
+    except ImportError:
+        summary["crosscheck"] = None
+        summary["crosscheck_note"] = "Pinocchio not installed (pip install pin)"
+    figures = out / "figures"
+    figures.mkdir(exist_ok=True)
+    _model_figure(params, figures / "model.png")
+    summary = {"n_q": N_Q, "m": N_U, "mass_kg": params.mass_kg, "height_m": params.height_m,
+               "total_mass_kg": model.total_mass(), "generated_hash": model.hash,
+               "urdf": str(urdf_path), **summary}
+    _write_json(out / "model.json", summary)
+    return summary
+
+
+def _model_figure(params, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    from walkbmi.coordinates import IDX
+    from walkbmi.viz.stick import draw, standing_configuration
+
+    q = standing_configuration(params)
+    q[IDX["st_hip_pitch"]], q[IDX["sw_hip_pitch"]] = -0.25, 0.35
+    q[IDX["sw_knee"]], q[IDX["st_ankle"]] = -0.6, 0.25
+    ax = draw(params, q)
+    ax.set_title("walkbmi biped (stance leg red)")
+    ax.figure.savefig(path, dpi=100, bbox_inches="tight")
+    plt.close(ax.figure)
