@@ -1,0 +1,99 @@
+"""Physical admissibility of contact wrenches and foot clearance (the domains D_i of (1)).
+
+For each phase the constraint forces ``lam`` of equation (4) are read as a contact wrench:
+
+* phase 1: the heel force ``F``: normal ``F_z >= 0`` and friction ``|F_t| <= mu F_z``;
+* phase 2: heel force ``F`` and moment ``tau`` about the heel (the rotation rows): normal,
+  friction, and the centre of pressure ``r = (-tau_y, tau_x) / F_z`` (from the heel) inside the
+  foot triangle (heel, right toe, left toe);
+* phase 3: right-toe force (3) and left-toe force (y, z); both normal components ``>= 0`` (the
+  centre of pressure on the toe segment) and total friction ``|F_t| <= mu F_z``. The lateral split
+  between the toes is indeterminate for rigid contact and is carried by the right toe.
+* every phase: the swing foot points above the ground.
+
+Violations are collected as :class:`Violation` records, never ignored.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from walkbmi.coordinates import N_Q
+
+
+@dataclass
+class Violation:
+    """One admissibility violation (the worst value of a quantity within one phase visit)."""
+
+    t: float
+    phase: int
+    step: int
+    quantity: str
+    value: float
+    limit: float
+
+    def __str__(self):
+        return (f"step {self.step} phase {self.phase} t={self.t:.4f} s: {self.quantity} = "
+                f"{self.value:.4g} (limit {self.limit:.4g})")
+
+
+def wrench(phase: int, lam) -> dict:
+    """Contact force (world, 3), moment about the heel (phase 2) and per-toe normals."""
+    lam = np.asarray(lam)
+    if phase == 1:
+        return {"force": lam[:3], "normals": lam[2:3]}
+    if phase == 2:
+        return {"force": lam[:3], "moment": lam[3:6], "normals": lam[2:3]}
+    F = lam[:3] + np.array([0.0, lam[3], lam[4]])
+    return {"force": F, "normals": np.array([lam[2], lam[4]])}
+
+
+def _in_triangle(p, a, b, c, tol=1e-9) -> float:
+    """Signed margin (m) of point p inside triangle abc in the plane: >= 0 inside."""
+    def edge(u, v, w):
+        n = np.array([-(v - u)[1], (v - u)[0]])
+        n /= np.linalg.norm(n)
+        if n @ (w - u) < 0:
+            n = -n
+        return n @ (p - u)
+    return min(edge(a, b, c), edge(b, c, a), edge(c, a, b))
+
+
+def check_sample(model, phase: int, q, lam, mu: float) -> dict:
+    """Admissibility quantities at one sample: name -> (value, limit, ok)."""
+    w = wrench(phase, lam)
+    F = w["force"]
+    out = {}
+    fz = F[2]
+    out["min_normal_force_N"] = (float(np.min(w["normals"])), 0.0,
+                                 bool(np.min(w["normals"]) >= 0))
+    ratio = float(np.hypot(F[0], F[1]) / fz) if fz > 0 else np.inf
+    out["friction_ratio"] = (ratio, mu, ratio <= mu)
+    pts = model.points(q)
+    if phase == 2 and fz > 0:
+        tau = w["moment"]
+        heel = pts["st_h"][:2]
+        cop = heel + np.array([-tau[1], tau[0]]) / fz
+        margin = _in_triangle(cop, heel, pts["st_rt"][:2], pts["st_lt"][:2])
+        out["cop_margin_m"] = (float(margin), 0.0, margin >= -1e-9)
+    swing_z = min(pts[f"sw_{k}"][2] for k in ("h", "rt", "lt"))
+    out["swing_clearance_m"] = (float(swing_z), 0.0, swing_z >= -1e-6)
+    return out
+
+
+def check_segment(model, phase, step, ts, xs, lams, mu) -> tuple[list, dict]:
+    """Check samples of one phase visit; return violations and the extreme values."""
+    worst: dict = {}
+    extremes: dict = {}
+    for t, x, lam in zip(ts, xs, lams):
+        for name, (value, limit, ok) in check_sample(model, phase, x[:N_Q], lam, mu).items():
+            lo_is_bad = name != "friction_ratio"
+            prev = extremes.get(name)
+            if prev is None or (value < prev if lo_is_bad else value > prev):
+                extremes[name] = value
+            if not ok:
+                w = worst.get(name)
+                if w is None or (value < w.value if lo_is_bad else value > w.value):
+                    worst[name] = Violation(float(t), phase, step, name, float(value), limit)
+    return list(worst.values()), extremes

@@ -1,0 +1,199 @@
+"""Continuous-time phases (domains) of the multi-contact walking cycle, equations (2)-(4).
+
+A :class:`Domain` is data: the contact rows it holds fixed, its guard and its next domain. From
+the rows it builds, with CasADi, the constrained dynamics (4)
+
+    D qdd + C qd + G = B u + J^T lam,      J qdd + dJ/dt qd = 0,
+
+solved as ``lam = (J D^-1 J^T)^-1 (J D^-1 (C qd + G - B u) - dJ/dt qd)`` and
+``qdd = D^-1 (B u - C qd - G + J^T lam)``, the input-affine form ``xdot = f(x) + g(x) u``, and
+compiled numeric functions.
+
+Phases (``DESIGN.md``):
+
+1. heel-roll: stance heel point fixed (3 rows);
+2. flat-foot: stance heel point and stance foot orientation fixed (6 rows: heel velocity and the
+   foot's world angular velocity);
+3. toe-roll: both stance toe points fixed. The 6 point rows have rank 5 (the toe distance is
+   rigid); we keep the right toe's (x, y, z) and the left toe's (y, z), independent while the
+   toe line is not parallel to the walking direction, i.e. for any foot yaw away from +-90 deg.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+
+from walkbmi.compiled import CompiledFunction
+from walkbmi.coordinates import N_Q, N_U
+
+
+class SingularConstraintError(RuntimeError):
+    """A constraint Jacobian lost rank: the contact set of a phase is degenerate here."""
+
+
+class PhaseStateError(ValueError):
+    """A state does not belong to a phase (constraints violated, or not finite)."""
+
+
+@dataclass(frozen=True)
+class ContactRows:
+    """Rows of one contact kinematic quantity held fixed by a domain.
+
+    ``quantity`` is a point name (``st_h``, ``st_rt``, ...) for a position constraint, or
+    ``st_foot_rotation`` for the stance foot's world angular velocity.
+    """
+
+    quantity: str
+    rows: tuple = (0, 1, 2)
+
+    def jacobian_names(self):
+        if self.quantity.endswith("_rotation"):
+            leg = self.quantity.split("_")[0]
+            return f"Jw_{leg}_foot", f"dJwdq_{leg}_foot"
+        return f"J_{self.quantity}", f"dJdq_{self.quantity}"
+
+
+@dataclass
+class Domain:
+    """One continuous-time phase of the hybrid model.
+
+    Parameters
+    ----------
+    index : int
+        1, 2 or 3 (the vertex of the paper's cycle).
+    name : str
+    contacts : tuple of ContactRows
+        The rows of ``J_i``.
+    """
+
+    index: int
+    name: str
+    contacts: tuple
+    model: object = field(repr=False)
+
+    # -- symbolic ------------------------------------------------------------------------------
+    @cached_property
+    def n_constraints(self) -> int:
+        """Number of rows of ``J_i`` (= its rank on the domain)."""
+        return sum(len(c.rows) for c in self.contacts)
+
+    @property
+    def state_dim(self) -> int:
+        """``dim X_i = 2 (n_q - rank J_i)`` (22, 16, 18 for phases 1, 2, 3)."""
+        return 2 * (N_Q - self.n_constraints)
+
+    @cached_property
+    def _sx(self):
+        m = self.model
+        J = ca.vertcat(*[m.sx(c.jacobian_names()[0])[list(c.rows), :] for c in self.contacts])
+        dJ = ca.vertcat(*[m.sx(c.jacobian_names()[1])[list(c.rows), :] for c in self.contacts])
+        u = ca.SX.sym("u", N_U)
+        D, H = m.sx("D"), m.sx("bias")
+        Bu = ca.vertcat(ca.SX.zeros(N_Q - N_U), u)
+        DinvJT = ca.solve(D, J.T)
+        Dinv_rhs = ca.solve(D, Bu - H)
+        lam = ca.solve(J @ DinvJT, -dJ - J @ Dinv_rhs)
+        qdd = Dinv_rhs + DinvJT @ lam
+        return {"J": J, "dJdq": dJ, "u": u, "qdd": qdd, "lam": lam}
+
+    def sx_dynamics(self):
+        """(q, qd, u) SX symbols and the SX expressions ``qdd`` and ``lam`` of equation (4)."""
+        s = self._sx
+        return self.model.q_sx, self.model.qd_sx, s["u"], s["qdd"], s["lam"]
+
+    def sx_jacobian(self):
+        """SX expressions of ``J_i(q)`` and ``dJ_i/dt qd``."""
+        return self._sx["J"], self._sx["dJdq"]
+
+    def sx_input_affine(self):
+        """SX expressions of ``f_i(x)`` (28) and ``g_i(x)`` (28x8), in ``model.q_sx``, ``qd_sx``."""
+        q, qd, u, qdd, _ = self.sx_dynamics()
+        b = ca.jacobian(qdd, u)  # exact: qdd is affine in u
+        a = ca.substitute(qdd, u, ca.SX.zeros(N_U))
+        f = ca.vertcat(qd, a)
+        g = ca.vertcat(ca.SX.zeros(N_Q, N_U), b)
+        return f, g
+
+    # -- numeric ---------------------------------------------------------------------------
+    @cached_property
+    def _dyn(self) -> CompiledFunction:
+        q, qd, u, qdd, lam = self.sx_dynamics()
+        fn = ca.Function(f"phase{self.index}_dyn_{self.model.hash}", [q, qd, u], [qdd, lam])
+        return CompiledFunction(fn, compile=self.model._compile)
+
+    @cached_property
+    def _jac(self) -> CompiledFunction:
+        J, dJ = self.sx_jacobian()
+        m = self.model
+        fn = ca.Function(f"phase{self.index}_jac_{m.hash}", [m.q_sx, m.qd_sx], [J, dJ])
+        return CompiledFunction(fn, compile=m._compile)
+
+    @cached_property
+    def _affine(self) -> CompiledFunction:
+        f, g = self.sx_input_affine()
+        m = self.model
+        fn = ca.Function(f"phase{self.index}_fg_{m.hash}", [ca.vertcat(m.q_sx, m.qd_sx)], [f, g])
+        return CompiledFunction(fn, compile=m._compile)
+
+    def dynamics(self, q, qd, u):
+        """Accelerations ``qdd`` (14,) and constraint forces ``lam`` of equation (4)."""
+        return self._dyn(q, qd, u)
+
+    def jacobian(self, q, qd=None):
+        """``J_i(q)`` and ``dJ_i/dt qd`` (zero velocity when ``qd`` is None)."""
+        return self._jac(q, np.zeros(N_Q) if qd is None else qd)
+
+    def f_g(self, x):
+        """Input-affine form: ``f_i(x)`` (28,) and ``g_i(x)`` (28, 8)."""
+        return self._affine(x)
+
+    def check_rank(self, q, tol: float = 1e-9) -> float:
+        """Smallest singular value of ``J_i`` scaled by the largest; raise if rank-deficient."""
+        J, _ = self.jacobian(q)
+        s = np.linalg.svd(J, compute_uv=False)
+        ratio = s[-1] / s[0]
+        if ratio < tol:
+            raise SingularConstraintError(
+                f"phase {self.index} ({self.name}): constraint Jacobian J_{self.index} is "
+                f"singular (sigma_min/sigma_max = {ratio:.2e}); contact set degenerate")
+        return ratio
+
+    def check_state(self, x, tol_velocity: float = 1e-8, tol_height: float = 1e-6) -> None:
+        """Raise :class:`PhaseStateError` unless ``x`` lies on this phase's state manifold.
+
+        Checks: finite, 28 entries, ``J_i qd = 0`` and every constrained point on the ground.
+        """
+        x = np.asarray(x, dtype=float)
+        if x.shape != (2 * N_Q,):
+            raise PhaseStateError(f"phase {self.index} ({self.name}): state must have shape "
+                                  f"(28,), got {x.shape}")
+        if not np.all(np.isfinite(x)):
+            bad = np.flatnonzero(~np.isfinite(x)).tolist()
+            raise PhaseStateError(f"phase {self.index} ({self.name}): state has non-finite "
+                                  f"entries at {bad}")
+        q, qd = x[:N_Q], x[N_Q:]
+        self.check_rank(q)
+        J, _ = self.jacobian(q)
+        v = J @ qd
+        if np.max(np.abs(v)) > tol_velocity * max(1.0, np.max(np.abs(qd))):
+            raise PhaseStateError(f"phase {self.index} ({self.name}): constraint velocity "
+                                  f"|J_{self.index} qd| = {np.max(np.abs(v)):.3e} is not zero")
+        for c in self.contacts:
+            if c.quantity.endswith("_rotation"):
+                continue
+            z = self.model.point(c.quantity, q)[2]
+            if abs(z) > tol_height:
+                raise PhaseStateError(f"phase {self.index} ({self.name}): contact point "
+                                      f"{c.quantity} is at height {z:.3e} m, not on the ground")
+
+
+def walking_domains(model) -> dict:
+    """The three domains of the paper's cycle 1 -> 2 -> 3 -> 1, keyed by index."""
+    return {
+        1: Domain(1, "heel-roll", (ContactRows("st_h"),), model),
+        2: Domain(2, "flat-foot", (ContactRows("st_h"), ContactRows("st_foot_rotation")), model),
+        3: Domain(3, "toe-roll", (ContactRows("st_rt"), ContactRows("st_lt", (1, 2))), model),
+    }
