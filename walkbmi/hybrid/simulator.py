@@ -154,8 +154,8 @@ class HybridModel:
                 traj.violations += viol
                 for k, v in ext.items():
                     prev = traj.extremes.get(k)
-                    worse = (v > prev) if k == "friction_ratio" else (prev is None or v < prev)
-                    traj.extremes[k] = v if prev is None or worse else prev
+                    if prev is None or ((v > prev) if k == "friction_ratio" else (v < prev)):
+                        traj.extremes[k] = v
             if hit != "guard":
                 traj.status = "missed guard" if hit == "timeout" else "fell"
                 traj.reason = (f"step {step} phase {phase}: " +
