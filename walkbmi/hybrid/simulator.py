@@ -117,6 +117,24 @@ class HybridModel:
         res = impact(self.model, q, qd, J)
         return relabel(self.model, np.concatenate([q, res.qd_plus])), res
 
+    def _impact_violations(self, phase, step, ev, res) -> list:
+        """An impact must push (normal impulse >= 0); at the swing-heel strike the old stance
+        toes must leave the ground (upward velocity), else double support was skipped."""
+        from walkbmi.hybrid.admissibility import Violation
+
+        out = []
+        if res.impulse[2] < 0:
+            out.append(Violation(ev.t, phase, step, f"{ev.kind} normal impulse (N s)",
+                                 float(res.impulse[2]), 0.0))
+        if phase == 3:
+            q = ev.x_minus[:N_Q]
+            for toe in ("st_rt", "st_lt"):
+                vz = float(self.model.point_jacobian(toe, q)[2] @ res.qd_plus)
+                if vz < 0:
+                    out.append(Violation(ev.t, phase, step, f"{toe} velocity after heel strike "
+                                         "(m/s, must lift)", vz, 0.0))
+        return out
+
     def _controller_call(self, controller, phase, t, x):
         u = np.asarray(controller(phase, t, x), dtype=float)
         if u.shape != (N_U,):
@@ -170,6 +188,8 @@ class HybridModel:
                 ev.impulse, ev.kinetic_energy_loss, ev.residual = \
                     res.impulse, res.kinetic_energy_loss, res.residual
             traj.events.append(ev)
+            if check_admissibility and res is not None:
+                traj.violations += self._impact_violations(phase, step, ev, res)
             t0, x = float(seg.t[-1]), x_plus
             if phase == 3:
                 step += 1
