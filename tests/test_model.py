@@ -227,3 +227,16 @@ def test_main_job_command_runs(tmp_path):
     assert summary["stages"][0] == "model"
     assert summary["model"]["crosscheck"]["D_max_err"] < 1e-9
     assert (tmp_path / "model.json").exists() and (tmp_path / "figures" / "model.png").exists()
+
+
+def test_rnea_matches_generated_lagrangian_dynamics(model, rng):
+    """Two independent derivations: recursive Newton-Euler vs the Lagrangian code."""
+    from walkbmi.model.rnea import inverse_dynamics_function
+
+    f = inverse_dynamics_function(model.params)
+    for _ in range(10):
+        q, qd = model.random_state(rng)
+        qdd = rng.normal(size=N_Q) * 3
+        D, bias = model.dynamics(q, qd)
+        tau = np.asarray(f(q, qd, qdd)).ravel()
+        np.testing.assert_allclose(tau, D @ qdd + bias, atol=1e-10 * max(1, np.abs(tau).max()))

@@ -68,11 +68,15 @@ class DemoController:
     kd_torso: float = 120.0
     kp_torso_roll: float = 900.0
     kd_torso_roll: float = 120.0
+    roll_feedforward: bool = True
     # swing leg (world thigh angle, knee, world foot pitch)
     swing_thigh_start: float = -0.30
-    swing_thigh_end: float = 0.35
+    swing_thigh_peak: float = 0.45
+    swing_thigh_end: float = 0.30
     swing_s0: float = -0.25
-    swing_s1: float = 0.15
+    swing_s1: float = 0.05
+    retract_s0: float = 0.12
+    retract_s1: float = 0.25
     swing_velocity_gain: float = 0.0
     swing_velocity_ref: float = 0.8
     kp_swing_hip: float = 400.0
@@ -83,7 +87,10 @@ class DemoController:
     swing_knee_s1: float = 0.20
     kp_swing_knee: float = 200.0
     kd_swing_knee: float = 15.0
+    swing_foot_pitch_mid: float = 0.0
     swing_foot_pitch: float = 0.25
+    swing_foot_s0: float = 0.15
+    swing_foot_s1: float = 0.30
     kp_swing_ankle: float = 30.0
     kd_swing_ankle: float = 2.0
     swing_roll_ref: float = -0.05
@@ -94,13 +101,19 @@ class DemoController:
     stance_knee_ref: float = -0.08
     kp_stance_knee: float = 800.0
     kd_stance_knee: float = 60.0
+    landing_foot_pitch: float = -0.05
     kp_ankle_heel_roll: float = 0.0
     kd_ankle_heel_roll: float = 2.0
-    kp_ankle_flat: float = 0.0
     kd_ankle_flat: float = 5.0
-    ankle_push_ref: float = -0.40
-    kp_ankle_push: float = 150.0
+    push_torque: float = 120.0
+    push_s0: float = 0.02
+    push_s1: float = 0.12
     kd_ankle_push: float = 5.0
+
+    def __post_init__(self):
+        p = self.model.params
+        upper = p["m_torso"] + p["m_thigh"] + p["m_shank"] + p["m_foot"]
+        self._roll_gravity = upper * p["g"] * p["hip_half_width"]
 
     def phasing(self, x) -> float:
         """``s = y_hip - y_stance_heel`` (m): how far the hips are ahead of the stance heel."""
@@ -114,7 +127,9 @@ class DemoController:
         # swing hip pitch: world thigh angle (pitch + hip pitch) moving forward with s
         vy = qd[IDX["y"]]
         a = _smoothstep(s, self.swing_s0, self.swing_s1)
-        thigh_ref = (1 - a) * self.swing_thigh_start + a * self.swing_thigh_end \
+        r = _smoothstep(s, self.retract_s0, self.retract_s1)
+        thigh_ref = (1 - a) * self.swing_thigh_start + a * self.swing_thigh_peak \
+            + r * (self.swing_thigh_end - self.swing_thigh_peak) \
             + self.swing_velocity_gain * (vy - self.swing_velocity_ref)
         thigh = q[_PITCH] + q[_SW["hip_pitch"]]
         thigh_d = qd[_PITCH] + qd[_SW["hip_pitch"]]
@@ -136,7 +151,9 @@ class DemoController:
         sw = [_PITCH, _SW["hip_pitch"], _SW["knee"], _SW["ankle"]]
         foot = q[sw].sum()
         foot_d = qd[sw].sum()
-        u[_U["sw_ankle"]] = -self.kp_swing_ankle * (foot - self.swing_foot_pitch) \
+        c = _smoothstep(s, self.swing_foot_s0, self.swing_foot_s1)
+        foot_ref = (1 - c) * self.swing_foot_pitch_mid + c * self.swing_foot_pitch
+        u[_U["sw_ankle"]] = -self.kp_swing_ankle * (foot - foot_ref) \
             - self.kd_swing_ankle * foot_d
 
         # torso through the stance hip: torque on the torso = -(u_st_hip + u_sw_hip)
@@ -144,19 +161,22 @@ class DemoController:
             - self.kd_torso * qd[_PITCH]
         tau_roll = -self.kp_torso_roll * q[_ROLL] - self.kd_torso_roll * qd[_ROLL]
         u[_U["st_hip_pitch"]] = -tau_pitch - u[_U["sw_hip_pitch"]]
+        if self.roll_feedforward:  # the stance hip carries torso + swing leg at hip_half_width
+            tau_roll += self._roll_gravity
         u[_U["st_hip_roll"]] = -tau_roll - u[_U["sw_hip_roll"]]
 
         # stance knee and ankle
         u[_U["st_knee"]] = -self.kp_stance_knee * (q[_ST["knee"]] - self.stance_knee_ref) \
             - self.kd_stance_knee * qd[_ST["knee"]]
         qa, qda = q[_ST["ankle"]], qd[_ST["ankle"]]
-        if phase == 1:
-            u[_U["st_ankle"]] = -self.kp_ankle_heel_roll * qa - self.kd_ankle_heel_roll * qda
-        elif phase == 2:
-            u[_U["st_ankle"]] = -self.kp_ankle_flat * qa - self.kd_ankle_flat * qda
-        else:
-            u[_U["st_ankle"]] = -self.kp_ankle_push * (qa - self.ankle_push_ref) \
-                - self.kd_ankle_push * qda
+        if phase == 1:  # world foot pitch lowered softly toward the ground
+            st = [_PITCH, _ST["hip_pitch"], _ST["knee"], _ST["ankle"]]
+            u[_U["st_ankle"]] = -self.kp_ankle_heel_roll * (q[st].sum() - self.landing_foot_pitch) \
+                - self.kd_ankle_heel_roll * qd[st].sum()
+        else:  # plantar flexion (push-off) torque growing with s, continuous at heel lift
+            push = self.push_torque * _smoothstep(s, self.push_s0, self.push_s1)
+            kd = self.kd_ankle_flat if phase == 2 else self.kd_ankle_push
+            u[_U["st_ankle"]] = -push - kd * qda
         return u
 
 
