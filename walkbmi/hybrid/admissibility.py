@@ -21,6 +21,11 @@ import numpy as np
 
 from walkbmi.coordinates import N_Q
 
+#: a foot point within this distance of the ground counts as on it (m). Polished orbits land the
+#: foot with a roll of ~1e-4 rad (the toe-strike guard is the toe midpoint), which leaves the
+#: toes a few micrometres off the plane.
+GROUND_TOL = 1e-5
+
 
 @dataclass
 class Violation:
@@ -78,7 +83,7 @@ def check_sample(model, phase: int, q, lam, mu: float) -> dict:
         margin = _in_triangle(cop, heel, pts["st_rt"][:2], pts["st_lt"][:2])
         out["cop_margin_m"] = (float(margin), 0.0, margin >= -1e-9)
     swing_z = min(pts[f"sw_{k}"][2] for k in ("h", "rt", "lt"))
-    out["swing_clearance_m"] = (float(swing_z), 0.0, swing_z >= -1e-6)
+    out["swing_clearance_m"] = (float(swing_z), 0.0, swing_z >= -GROUND_TOL)
     return out
 
 

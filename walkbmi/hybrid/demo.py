@@ -36,20 +36,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from walkbmi.coordinates import IDX, N_Q, N_U
+from walkbmi.coordinates import IDX, N_Q, N_U, U_NAMES
 from walkbmi.hybrid import guards as G
 from walkbmi.hybrid.simulator import HybridModel, place_on_ground
 
-_YAW, _ROLL, _PITCH = IDX["yaw"], IDX["roll"], IDX["pitch"]
-_ST = {j: IDX[f"st_{j}"] for j in ("hip_roll", "hip_pitch", "knee", "ankle")}
-_SW = {j: IDX[f"sw_{j}"] for j in ("hip_roll", "hip_pitch", "knee", "ankle")}
-_U = {name: IDX[name] - (N_Q - N_U) for name in
-      [f"{leg}_{j}" for leg in ("st", "sw") for j in ("hip_roll", "hip_pitch", "knee", "ankle")]}
+_ROLL, _PITCH = IDX["roll"], IDX["pitch"]
+_JOINTS = ("hip_roll", "hip_pitch", "knee", "ankle")
+_ST = {j: IDX[f"st_{j}"] for j in _JOINTS}
+_SW = {j: IDX[f"sw_{j}"] for j in _JOINTS}
+_U_ST_HR, _U_ST_HP, _U_ST_K, _U_ST_A = (U_NAMES.index(f"st_{j}") for j in _JOINTS)
+_U_SW_HR, _U_SW_HP, _U_SW_K, _U_SW_A = (U_NAMES.index(f"sw_{j}") for j in _JOINTS)
 
 
-def _smoothstep(s, s0, s1):
-    """C1 ramp from 0 (s <= s0) to 1 (s >= s1)."""
-    r = np.clip((s - s0) / (s1 - s0), 0.0, 1.0)
+def _ramp(s: float, s0: float, s1: float) -> float:
+    """C1 smoothstep from 0 (``s <= s0``) to 1 (``s >= s1``)."""
+    r = min(max((s - s0) / (s1 - s0), 0.0), 1.0)
     return r * r * (3.0 - 2.0 * r)
 
 
@@ -62,52 +63,56 @@ class DemoController:
     """
 
     model: object = field(repr=False)
-    # torso (through the stance hip)
-    torso_pitch_ref: float = -0.05
+    # torso, through the stance hip
+    torso_pitch_ref: float = -0.12      # slight forward lean
     kp_torso: float = 900.0
     kd_torso: float = 120.0
     kp_torso_roll: float = 900.0
     kd_torso_roll: float = 120.0
-    roll_feedforward: bool = True
-    # swing leg (world thigh angle, knee, world foot pitch)
+    roll_feedforward: bool = True       # stance hip roll carries torso + swing leg
+    # swing hip pitch: world thigh angle start -> peak (s0..s1), then retraction to end
     swing_thigh_start: float = -0.30
-    swing_thigh_peak: float = 0.45
-    swing_thigh_end: float = 0.30
+    swing_thigh_peak: float = 0.50
+    swing_thigh_end: float = 0.08
     swing_s0: float = -0.25
-    swing_s1: float = 0.05
-    retract_s0: float = 0.12
-    retract_s1: float = 0.25
-    swing_velocity_gain: float = 0.0
-    swing_velocity_ref: float = 0.8
-    kp_swing_hip: float = 400.0
-    kd_swing_hip: float = 40.0
-    swing_knee_flexed: float = -1.0
+    swing_s1: float = 0.09
+    retract_s0: float = 0.30
+    retract_s1: float = 0.40
+    swing_velocity_gain: float = 0.04   # rad per m/s of forward speed above the reference
+    swing_velocity_ref: float = 0.9
+    kp_swing_hip: float = 725.0
+    kd_swing_hip: float = 50.0
+    # swing knee: flexed early, extended from knee_s0 to knee_s1
+    swing_knee_flexed: float = -0.73
     swing_knee_extended: float = -0.05
-    swing_knee_s0: float = -0.05
-    swing_knee_s1: float = 0.20
+    swing_knee_s0: float = 0.05
+    swing_knee_s1: float = 0.15
     kp_swing_knee: float = 200.0
     kd_swing_knee: float = 15.0
-    swing_foot_pitch_mid: float = 0.0
-    swing_foot_pitch: float = 0.25
-    swing_foot_s0: float = 0.15
-    swing_foot_s1: float = 0.30
-    kp_swing_ankle: float = 30.0
+    # swing ankle: world foot pitch, level in mid-swing, toes up before the strike
+    swing_foot_pitch_mid: float = 0.02
+    swing_foot_pitch: float = 0.17
+    swing_foot_s0: float = 0.17
+    swing_foot_s1: float = 0.21
+    kp_swing_ankle: float = 55.0
     kd_swing_ankle: float = 2.0
-    swing_roll_ref: float = -0.05
+    # swing hip roll: world leg roll (feet under the hips, foot level at the strike)
+    swing_roll_ref: float = -0.005
     swing_roll_velocity_gain: float = 0.0
     kp_swing_roll: float = 400.0
     kd_swing_roll: float = 40.0
-    # stance leg
-    stance_knee_ref: float = -0.08
+    # stance knee
+    stance_knee_ref: float = -0.11
     kp_stance_knee: float = 800.0
     kd_stance_knee: float = 60.0
+    # stance ankle: soft landing (phase 1), push-off ramp (phases 2 and 3)
     landing_foot_pitch: float = -0.05
-    kp_ankle_heel_roll: float = 0.0
-    kd_ankle_heel_roll: float = 2.0
+    kp_ankle_heel_roll: float = 23.0
+    kd_ankle_heel_roll: float = 12.0
     kd_ankle_flat: float = 5.0
-    push_torque: float = 120.0
-    push_s0: float = 0.02
-    push_s1: float = 0.12
+    push_torque: float = 180.0
+    push_s0: float = 0.08
+    push_s1: float = 0.26
     kd_ankle_push: float = 5.0
 
     def __post_init__(self):
@@ -120,63 +125,60 @@ class DemoController:
         return G.hip_ahead_of_heel(self.model, x)
 
     def __call__(self, phase: int, t: float, x) -> np.ndarray:
-        q, qd = x[:N_Q], x[N_Q:]
-        s = self.phasing(x)
-        u = np.zeros(N_U)
+        # plain Python floats: a dozen scalar numpy operations would cost more than the dynamics
+        s = float(self.phasing(x))
+        xl = x.tolist()
+        q, qd = xl[:N_Q], xl[N_Q:]
+        roll, pitch, droll, dpitch = q[_ROLL], q[_PITCH], qd[_ROLL], qd[_PITCH]
+        vx, vy = qd[IDX["x"]], qd[IDX["y"]]
+        st_hp, st_k, st_a = q[_ST["hip_pitch"]], q[_ST["knee"]], q[_ST["ankle"]]
+        dst_hp, dst_k, dst_a = qd[_ST["hip_pitch"]], qd[_ST["knee"]], qd[_ST["ankle"]]
+        sw_hr, sw_hp, sw_k, sw_a = (q[_SW[j]] for j in _JOINTS)
+        dsw_hr, dsw_hp, dsw_k, dsw_a = (qd[_SW[j]] for j in _JOINTS)
 
         # swing hip pitch: world thigh angle (pitch + hip pitch) moving forward with s
-        vy = qd[IDX["y"]]
-        a = _smoothstep(s, self.swing_s0, self.swing_s1)
-        r = _smoothstep(s, self.retract_s0, self.retract_s1)
+        a = _ramp(s, self.swing_s0, self.swing_s1)
+        r = _ramp(s, self.retract_s0, self.retract_s1)
         thigh_ref = (1 - a) * self.swing_thigh_start + a * self.swing_thigh_peak \
             + r * (self.swing_thigh_end - self.swing_thigh_peak) \
             + self.swing_velocity_gain * (vy - self.swing_velocity_ref)
-        thigh = q[_PITCH] + q[_SW["hip_pitch"]]
-        thigh_d = qd[_PITCH] + qd[_SW["hip_pitch"]]
-        u[_U["sw_hip_pitch"]] = -self.kp_swing_hip * (thigh - thigh_ref) \
-            - self.kd_swing_hip * thigh_d
-        # swing hip roll: world leg roll (roll + hip roll), lateral velocity feedback
-        vx = qd[IDX["x"]]
+        u_sw_hp = -self.kp_swing_hip * (pitch + sw_hp - thigh_ref) \
+            - self.kd_swing_hip * (dpitch + dsw_hp)
+        # swing hip roll: world leg roll (roll + hip roll), optional lateral velocity feedback
         roll_ref = self.swing_roll_ref + self.swing_roll_velocity_gain * vx
-        leg_roll = q[_ROLL] + q[_SW["hip_roll"]]
-        leg_roll_d = qd[_ROLL] + qd[_SW["hip_roll"]]
-        u[_U["sw_hip_roll"]] = -self.kp_swing_roll * (leg_roll - roll_ref) \
-            - self.kd_swing_roll * leg_roll_d
+        u_sw_hr = -self.kp_swing_roll * (roll + sw_hr - roll_ref) \
+            - self.kd_swing_roll * (droll + dsw_hr)
         # swing knee: flexed early, extended before the strike
-        b = _smoothstep(s, self.swing_knee_s0, self.swing_knee_s1)
+        b = _ramp(s, self.swing_knee_s0, self.swing_knee_s1)
         knee_ref = (1 - b) * self.swing_knee_flexed + b * self.swing_knee_extended
-        u[_U["sw_knee"]] = -self.kp_swing_knee * (q[_SW["knee"]] - knee_ref) \
-            - self.kd_swing_knee * qd[_SW["knee"]]
-        # swing ankle: world foot pitch toes-up
-        sw = [_PITCH, _SW["hip_pitch"], _SW["knee"], _SW["ankle"]]
-        foot = q[sw].sum()
-        foot_d = qd[sw].sum()
-        c = _smoothstep(s, self.swing_foot_s0, self.swing_foot_s1)
+        u_sw_k = -self.kp_swing_knee * (sw_k - knee_ref) - self.kd_swing_knee * dsw_k
+        # swing ankle: world foot pitch, level in mid-swing, toes up before the strike
+        c = _ramp(s, self.swing_foot_s0, self.swing_foot_s1)
         foot_ref = (1 - c) * self.swing_foot_pitch_mid + c * self.swing_foot_pitch
-        u[_U["sw_ankle"]] = -self.kp_swing_ankle * (foot - foot_ref) \
-            - self.kd_swing_ankle * foot_d
+        u_sw_a = -self.kp_swing_ankle * (pitch + sw_hp + sw_k + sw_a - foot_ref) \
+            - self.kd_swing_ankle * (dpitch + dsw_hp + dsw_k + dsw_a)
 
-        # torso through the stance hip: torque on the torso = -(u_st_hip + u_sw_hip)
-        tau_pitch = -self.kp_torso * (q[_PITCH] - self.torso_pitch_ref) \
-            - self.kd_torso * qd[_PITCH]
-        tau_roll = -self.kp_torso_roll * q[_ROLL] - self.kd_torso_roll * qd[_ROLL]
-        u[_U["st_hip_pitch"]] = -tau_pitch - u[_U["sw_hip_pitch"]]
+        # torso through the stance hip: the torque on the torso is -(u_st_hip + u_sw_hip)
+        tau_pitch = -self.kp_torso * (pitch - self.torso_pitch_ref) - self.kd_torso * dpitch
+        tau_roll = -self.kp_torso_roll * roll - self.kd_torso_roll * droll
         if self.roll_feedforward:  # the stance hip carries torso + swing leg at hip_half_width
             tau_roll += self._roll_gravity
-        u[_U["st_hip_roll"]] = -tau_roll - u[_U["sw_hip_roll"]]
+        u_st_hp = -tau_pitch - u_sw_hp
+        u_st_hr = -tau_roll - u_sw_hr
 
         # stance knee and ankle
-        u[_U["st_knee"]] = -self.kp_stance_knee * (q[_ST["knee"]] - self.stance_knee_ref) \
-            - self.kd_stance_knee * qd[_ST["knee"]]
-        qa, qda = q[_ST["ankle"]], qd[_ST["ankle"]]
+        u_st_k = -self.kp_stance_knee * (st_k - self.stance_knee_ref) \
+            - self.kd_stance_knee * dst_k
         if phase == 1:  # world foot pitch lowered softly toward the ground
-            st = [_PITCH, _ST["hip_pitch"], _ST["knee"], _ST["ankle"]]
-            u[_U["st_ankle"]] = -self.kp_ankle_heel_roll * (q[st].sum() - self.landing_foot_pitch) \
-                - self.kd_ankle_heel_roll * qd[st].sum()
+            u_st_a = -self.kp_ankle_heel_roll * (pitch + st_hp + st_k + st_a
+                                                 - self.landing_foot_pitch) \
+                - self.kd_ankle_heel_roll * (dpitch + dst_hp + dst_k + dst_a)
         else:  # plantar flexion (push-off) torque growing with s, continuous at heel lift
-            push = self.push_torque * _smoothstep(s, self.push_s0, self.push_s1)
             kd = self.kd_ankle_flat if phase == 2 else self.kd_ankle_push
-            u[_U["st_ankle"]] = -push - kd * qda
+            u_st_a = -self.push_torque * _ramp(s, self.push_s0, self.push_s1) - kd * dst_a
+        u = np.empty(N_U)
+        u[_U_ST_HR], u[_U_ST_HP], u[_U_ST_K], u[_U_ST_A] = u_st_hr, u_st_hp, u_st_k, u_st_a
+        u[_U_SW_HR], u[_U_SW_HP], u[_U_SW_K], u[_U_SW_A] = u_sw_hr, u_sw_hp, u_sw_k, u_sw_a
         return u
 
 
@@ -184,16 +186,16 @@ class DemoController:
 class DemoPose:
     """Heel-strike pose and velocity of :func:`demo_walk_start` (rad, rad/s, m/s)."""
 
-    torso_pitch: float = -0.05
-    stance_thigh: float = 0.30        # world angle of the stance thigh (pitch + hip pitch)
+    torso_pitch: float = -0.12
+    stance_thigh: float = 0.25        # world angle of the stance thigh (pitch + hip pitch)
     stance_knee: float = -0.08
     stance_foot_pitch: float = 0.20   # toes up
-    stance_hip_roll: float = 0.05
-    swing_thigh: float = -0.30
+    stance_hip_roll: float = 0.0
+    swing_thigh: float = -0.25
     swing_knee: float = -0.60
     swing_foot_pitch: float = -0.40
-    swing_hip_roll: float = -0.05
-    speed: float = 0.8                # forward speed of the hips (m/s)
+    swing_hip_roll: float = 0.0
+    speed: float = 1.0                # forward speed of the stance leg's rotation (m/s)
     lateral_speed: float = 0.10       # toward the stance side (+x)
     swing_thigh_rate: float = 1.5
     swing_knee_rate: float = -2.0
@@ -231,7 +233,7 @@ def heel_strike_state(model, pose: DemoPose | None = None) -> np.ndarray:
     return np.concatenate([q, qd])
 
 
-def demo_walk_start(model, heel_lift_theta: float = 0.12, pose: DemoPose | None = None,
+def demo_walk_start(model, heel_lift_theta: float = 0.26, pose: DemoPose | None = None,
                     **gains):
     """A hybrid model, a heel-strike initial state and a feedback that walks at least one step.
 

@@ -2,6 +2,9 @@
 
 >>> hybrid = HybridModel(BipedModel(), heel_lift_theta=0.05)
 >>> traj = hybrid.simulate(x0, controller, n_steps=3)   # controller(phase, t, x) -> u (8,)
+
+``t`` passed to the controller is the time since the current phase began (so open-loop inputs
+of a gait can be replayed phase by phase); segment and event times are global.
 >>> traj.status, traj.reason, traj.events, traj.violations
 
 Integration is ``solve_ivp`` (DOP853) with the guards as terminal events, located by root
@@ -210,7 +213,7 @@ class HybridModel:
         def rhs(t, x):
             count[0] += 1
             q, qd = x[:N_Q], x[N_Q:]
-            u = self._controller_call(controller, phase, t, x)
+            u = self._controller_call(controller, phase, t - t0, x)
             qdd, _ = dom.dynamics(q, qd, u)
             return np.concatenate([qd, qdd])
 
@@ -233,7 +236,8 @@ class HybridModel:
         xs = sol.sol(ts).T
         if hit != "timeout":
             xs[-1] = sol.y_events[k][0]
-        us = np.array([self._controller_call(controller, phase, t, x) for t, x in zip(ts, xs)])
+        us = np.array([self._controller_call(controller, phase, t - t0, x)
+                       for t, x in zip(ts, xs)])
         lams = np.array([dom.dynamics(x[:N_Q], x[N_Q:], u)[1] for x, u in zip(xs, us)])
         return Segment(phase, step, ts, xs, us, lams, count[0]), hit
 

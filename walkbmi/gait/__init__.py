@@ -1,0 +1,1 @@
+"""Gait generation: multi-domain direct collocation (CasADi + IPOPT), guess, gait files."""

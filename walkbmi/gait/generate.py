@@ -1,0 +1,131 @@
+"""From nothing to a verified gait file: collocation -> polish -> exact samples -> verification."""
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from walkbmi.coordinates import N_Q
+from walkbmi.gait.gaitfile import FORMAT, Gait
+from walkbmi.gait.nlp import GaitOptions, solve_gait
+from walkbmi.gait.polish import heel_lift_threshold, nlp_inputs, phase_flow, polish_periodic
+from walkbmi.gait.verify import verify_gait
+from walkbmi.hybrid.simulator import HybridModel
+
+SAMPLES_PER_PHASE = 61
+
+
+class GaitVerificationError(RuntimeError):
+    """The optimized gait failed its independent re-simulation check."""
+
+
+def exact_samples(hybrid, starts, inputs, T2, n=SAMPLES_PER_PHASE):
+    """Dense samples of the exact orbit per phase, the durations and the heel-lift threshold."""
+    phases, durations = {}, []
+    theta = None
+    for i in (1, 2, 3):
+        xe, te, sol = phase_flow(hybrid, i, starts[i], inputs[i],
+                                 duration=T2 if i == 2 else None, dense=True)
+        t = np.linspace(0.0, te, n)
+        x = sol.sol(t).T
+        x[-1] = xe
+        u = np.array([inputs[i](tt) for tt in t])
+        lam = np.array([hybrid.domains[i].dynamics(xx[:N_Q], xx[N_Q:], uu)[1]
+                        for xx, uu in zip(x, u)])
+        phases[i] = {"t": t, "q": x[:, :N_Q], "qd": x[:, N_Q:], "u": u, "lam": lam}
+        durations.append(te)
+        if i == 2:
+            theta = heel_lift_threshold(hybrid, xe)
+    return phases, np.array(durations), theta
+
+
+def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print) -> Gait:
+    """Optimize, polish and verify a gait; returns it (does not write it).
+
+    Raises
+    ------
+    GaitSolveError
+        IPOPT failed (status and worst constraint group in the message).
+    GaitVerificationError
+        The re-simulated step is not periodic to 1e-4 or the guards are not crossed.
+    """
+    opts = opts or GaitOptions()
+    t0 = time.perf_counter()
+    sol = solve_gait(model, opts, progress=progress)
+    log(f"IPOPT: {sol.stats['return_status']} in {sol.stats['iter_count']} iterations, "
+        f"{sol.stats['solve_seconds']:.1f} s")
+    hybrid = HybridModel(model)
+    collocation_check = verify_gait(hybrid, sol)
+    starts = {i: np.concatenate([sol.phases[i]["q"][0], sol.phases[i]["qd"][0]])
+              for i in (1, 2, 3)}
+    inputs = nlp_inputs(sol)
+    t1 = time.perf_counter()
+    pol = polish_periodic(hybrid, starts, inputs, sol.durations[1],
+                          progress=(lambda it, r: log(f"polish {it}: residual {r:.2e}")))
+    polish_seconds = time.perf_counter() - t1
+    phases, durations, theta = exact_samples(hybrid, pol["starts"], inputs, sol.durations[1])
+    gait_inputs = {i: {"t": sol.phases[i]["t"] - sol.phases[i]["t"][0], "u": sol.phases[i]["u"]}
+                   for i in (1, 2, 3)}
+    x_start = pol["starts"][1]
+    step_length = float(model.point("sw_h", phases[3]["q"][-1])[1])
+    meta = {"format": FORMAT, "model_hash": model.hash, "speed_mps": opts.speed,
+            "achieved_speed_mps": step_length / float(durations.sum()),
+            "step_length_m": step_length, "durations_s": durations.tolist(),
+            "heel_lift_theta": theta,
+            "solver": {k: v for k, v in sol.stats.items()},
+            "collocation_durations_s": sol.durations.tolist(),
+            "polish": {"residual": pol["residual"], "iterations": pol["iterations"],
+                       "history": pol["history"], "seconds": polish_seconds},
+            "collocation_resimulation": {
+                "phase_end_errors": collocation_check["phase_end_errors"],
+                "periodicity_error": collocation_check["periodicity_error"]},
+            "options": _jsonable(dataclasses.asdict(opts))}
+    gait = Gait(phases, gait_inputs, x_start, meta)
+    meta["verification"] = verify_exact(model, gait)
+    meta["total_seconds"] = time.perf_counter() - t0
+    v = meta["verification"]
+    if v["status"] != "completed" or v["periodicity_error"] > 1e-4:
+        raise GaitVerificationError(
+            f"re-simulated step: status {v['status']!r} ({v['reason']}), periodicity error "
+            f"{v['periodicity_error']:.2e} (limit 1e-4)")
+    return gait
+
+
+def verify_exact(model, gait: Gait, rtol: float = 1e-11) -> dict:
+    """Re-simulate one step with the hybrid simulator (its own guards and resets) from the
+    gait's start under its inputs; compare the relabeled end of the step with the start, and
+    report admissibility from forces recomputed by the dynamics."""
+    hybrid = HybridModel(model, heel_lift_theta=gait.heel_lift_theta)
+    traj = hybrid.simulate(gait.x_start, gait.open_loop_controller(), n_steps=1, rtol=rtol,
+                           atol=rtol, samples_per_phase=SAMPLES_PER_PHASE)
+    out = {"status": traj.status, "reason": traj.reason,
+           "violations": [str(v) for v in traj.violations],
+           "min_normal_force_N": traj.extremes.get("min_normal_force_N"),
+           "max_friction_ratio": traj.extremes.get("friction_ratio"),
+           "min_cop_margin_m": traj.extremes.get("cop_margin_m"),
+           "min_swing_clearance_m": traj.extremes.get("swing_clearance_m")}
+    if traj.status == "completed":
+        end = traj.events[-1].x_plus
+        err = np.abs(end - gait.x_start)
+        out["periodicity_error"] = float(err.max())
+        out["periodicity_error_per_coordinate"] = err.tolist()
+        out["durations_s"] = [float(s.t[-1] - s.t[0]) for s in traj.segments]
+        out["impact_residuals"] = [float(e.residual) for e in traj.events if e.impulse is not None]
+        out["impact_energy_loss_J"] = [float(e.kinetic_energy_loss) for e in traj.events
+                                       if e.impulse is not None]
+    else:
+        out["periodicity_error"] = float("inf")
+    return out
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return obj

@@ -1,0 +1,379 @@
+"""Multi-domain direct collocation of a periodic walking gait (CasADi Opti + IPOPT).
+
+One step = one period: phase 1 (heel-roll) -> toe-strike impact -> phase 2 (flat-foot) ->
+heel lift -> phase 3 (toe-roll) -> swing-heel impact -> relabeling (mirror + swap + re-origin)
+-> back to the start of phase 1, so the gait is left-right symmetric.
+
+Per phase ``i`` with ``N_i`` intervals, Hermite-Simpson collocation (separated form) on the
+``2 N_i + 1`` nodes and midpoints, with decision variables ``q, qd, qdd`` (14 each), inputs ``u``
+(8) and contact forces ``lam`` (``k_i``) at every point and a free duration ``T_i``. At every
+point the dynamics hold in inverse-dynamics form, ``ID(q, qd, qdd) = B u + J_i^T lam`` (recursive
+Newton-Euler, :mod:`walkbmi.model.rnea`), with ``J_i qdd + dJ_i/dt qd = 0``; the position and
+velocity levels of the holonomic constraints are imposed where each contact is made (the
+relabeled start of phase 1 has the stance heel at the origin, the end of phase 1 has both toes on
+the ground, the impacts enforce ``J qd+ = 0``), and hold in between through the collocated
+acceleration constraint up to the discretization error (reported by the re-simulation).
+
+Inequalities at every point: normal forces >= ``normal_margin``, friction cone, centre of pressure
+in the foot triangle (phase 2) or on the toe segment (phase 3), swing foot above the ground and
+``clearance`` above it mid-swing, stance toes (phase 1) / heel (phase 3) above the ground, joint
+and torque limits; guards crossed transversally; impulses pushing; old stance toes lifting at
+heel strike. Cost: integrated squared torque (plus a small acceleration regularization).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from walkbmi.coordinates import IDX, N_Q, N_U
+from walkbmi.gait.guess import initial_guess
+from walkbmi.hybrid.domains import walking_domains
+from walkbmi.hybrid.impacts import mirror_matrix
+from walkbmi.model.rnea import inverse_dynamics_function
+
+U_SCALE = 100.0  # N m per unit of the scaled input variable
+
+
+class GaitSolveError(RuntimeError):
+    """IPOPT did not find a gait; the message carries its status and the worst constraint."""
+
+
+@dataclass
+class GaitOptions:
+    """Parameters of the gait NLP (SI units, radians)."""
+
+    speed: float = 0.8
+    intervals: tuple = (4, 10, 6)
+    durations_guess: tuple = (0.08, 0.30, 0.17)
+    duration_bounds: tuple = ((0.06, 0.20), (0.15, 0.50), (0.10, 0.30))
+    step_length_bounds: tuple = (0.40, 0.80)
+    mu: float = 0.6
+    normal_margin: float = 20.0
+    clearance: float = 0.02
+    transversal_speed: float = 0.01  # m/s: guards are crossed at least this fast
+    cop_margin: float = 0.005  # m: centre of pressure this far inside the foot triangle
+    toe_lift_speed: float = 0.02  # m/s: old stance toes leave the ground after heel strike
+    torque_limits: dict = field(default_factory=lambda: {
+        "hip_roll": 150.0, "hip_pitch": 200.0, "knee": 200.0, "ankle": 200.0})
+    joint_limits: dict = field(default_factory=lambda: {
+        "yaw": (-0.4, 0.4), "roll": (-0.4, 0.4), "pitch": (-0.5, 0.5),
+        "hip_roll": (-0.5, 0.5), "hip_pitch": (-0.8, 1.2), "knee": (-2.0, 0.0),
+        "ankle": (-0.8, 0.6)})
+    max_iter: int = 1000
+    tol: float = 1e-8
+    print_level: int = 0
+    regularization: float = 1e-4
+
+
+@dataclass
+class GaitSolution:
+    """Raw NLP solution: per phase ``t, q, qd, qdd, u, lam`` (points x dim) and impacts."""
+
+    phases: dict
+    durations: np.ndarray
+    impulses: dict
+    qd_plus_heel_strike: np.ndarray
+    stats: dict
+    options: GaitOptions
+
+
+def _point_functions(model):
+    q = model.q_sx
+    pts = {n: ca.Function(f"p_{n}", [q], [model.sx(f"p_{n}")]) for n in
+           ("st_h", "st_rt", "st_lt", "sw_h", "sw_rt", "sw_lt")}
+    Js = {n: ca.Function(f"J_{n}", [q], [model.sx(f"J_{n}")]) for n in
+          ("st_rt", "st_lt", "sw_h")}
+    return pts, Js
+
+
+def _phase_functions(model, domain, ID, opts: GaitOptions):
+    """Per-point residual and inequality functions of one phase (scaled variables)."""
+    q, qd = model.q_sx, model.qd_sx
+    qdd = ca.SX.sym("qdd", N_Q)
+    uv = ca.SX.sym("uv", N_U)
+    k = domain.n_constraints
+    lv = ca.SX.sym("lv", k)
+    Mg = model.params.mass_kg * model.params["g"]
+    J, dJ = domain.sx_jacobian()
+    lam = Mg * lv
+    u = U_SCALE * uv
+    tau = ID(q, qd, qdd)
+    Bu = ca.vertcat(ca.SX.zeros(N_Q - N_U), u)
+    residual = ca.vertcat((tau - Bu - J.T @ lam) / Mg, J @ qdd + dJ)
+    ineq = []
+    m = opts.normal_margin
+    if domain.index == 1:
+        F = lam[:3]
+        ineq += [F[2] - m]
+        ineq += [model.sx("p_st_rt")[2], model.sx("p_st_lt")[2]]
+    elif domain.index == 2:
+        F, tau_c = lam[:3], lam[3:6]
+        ineq += [F[2] - m]
+        verts = [model.sx("p_st_h")[:2], model.sx("p_st_rt")[:2], model.sx("p_st_lt")[:2]]
+        rel = ca.vertcat(-tau_c[1], tau_c[0])  # Fz * (cop - heel)
+        for a_, b_ in ((0, 1), (1, 2), (2, 0)):
+            a, b = verts[a_], verts[b_]
+            n = ca.vertcat(-(b - a)[1], (b - a)[0])  # inward for the CCW triangle h, rt, lt
+            n = n / ca.norm_2(n)
+            ineq.append(ca.dot(n, F[2] * (verts[0] - a) + rel) / Mg - opts.cop_margin * F[2] / Mg)
+    else:
+        F = lam[:3] + ca.vertcat(0, lam[3], lam[4])
+        ineq += [lam[2] - m / 2, lam[4] - m / 2]
+        ineq += [model.sx("p_st_h")[2]]
+    ineq.append((opts.mu**2 * F[2] ** 2 - F[0] ** 2 - F[1] ** 2) / Mg**2)
+    ineq += [model.sx(f"p_sw_{p}")[2] for p in ("h", "rt", "lt")]
+    cost = ca.sumsqr(uv) + opts.regularization * ca.sumsqr(qdd)
+    args = [q, qd, qdd, uv, lv]
+    names = ["q", "qd", "qdd", "uv", "lv"]
+    return (ca.Function(f"res{domain.index}", args, [residual], names, ["r"]),
+            ca.Function(f"ineq{domain.index}", args, [ca.vertcat(*ineq)], names, ["g"]),
+            ca.Function(f"cost{domain.index}", args, [cost], names, ["c"]))
+
+
+def _bounds(opts: GaitOptions):
+    lo, hi = np.full(N_Q, -np.inf), np.full(N_Q, np.inf)
+    for name, (a, b) in opts.joint_limits.items():
+        for full in ([name] if name in IDX else [f"st_{name}", f"sw_{name}"]):
+            lo[IDX[full]], hi[IDX[full]] = a, b
+    ulim = np.array([opts.torque_limits[n.split("_", 1)[1]] for n in
+                     [f"{leg}_{j}" for leg in ("st", "sw")
+                      for j in ("hip_roll", "hip_pitch", "knee", "ankle")]])
+    return lo, hi, ulim / U_SCALE
+
+
+def solve_gait(model, opts: GaitOptions | None = None, progress=None, guess=None) -> GaitSolution:
+    """Solve the multi-domain gait NLP.
+
+    Parameters
+    ----------
+    model : BipedModel
+    opts : GaitOptions
+    progress : callable, optional
+        Called with (iteration, objective, primal infeasibility) at every IPOPT iteration.
+    guess : GaitSolution, optional
+        Warm start (e.g. a gait at a nearby speed); the built-in kinematic guess otherwise.
+
+    Raises
+    ------
+    GaitSolveError
+        If IPOPT does not converge, naming its status and the most violated constraint group.
+    """
+    opts = opts or GaitOptions()
+    _check_request(opts)
+    t_start = time.perf_counter()
+    domains = walking_domains(model)
+    ID = inverse_dynamics_function(model.params)
+    pts, Js = _point_functions(model)
+    S = ca.DM(mirror_matrix())
+    opti = ca.Opti()
+    lo, hi, ulim = _bounds(opts)
+    Mg = model.params.mass_kg * model.params["g"]
+    V = {}
+    groups = {}  # name -> list of constraint expressions (for the failure report)
+
+    def con(group, expr):
+        opti.subject_to(expr)
+        groups.setdefault(group, []).append(expr)
+
+    cost = 0
+    for i in (1, 2, 3):
+        N = opts.intervals[i - 1]
+        P = 2 * N + 1
+        k = domains[i].n_constraints
+        v = {"q": opti.variable(N_Q, P), "qd": opti.variable(N_Q, P),
+             "qdd": opti.variable(N_Q, P), "uv": opti.variable(N_U, P),
+             "lv": opti.variable(k, P), "T": opti.variable()}
+        V[i] = v
+        a, b = opts.duration_bounds[i - 1]
+        opti.subject_to(opti.bounded(a, v["T"], b))
+        h = v["T"] / N
+        for key, dkey in (("q", "qd"), ("qd", "qdd")):
+            X, Xd = v[key], v[dkey]
+            Xn, Xm, Xdn, Xdm = X[:, 0::2], X[:, 1::2], Xd[:, 0::2], Xd[:, 1::2]
+            con(f"collocation {i}", Xm == (Xn[:, :-1] + Xn[:, 1:]) / 2
+                + h / 8 * (Xdn[:, :-1] - Xdn[:, 1:]))
+            con(f"collocation {i}", Xn[:, 1:] - Xn[:, :-1]
+                == h / 6 * (Xdn[:, :-1] + 4 * Xdm + Xdn[:, 1:]))
+        res, ineq, cst = _phase_functions(model, domains[i], ID, opts)
+        args = [v["q"], v["qd"], v["qdd"], v["uv"], v["lv"]]
+        con(f"dynamics {i}", res.map(P)(*args) == 0)
+        con(f"contact/clearance {i}", ca.vec(ineq.map(P)(*args)) >= 0)
+        for j in range(N_Q):
+            if np.isfinite(lo[j]):
+                opti.subject_to(opti.bounded(lo[j], v["q"][j, :], hi[j]))
+        for j in range(N_U):
+            opti.subject_to(opti.bounded(-ulim[j], v["uv"][j, :], ulim[j]))
+        c = cst.map(P)(*args)
+        w = np.ones(P)
+        w[1::2] = 4
+        w[2:-1:2] = 2
+        cost = cost + h / 6 * ca.dot(ca.DM(w), c.T)
+    q1, q2, q3 = V[1]["q"], V[2]["q"], V[3]["q"]
+    # 1 -> 2: toes touch down (foot flat), impact stops the whole foot
+    qa = q1[:, -1]
+    con("toe strike", pts["st_rt"](qa)[2] == 0)
+    con("toe strike", pts["st_lt"](qa)[2] == 0)
+    toe_vz = (Js["st_rt"](qa)[2, :] + Js["st_lt"](qa)[2, :]) @ V[1]["qd"][:, -1] / 2
+    con("transversality", toe_vz <= -opts.transversal_speed)
+    con("continuity", q2[:, 0] == qa)
+    lam12 = opti.variable(6)
+    J2 = ca.Function("J2", [model.q_sx], [domains[2].sx_jacobian()[0]])(qa)
+    Dq = ca.Function("D", [model.q_sx], [model.sx("D")])
+    con("impact 1->2", Dq(qa) @ (V[2]["qd"][:, 0] - V[1]["qd"][:, -1]) / Mg == J2.T @ lam12)
+    con("impact 1->2", J2 @ V[2]["qd"][:, 0] == 0)
+    con("impact 1->2", lam12[2] >= 0)
+    # 2 -> 3: identity
+    con("continuity", q3[:, 0] == q2[:, -1])
+    con("continuity", V[3]["qd"][:, 0] == V[2]["qd"][:, -1])
+    # 3 -> 1: swing heel strike, impact, relabel
+    qb = q3[:, -1]
+    con("heel strike", pts["sw_h"](qb)[2] == 0)
+    con("transversality", Js["sw_h"](qb)[2, :] @ V[3]["qd"][:, -1] <= -opts.transversal_speed)
+    qdp = opti.variable(N_Q)
+    lam31 = opti.variable(3)
+    Jb = Js["sw_h"](qb)
+    con("impact 3->1", Dq(qb) @ (qdp - V[3]["qd"][:, -1]) / Mg == Jb.T @ lam31)
+    con("impact 3->1", Jb @ qdp == 0)
+    con("impact 3->1", lam31[2] >= 0)
+    con("impact 3->1", Js["st_rt"](qb)[2, :] @ qdp >= opts.toe_lift_speed)
+    con("impact 3->1", Js["st_lt"](qb)[2, :] @ qdp >= opts.toe_lift_speed)
+    Sq = S @ qb
+    con("periodicity", q1[2:, 0] == Sq[2:])
+    con("periodicity", pts["st_h"](q1[:, 0])[:2] == 0)
+    con("periodicity", V[1]["qd"][:, 0] == S @ qdp)
+    # speed and clearance
+    T_step = V[1]["T"] + V[2]["T"] + V[3]["T"]
+    step_length = pts["sw_h"](qb)[1]
+    con("speed", step_length == opts.speed * T_step)
+    con("speed", opti.bounded(opts.step_length_bounds[0], step_length,
+                                    opts.step_length_bounds[1]))
+    mid = q2[:, q2.shape[1] // 2]
+    for p in ("h", "rt", "lt"):
+        con("clearance", pts[f"sw_{p}"](mid)[2] >= opts.clearance)
+    opti.minimize(cost)
+    # initial guess
+    nodes = {i: 2 * opts.intervals[i - 1] + 1 for i in (1, 2, 3)}
+    if guess is None:
+        g = initial_guess(model, domains, nodes, opts.durations_guess, ID)
+        durations = opts.durations_guess
+    else:
+        g, durations = guess.phases, guess.durations
+    for i in (1, 2, 3):
+        gi = g[i]
+        for key, scale in (("q", 1), ("qd", 1), ("qdd", 1)):
+            opti.set_initial(V[i][key], _resample(gi[key], nodes[i]).T / scale)
+        opti.set_initial(V[i]["uv"], _resample(gi["u"], nodes[i]).T / U_SCALE)
+        opti.set_initial(V[i]["lv"], _resample(gi["lam"], nodes[i]).T / Mg)
+        opti.set_initial(V[i]["T"], durations[i - 1])
+    opti.set_initial(qdp, g[1]["qd"][0] @ np.asarray(S))
+    history = []
+
+    def callback(it):
+        obj = float(opti.debug.value(cost))
+        history.append(it)
+        if progress is not None:
+            progress(it, obj)
+
+    opti.callback(callback)
+    opti.solver("ipopt", {"print_time": False},
+                {"max_iter": opts.max_iter, "tol": opts.tol, "print_level": opts.print_level,
+                 "sb": "yes"})
+    try:
+        sol = opti.solve()
+        ok = True
+    except RuntimeError:
+        sol, ok = opti.debug, False
+    stats = dict(opti.stats())
+    status = stats.get("return_status", "unknown")
+    if not ok:
+        worst = _worst_group(opti.debug, groups)
+        raise GaitSolveError(f"IPOPT did not find a gait at {opts.speed} m/s: status "
+                             f"{status!r} after {stats.get('iter_count')} iterations; largest "
+                             f"violation in constraint group {worst[0]!r} ({worst[1]:.3e})")
+    phases = {}
+    t0 = 0.0
+    for i in (1, 2, 3):
+        T = float(sol.value(V[i]["T"]))
+        P = nodes[i]
+        phases[i] = {"t": t0 + np.linspace(0, T, P),
+                     "q": np.atleast_2d(sol.value(V[i]["q"])).T,
+                     "qd": np.atleast_2d(sol.value(V[i]["qd"])).T,
+                     "qdd": np.atleast_2d(sol.value(V[i]["qdd"])).T,
+                     "u": np.atleast_2d(sol.value(V[i]["uv"])).T * U_SCALE,
+                     "lam": np.atleast_2d(sol.value(V[i]["lv"])).T.reshape(P, -1) * Mg}
+        t0 += T
+    it = stats.get("iterations", {})
+    info = {"return_status": status, "iter_count": int(stats.get("iter_count", 0)),
+            "solve_seconds": time.perf_counter() - t_start,
+            "t_wall_nlp_f": _t(stats, "nlp_f"), "t_wall_nlp_g": _t(stats, "nlp_g"),
+            "t_wall_nlp_grad_f": _t(stats, "nlp_grad_f"),
+            "t_wall_nlp_jac_g": _t(stats, "nlp_jac_g"),
+            "t_wall_nlp_hess_l": _t(stats, "nlp_hess_l"),
+            "t_wall_total": _t(stats, "total"),
+            "history_obj": list(map(float, it.get("obj", []))),
+            "history_inf_pr": list(map(float, it.get("inf_pr", []))),
+            "history_inf_du": list(map(float, it.get("inf_du", []))),
+            "max_constraint_violation": _max_violation(sol, groups)}
+    return GaitSolution(phases, np.array([phases[i]["t"][-1] - phases[i]["t"][0]
+                                          for i in (1, 2, 3)]),
+                        {"1->2": np.asarray(sol.value(lam12)) * Mg,
+                         "3->1": np.asarray(sol.value(lam31)) * Mg},
+                        np.asarray(sol.value(qdp)), info, opts)
+
+
+def _check_request(opts: GaitOptions) -> None:
+    """Refuse requests that the bounds make infeasible before IPOPT spends minutes on them."""
+    if not opts.speed > 0:
+        raise GaitSolveError(f"speed must be positive, got {opts.speed}")
+    t_min = sum(b[0] for b in opts.duration_bounds)
+    t_max = sum(b[1] for b in opts.duration_bounds)
+    lo, hi = opts.step_length_bounds
+    if opts.speed * t_min > hi or opts.speed * t_max < lo:
+        raise GaitSolveError(
+            f"infeasible request: {opts.speed} m/s needs a step of {opts.speed * t_min:.2f}-"
+            f"{opts.speed * t_max:.2f} m within the step duration bounds {t_min:.2f}-"
+            f"{t_max:.2f} s, but step_length_bounds are {lo}-{hi} m")
+
+
+def _t(stats, name):
+    return float(stats.get(f"t_wall_{name}", np.nan))
+
+
+def _resample(arr, n):
+    arr = np.asarray(arr)
+    if arr.shape[0] == n:
+        return arr
+    s_old = np.linspace(0, 1, arr.shape[0])
+    s_new = np.linspace(0, 1, n)
+    return np.array([np.interp(s_new, s_old, arr[:, j]) for j in range(arr.shape[1])]).T
+
+
+def _violation(expr_value, expr):
+    return float(np.max(np.abs(np.atleast_1d(expr_value)))) if expr_value is not None else 0.0
+
+
+def _max_violation(sol, groups) -> float:
+    return max(_worst_group(sol, groups)[1], 0.0)
+
+
+def _worst_group(sol, groups):
+    """(group name, largest violation) over all constraint groups at the current iterate."""
+    worst = ("none", 0.0)
+    for name, exprs in groups.items():
+        for e in exprs:
+            try:
+                g = np.atleast_1d(sol.value(e.dep(0) - e.dep(1) if e.is_op(ca.OP_EQ) else e))
+            except Exception:  # noqa: BLE001 - a diagnostic must never mask the real error
+                continue
+            if e.is_op(ca.OP_EQ):
+                viol = float(np.max(np.abs(g))) if g.size else 0.0
+            else:  # a <= b stored as a - b <= 0 (OP_LE) with deps
+                lhs = np.atleast_1d(sol.value(e.dep(0)))
+                rhs = np.atleast_1d(sol.value(e.dep(1)))
+                viol = float(np.max(np.maximum(lhs - rhs, 0))) if lhs.size else 0.0
+            if viol > worst[1]:
+                worst = (name, viol)
+    return worst

@@ -1,0 +1,164 @@
+"""Polish a collocation gait into an exact periodic solution of the hybrid model.
+
+The collocation solution satisfies the dynamics only up to its discretization error, and an
+open-loop walking gait is unstable, so replaying its inputs drifts away. Here the inputs are
+kept exactly as the collocation defines them (quadratic in phase time through node, midpoint,
+node: :func:`walkbmi.gait.verify.input_interpolant`) and the phase-start states are corrected by
+Newton's method on the multiple-shooting conditions
+
+    x2 = Delta_12(phi_1(x1)),   x3 = phi_2(T2, x2),   x1 = Delta_31(phi_3(x3)),
+
+where ``phi_1`` and ``phi_3`` end on their guards (toe strike, swing-heel strike) and phase 2
+lasts its optimized duration. The Jacobian is the block-cyclic matrix of the phase maps' state
+Jacobians (forward finite differences of the integrator). At convergence the step is periodic to
+the integrator's precision, and the heel-lift threshold of the guard ``S_{2->3}`` is read off the
+end of phase 2.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from walkbmi.coordinates import N_Q
+from walkbmi.gait.verify import input_interpolant
+from walkbmi.hybrid.guards import hip_ahead_of_heel
+
+
+class PolishError(RuntimeError):
+    """Newton's method on the periodicity conditions did not converge."""
+
+
+def phase_flow(hybrid, i, x0, u_of_t, duration=None, rtol=1e-11, dense=False):
+    """Integrate phase ``i`` from ``x0`` under open-loop inputs until its guard (phases 1, 3)
+    or for ``duration`` (phase 2). Returns (end state, end time, solution)."""
+    dom = hybrid.domains[i]
+
+    def rhs(t, x):
+        qdd, _ = dom.dynamics(x[:N_Q], x[N_Q:], u_of_t(t))
+        return np.concatenate([x[N_Q:], qdd])
+
+    events = None
+    t_max = duration if duration is not None else 3.0
+    if duration is None:
+        g = hybrid.guards[i]
+
+        def event(_t, x):
+            return g.value(x)
+        event.terminal, event.direction = True, g.direction
+        events = [event]
+    sol = solve_ivp(rhs, (0.0, t_max), x0, method="DOP853", rtol=rtol, atol=rtol,
+                    events=events, dense_output=dense)
+    if duration is None:
+        if not len(sol.t_events[0]):
+            raise PolishError(f"phase {i}: guard {hybrid.guards[i].name} not reached")
+        return sol.y_events[0][0], float(sol.t_events[0][0]), sol
+    return sol.y[:, -1], float(sol.t[-1]), sol
+
+
+def _maps(hybrid, gait_inputs, T2):
+    def m1(x):
+        xe, _, _ = phase_flow(hybrid, 1, x, gait_inputs[1])
+        return hybrid.reset(1, xe)[0]
+
+    def m2(x):
+        return phase_flow(hybrid, 2, x, gait_inputs[2], duration=T2)[0]
+
+    def m3(x):
+        xe, _, _ = phase_flow(hybrid, 3, x, gait_inputs[3])
+        return hybrid.reset(3, xe)[0]
+    return m1, m2, m3
+
+
+def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=20,
+                    fd_step=1e-7, progress=None):
+    """Newton on the multiple-shooting periodicity conditions.
+
+    The Jacobian is formed once by finite differences (84 phase integrations) and then updated
+    by Broyden's rank-one formula, refreshed by finite differences if progress stalls; the best
+    iterate is kept. The attainable residual is set by the integrator (rtol 1e-11) and the
+    instability of the open-loop gait, about 1e-7 for the default gait: iterations go on
+    towards ``target`` until they stall, and the result is accepted if it is below ``tol``.
+
+    Parameters
+    ----------
+    starts : dict
+        phase -> 28-vector start state (from the collocation).
+    inputs : dict
+        phase -> callable ``u(t)`` of phase time.
+    T2 : float
+        Duration of the flat-foot phase.
+
+    Returns
+    -------
+    dict
+        ``starts`` (polished), ``residual`` (max abs), ``iterations``, ``history``.
+    """
+    maps = _maps(hybrid, inputs, T2)
+    n = 2 * N_Q
+    z = np.concatenate([starts[1], starts[2], starts[3]])
+
+    def residual(z):
+        x1, x2, x3 = z[:n], z[n:2 * n], z[2 * n:]
+        return np.concatenate([maps[0](x1) - x2, maps[1](x2) - x3, maps[2](x3) - x1])
+
+    def fd_jacobian(z):
+        J = np.zeros((3 * n, 3 * n))
+        for k in range(3):
+            x = z[k * n:(k + 1) * n]
+            fx = maps[k](x)
+            for j in range(n):
+                h = fd_step * max(1.0, abs(x[j]))
+                xp = x.copy()
+                xp[j] += h
+                J[k * n:(k + 1) * n, k * n + j] = (maps[k](xp) - fx) / h
+            nxt = (k + 1) % 3
+            J[k * n:(k + 1) * n, nxt * n:(nxt + 1) * n] -= np.eye(n)
+        return J
+
+    r = residual(z)
+    history = [float(np.max(np.abs(r)))]
+    best = (history[-1], z.copy())
+    J = None
+    it = stalls = 0
+    while best[0] > target and it < max_iter:
+        it += 1
+        if J is None:
+            J = fd_jacobian(z)
+        dz = np.linalg.lstsq(J, -r, rcond=None)[0]
+        z_new = z + dz
+        r_new = residual(z_new)
+        J = J + np.outer(r_new - r - J @ dz, dz) / (dz @ dz)  # Broyden
+        z, r = z_new, r_new
+        history.append(float(np.max(np.abs(r))))
+        if progress is not None:
+            progress(it, history[-1])
+        if history[-1] < best[0]:
+            best = (history[-1], z.copy())
+            stalls = 0
+        else:
+            stalls += 1
+            z, r = best[1].copy(), residual(best[1])
+            J = None if stalls == 1 else J  # one refresh of the Jacobian, then give up
+            if stalls > 1:
+                break
+    if best[0] > tol:
+        raise PolishError(f"periodicity residual {best[0]:.2e} after {it} Newton "
+                          f"iterations (tolerance {tol:.0e}); history {history}")
+    z = best[1]
+    return {"starts": {1: z[:n], 2: z[n:2 * n], 3: z[2 * n:]}, "residual": best[0],
+            "iterations": it, "history": history}
+
+
+def heel_lift_threshold(hybrid, x_end_phase2) -> float:
+    """The phasing-variable value at the end of phase 2, for the heel-lift guard."""
+    return float(hip_ahead_of_heel(hybrid.model, x_end_phase2))
+
+
+def nlp_inputs(solution) -> dict:
+    """Phase -> ``u(t)`` of phase time from a collocation solution's node inputs."""
+    out = {}
+    for i in (1, 2, 3):
+        ph = solution.phases[i]
+        t = ph["t"] - ph["t"][0]
+        out[i] = input_interpolant(t, ph["u"])
+    return out
