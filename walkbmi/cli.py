@@ -48,6 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--states", type=int, default=20,
                    help="random states for the Pinocchio cross-check (default 20)")
     m.add_argument("--seed", type=int, default=None, help="seed of the cross-check states")
+    g = sub.add_parser("gait", help="optimize a periodic gait (collocation + IPOPT), verify it")
+    _common(g)
+    g.add_argument("--speed", type=float, default=0.8, help="average speed, m/s (default 0.8)")
     d = sub.add_parser("design", help="run every stage in order (resumes from --out)")
     _common(d)
     return parser
@@ -73,6 +76,8 @@ def run(args) -> dict:
     if args.stage == "model":
         return stages.model_stage(args.out, data=args.data, regenerate=args.regenerate,
                                   urdf=args.urdf, n_states=args.states, seed=args.seed)
+    if args.stage == "gait":
+        return stages.gait_stage(args.out, speed=args.speed, data=args.data)
     if args.stage == "design":
         from tqdm import tqdm
 
@@ -92,12 +97,16 @@ def run(args) -> dict:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    from walkbmi.gait.generate import GaitVerificationError
+    from walkbmi.gait.nlp import GaitSolveError
+    from walkbmi.gait.polish import PolishError
     from walkbmi.model.anthropometry import ModelDataError
     from walkbmi.model.numeric import StaleModelError
 
     try:
         summary = run(args)
-    except (ModelDataError, StaleModelError, OSError, ValueError) as exc:
+    except (ModelDataError, StaleModelError, OSError, ValueError, GaitSolveError,
+            GaitVerificationError, PolishError) as exc:
         print(f"walkbmi {args.stage}: error: {exc}", file=sys.stderr)
         return 2
     _print_summary(args.stage, summary, args.json)

@@ -87,3 +87,72 @@ def _model_figure(params, path: Path) -> None:
     ax.set_title("walkbmi biped (stance leg red)")
     ax.figure.savefig(path, dpi=100, bbox_inches="tight")
     plt.close(ax.figure)
+
+
+def gait_summary(gait, path) -> dict:
+    """The ``walkbmi gait --json`` figures of a gait."""
+    md = gait.metadata
+    s, v = md["solver"], md["verification"]
+    evaluations = sum(s[k] for k in ("t_wall_nlp_f", "t_wall_nlp_g", "t_wall_nlp_grad_f",
+                                     "t_wall_nlp_jac_g", "t_wall_nlp_hess_l"))
+    return {"status": s["return_status"], "speed_mps": md["speed_mps"],
+            "achieved_speed_mps": md["achieved_speed_mps"],
+            "step_length_m": md["step_length_m"], "durations_s": md["durations_s"],
+            "heel_lift_theta": md["heel_lift_theta"],
+            "ipopt_iterations": s["iter_count"], "solve_seconds": s["solve_seconds"],
+            "ipopt_seconds": s["ipopt_seconds"], "nlp_setup_seconds": s["setup_seconds"],
+            "function_evaluation_seconds": evaluations,
+            # IPOPT's own work besides evaluating functions: mostly MUMPS factorizations
+            "linear_solver_seconds": s["ipopt_seconds"] - evaluations,
+            "max_constraint_violation": s["max_constraint_violation"],
+            "collocation_periodicity_error": md["collocation_resimulation"]["periodicity_error"],
+            "polish_residual": md["polish"]["residual"],
+            "polish_seconds": md["polish"]["seconds"],
+            "resim_periodicity_error": v["periodicity_error"],
+            "min_normal_force_N": v["min_normal_force_N"],
+            "max_friction_ratio": v["max_friction_ratio"],
+            "min_cop_margin_m": v["min_cop_margin_m"],
+            "min_swing_clearance_m": v["min_swing_clearance_m"],
+            "admissibility_violations": v["violations"],
+            "total_seconds": md.get("total_seconds"), "gait_file": str(path)}
+
+
+def gait_stage(out: Path, speed: float = 0.8, data=None, progress: bool = True) -> dict:
+    """Optimize, polish and verify a gait; write ``gait.npz`` and ``gait.json`` to ``out``.
+
+    Nothing is written unless the gait passed its verification, so a failed or interrupted run
+    never replaces a good gait file.
+    """
+    from walkbmi.gait.generate import make_gait
+    from walkbmi.gait.gaitfile import save_gait
+    from walkbmi.gait.nlp import GaitOptions
+    from walkbmi.model.numeric import BipedModel
+
+    out = check_writable(out)
+    model = BipedModel(data)
+    bar = None
+    if progress:
+        import sys
+
+        from tqdm import tqdm
+
+        bar = tqdm(desc="gait: IPOPT", unit="it", file=sys.stderr, mininterval=1.0)
+
+    def on_iter(it, obj):
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(cost=f"{obj:.4g}")
+
+    def log(msg):
+        if bar is not None:
+            bar.write(msg)
+
+    try:
+        gait = make_gait(model, GaitOptions(speed=speed), progress=on_iter, log=log)
+    finally:
+        if bar is not None:
+            bar.close()
+    path = save_gait(gait, out / "gait.npz")
+    summary = gait_summary(gait, path)
+    _write_json(out / "gait.json", summary)
+    return summary

@@ -278,14 +278,16 @@ def solve_gait(model, opts: GaitOptions | None = None, progress=None, guess=None
             progress(it, obj)
 
     opti.callback(callback)
-    opti.solver("ipopt", {"print_time": False},
+    opti.solver("ipopt", {"print_time": False, "expand": True},
                 {"max_iter": opts.max_iter, "tol": opts.tol, "print_level": opts.print_level,
-                 "sb": "yes"})
+                 "sb": "yes", "mu_strategy": "adaptive"})
+    t_solve = time.perf_counter()
     try:
         sol = opti.solve()
         ok = True
     except RuntimeError:
         sol, ok = opti.debug, False
+    t_solve = time.perf_counter() - t_solve
     stats = dict(opti.stats())
     status = stats.get("return_status", "unknown")
     if not ok:
@@ -312,7 +314,8 @@ def solve_gait(model, opts: GaitOptions | None = None, progress=None, guess=None
             "t_wall_nlp_grad_f": _t(stats, "nlp_grad_f"),
             "t_wall_nlp_jac_g": _t(stats, "nlp_jac_g"),
             "t_wall_nlp_hess_l": _t(stats, "nlp_hess_l"),
-            "t_wall_total": _t(stats, "total"),
+            "ipopt_seconds": t_solve,
+            "setup_seconds": t_solve_start_setup(t_start, t_solve),
             "history_obj": list(map(float, it.get("obj", []))),
             "history_inf_pr": list(map(float, it.get("inf_pr", []))),
             "history_inf_du": list(map(float, it.get("inf_du", []))),
@@ -336,6 +339,11 @@ def _check_request(opts: GaitOptions) -> None:
             f"infeasible request: {opts.speed} m/s needs a step of {opts.speed * t_min:.2f}-"
             f"{opts.speed * t_max:.2f} m within the step duration bounds {t_min:.2f}-"
             f"{t_max:.2f} s, but step_length_bounds are {lo}-{hi} m")
+
+
+def t_solve_start_setup(t_start, t_solve):
+    """Seconds spent building the NLP (everything before and after IPOPT itself)."""
+    return time.perf_counter() - t_start - t_solve
 
 
 def _t(stats, name):

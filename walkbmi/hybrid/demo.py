@@ -64,7 +64,7 @@ class DemoController:
 
     model: object = field(repr=False)
     # torso, through the stance hip
-    torso_pitch_ref: float = -0.12      # slight forward lean
+    torso_pitch_ref: float = -0.125      # slight forward lean
     kp_torso: float = 900.0
     kd_torso: float = 120.0
     kp_torso_roll: float = 900.0
@@ -73,12 +73,12 @@ class DemoController:
     # swing hip pitch: world thigh angle start -> peak (s0..s1), then retraction to end
     swing_thigh_start: float = -0.30
     swing_thigh_peak: float = 0.50
-    swing_thigh_end: float = 0.08
+    swing_thigh_end: float = 0.086
     swing_s0: float = -0.25
     swing_s1: float = 0.09
-    retract_s0: float = 0.30
-    retract_s1: float = 0.40
-    swing_velocity_gain: float = 0.04   # rad per m/s of forward speed above the reference
+    retract_s0: float = 0.291
+    retract_s1: float = 0.401
+    swing_velocity_gain: float = 0.0   # rad per m/s of forward speed above the reference
     swing_velocity_ref: float = 0.9
     kp_swing_hip: float = 725.0
     kd_swing_hip: float = 50.0
@@ -102,17 +102,17 @@ class DemoController:
     kp_swing_roll: float = 400.0
     kd_swing_roll: float = 40.0
     # stance knee
-    stance_knee_ref: float = -0.11
+    stance_knee_ref: float = -0.063
     kp_stance_knee: float = 800.0
     kd_stance_knee: float = 60.0
     # stance ankle: soft landing (phase 1), push-off ramp (phases 2 and 3)
     landing_foot_pitch: float = -0.05
-    kp_ankle_heel_roll: float = 23.0
-    kd_ankle_heel_roll: float = 12.0
-    kd_ankle_flat: float = 5.0
-    push_torque: float = 180.0
-    push_s0: float = 0.08
-    push_s1: float = 0.26
+    kp_ankle_heel_roll: float = 24.0
+    kd_ankle_heel_roll: float = 8.6
+    kd_ankle_flat: float = 0.83
+    push_torque: float = 171.0
+    push_s0: float = 0.125
+    push_s1: float = 0.296
     kd_ankle_push: float = 5.0
 
     def __post_init__(self):
@@ -188,7 +188,7 @@ class DemoPose:
 
     torso_pitch: float = -0.12
     stance_thigh: float = 0.25        # world angle of the stance thigh (pitch + hip pitch)
-    stance_knee: float = -0.08
+    stance_knee: float = -0.063
     stance_foot_pitch: float = 0.20   # toes up
     stance_hip_roll: float = 0.0
     swing_thigh: float = -0.25
@@ -233,7 +233,7 @@ def heel_strike_state(model, pose: DemoPose | None = None) -> np.ndarray:
     return np.concatenate([q, qd])
 
 
-def demo_walk_start(model, heel_lift_theta: float = 0.26, pose: DemoPose | None = None,
+def demo_walk_start(model, heel_lift_theta: float = 0.236, pose: DemoPose | None = None,
                     **gains):
     """A hybrid model, a heel-strike initial state and a feedback that walks at least one step.
 

@@ -1,0 +1,122 @@
+"""The gait: the committed default re-simulates as a periodic, admissible orbit of the hybrid
+model; files from other models are refused; bad requests fail clearly; the full optimization
+(run once here, through the CLI) reproduces the committed gait."""
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from walkbmi.coordinates import N_Q
+from walkbmi.gait.gaitfile import GaitFileError, default_gait_path, load_gait, save_gait
+from walkbmi.gait.generate import verify_exact
+from walkbmi.gait.nlp import GaitOptions, GaitSolveError, solve_gait
+from walkbmi.gait.verify import input_interpolant
+
+
+@pytest.fixture(scope="module")
+def gait(model):
+    return load_gait(default_gait_path(), model)
+
+
+@pytest.fixture(scope="module")
+def verification(model, gait):
+    return verify_exact(model, gait)
+
+
+def test_default_gait_is_periodic_under_resimulation(verification):
+    assert verification["status"] == "completed", verification["reason"]
+    assert verification["periodicity_error"] <= 1e-4
+    assert max(verification["impact_residuals"]) <= 1e-10
+    assert min(verification["impact_energy_loss_J"]) >= 0
+
+
+def test_default_gait_is_admissible(verification, gait):
+    opts = gait.metadata["options"]
+    assert verification["violations"] == []
+    # each toe carries at least half the margin in toe-roll
+    assert verification["min_normal_force_N"] >= 0.9 * opts["normal_margin"] / 2
+    assert verification["max_friction_ratio"] <= opts["mu"]
+    assert verification["min_cop_margin_m"] >= 0
+
+
+def test_default_gait_walks_at_the_requested_speed(gait, model):
+    md = gait.metadata
+    assert md["speed_mps"] == 0.8
+    assert md["achieved_speed_mps"] == pytest.approx(0.8, rel=1e-3)
+    for T, (lo, hi) in zip(md["durations_s"], md["options"]["duration_bounds"]):
+        assert lo - 1e-3 <= T <= hi + 1e-3
+    # the exact (polished) orbit differs from the collocation by its discretization error
+    lo, hi = md["options"]["step_length_bounds"]
+    assert lo - 1e-4 <= md["step_length_m"] <= hi + 1e-4
+    # the orbit's samples satisfy each phase's contact constraints
+    from walkbmi.hybrid.domains import walking_domains
+
+    doms = walking_domains(model)
+    for i in (1, 2, 3):
+        ph = gait.phases[i]
+        for q, qd in zip(ph["q"], ph["qd"]):
+            J, _ = doms[i].jacobian(q)
+            assert np.max(np.abs(J @ qd)) <= 1e-6
+
+
+def test_gait_from_another_model_is_refused(tmp_path, gait, model):
+    other = load_gait(default_gait_path())
+    other.metadata = dict(other.metadata, model_hash="0123456789abcdef")
+    path = save_gait(other, tmp_path / "other.npz")
+    with pytest.raises(GaitFileError, match="made for model 0123456789abcdef.*walkbmi gait"):
+        load_gait(path, model)
+
+
+def test_unreadable_gait_file_is_refused(tmp_path, model):
+    bad = tmp_path / "bad.npz"
+    bad.write_text("not a gait")
+    with pytest.raises(GaitFileError, match="not a walkbmi gait file"):
+        load_gait(bad, model)
+    with pytest.raises(GaitFileError, match="not found"):
+        load_gait(tmp_path / "missing.npz", model)
+
+
+def test_infeasible_speed_fails_clearly(model):
+    with pytest.raises(GaitSolveError, match="infeasible request: 3.0 m/s"):
+        solve_gait(model, GaitOptions(speed=3.0))
+
+
+def test_failed_run_keeps_the_good_gait_file(tmp_path, capsys):
+    from walkbmi.cli import main
+
+    good = tmp_path / "gait.npz"
+    shutil.copy(default_gait_path(), good)
+    before = good.read_bytes()
+    assert main(["gait", "--speed", "3", "--out", str(tmp_path)]) == 2
+    assert "infeasible request" in capsys.readouterr().err
+    assert good.read_bytes() == before
+
+
+def test_input_interpolant_is_the_collocation_quadratic():
+    t = np.linspace(0, 1, 5)  # two intervals: node, mid, node, mid, node
+    f = lambda s: 3 * s**2 - s + 2  # noqa: E731 - a quadratic per interval is reproduced
+    u = input_interpolant(t[:3] * 2 / 2, f(t[:3])[:, None])
+    for s in np.linspace(0, 0.5, 7):
+        assert u(s)[0] == pytest.approx(f(s))
+
+
+@pytest.mark.slow
+def test_cli_gait_reproduces_committed_gait(tmp_path, capsys, gait):
+    """The full optimization from the built-in guess, through the CLI, once in the suite."""
+    from walkbmi.cli import main
+
+    assert main(["gait", "--out", str(tmp_path), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for key in ("status", "speed_mps", "step_length_m", "durations_s", "ipopt_iterations",
+                "solve_seconds", "max_constraint_violation", "resim_periodicity_error",
+                "min_normal_force_N", "max_friction_ratio", "gait_file"):
+        assert key in s
+    assert s["status"] == "Solve_Succeeded"
+    assert s["max_constraint_violation"] <= 1e-6
+    assert s["resim_periodicity_error"] <= 1e-4
+    assert s["max_friction_ratio"] <= 0.6
+    fresh = load_gait(s["gait_file"])
+    # nothing cached can go stale unseen: the committed gait is what the code makes now
+    np.testing.assert_allclose(fresh.durations, gait.durations, atol=1e-5)
+    np.testing.assert_allclose(fresh.x_start[:N_Q], gait.x_start[:N_Q], atol=1e-4)
