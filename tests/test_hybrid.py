@@ -217,3 +217,24 @@ def test_fall_is_a_reported_result(model, domains, rng):
     last = traj.segments[-1].phase
     assert traj.reason.startswith(f"step 0 phase {last}: ") and traj.steps_completed == 0
     assert len(traj.events) == len(traj.segments) - 1
+
+
+def test_demo_step_goes_through_all_phases(model):
+    """A full step 1 -> 2 -> 3 -> 1 with exact event location, impacts and relabeling."""
+    from walkbmi.hybrid.demo import demo_walk_start
+
+    hybrid, x0, controller = demo_walk_start(model)
+    traj = hybrid.simulate(x0, controller, n_steps=1)
+    assert traj.status == "completed", traj.reason
+    assert [e.kind for e in traj.events] == ["toe strike", "heel lift", "swing-heel strike"]
+    for e, (src, dst) in zip(traj.events, ((1, 2), (2, 3), (3, 1))):
+        assert (e.source, e.target) == (src, dst)
+        g = hybrid.guards[src].value(e.x_minus)
+        assert abs(g) <= 1e-9  # located on the guard surface
+    toe, lift, heel = traj.events
+    assert toe.residual <= 1e-10 and heel.residual <= 1e-10
+    assert toe.kinetic_energy_loss >= 0 and heel.kinetic_energy_loss >= 0
+    np.testing.assert_array_equal(lift.x_plus, lift.x_minus)  # Delta_{2->3} = id
+    q1 = heel.x_plus[:N_Q]
+    np.testing.assert_allclose(model.point("st_h", q1), 0, atol=1e-12)  # new stance heel
+    hybrid.domains[1].check_state(heel.x_plus)

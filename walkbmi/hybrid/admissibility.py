@@ -82,6 +82,9 @@ def check_sample(model, phase: int, q, lam, mu: float) -> dict:
         cop = heel + np.array([-tau[1], tau[0]]) / fz
         margin = _in_triangle(cop, heel, pts["st_rt"][:2], pts["st_lt"][:2])
         out["cop_margin_m"] = (float(margin), 0.0, margin >= -1e-9)
+    if phase == 3:
+        heel_z = pts["st_h"][2]
+        out["stance_heel_clearance_m"] = (float(heel_z), 0.0, heel_z >= -GROUND_TOL)
     swing_z = min(pts[f"sw_{k}"][2] for k in ("h", "rt", "lt"))
     out["swing_clearance_m"] = (float(swing_z), 0.0, swing_z >= -GROUND_TOL)
     return out

@@ -13,18 +13,28 @@ through all three domains and both impacts.
 ('completed', ['toe strike', 'heel lift', 'swing-heel strike'])
 
 The feedback (:class:`DemoController`) is SIMBICON-like (Yin, Loken, van de Panne, SIGGRAPH
-2007), a smooth function of the state and the phase index only:
+2007): joint-space PD laws whose references are smooth (C1) functions of the phasing variable
+``s = y_hip - y_stance_heel``; it depends on the state and the phase index only, never on time.
 
 * torso pitch and roll, unactuated, are regulated through the stance hip: the stance hip torque
   is minus the desired torso torque minus the swing hip torque (the hips are the only joints that
-  act on the torso);
-* the swing thigh tracks a world-frame angle that moves forward with the phasing variable
-  ``s = y_hip - y_stance_heel`` and is corrected by the forward and lateral velocity (foot
-  placement feedback); the swing knee flexes early in the step for clearance and extends
-  before the strike; the swing foot is held toes-up in the world so the heel lands first;
-* the stance knee is held slightly flexed; the stance ankle is weak in the heel-roll phase (the
-  foot slaps flat), holds little torque in the flat-foot phase and pushes off (plantar flexion)
-  in the toe-roll phase.
+  act on the torso), with a gravity feed-forward on the stance hip roll;
+* the swing thigh tracks a world-frame angle that swings forward with ``s`` and retracts a little
+  before the strike; the swing knee is flexed early in the step for clearance and extended
+  before the strike; the swing foot is held level, then toes-up, so the heel lands first (forward
+  and lateral velocity corrections of the foot placement exist but are off by default);
+* the stance knee is held slightly flexed; in the heel-roll phase the stance ankle lowers the
+  foot softly toward the ground (PD on the foot's world pitch); from mid flat-foot on it ramps up
+  a plantar-flexion (push-off) torque, continuous across the heel lift, which brings the centre of
+  pressure to the toe line by the heel lift and lifts the heel in the toe-roll phase.
+
+With the defaults it walks about 48 steps (1.0 m/s on average, heel-to-heel steps of 0.65 m in
+0.62 s) until a slow yaw drift (the heel-roll phase is free to turn about the heel point; nothing
+steers) ends it. It is not admissible everywhere: with the torso upright, hips 0.33 m apart and no
+ankle roll joint, the centre of mass stays 0.15-0.19 m to the inside of the stance foot, so the
+flat-foot centre of pressure lies outside the foot laterally and in the toe-roll phase one toe
+pulls on the ground; the friction cone is exceeded for a few milliseconds after each heel
+strike, while the heel is lightly loaded. ``Trajectory.violations`` lists them.
 
 Angles follow :mod:`walkbmi.coordinates`: positive pitch-type joint angles swing the distal
 segment forward (+y), knee flexion is negative, and the world pitch of a foot is approximately
@@ -58,8 +68,10 @@ def _ramp(s: float, s0: float, s1: float) -> float:
 class DemoController:
     """Smooth state feedback ``u = controller(phase, t, x)`` for :func:`demo_walk_start`.
 
-    Every attribute is a gain (N m/rad, N m s/rad) or a reference (rad, m). Time ``t`` is not
-    used: the law depends on the phase index and the state only.
+    Every attribute is a gain (N m/rad, N m s/rad), a torque (N m) or a reference (rad; the
+    ``*_s0``, ``*_s1`` ramp limits in m of the phasing variable ``s``). Time ``t`` is not used:
+    the law depends on the phase index and the state only. ``push_s1`` is best kept near the
+    heel-lift threshold of the hybrid model.
     """
 
     model: object = field(repr=False)
@@ -205,8 +217,9 @@ def heel_strike_state(model, pose: DemoPose | None = None) -> np.ndarray:
     """A state on the heel-roll manifold ``X_1``: heel at the origin, ``J_1 qd = 0``.
 
     The stance leg rotates forward about its heel at ``pose.speed / leg length`` with the torso
-    angle fixed and the ankle locked (the foot rotates toes-down with the leg); the base
-    translational velocity is then the unique one that keeps the heel at rest.
+    angle fixed and the ankle locked (the foot rotates toes-down with the leg); the swing leg
+    swings forward with its knee flexing. The base translational velocity is then the unique one
+    that keeps the heel at rest (``J_1`` has the identity in its translational columns).
     """
     p = pose or DemoPose()
     q = np.zeros(N_Q)
@@ -241,7 +254,8 @@ def demo_walk_start(model, heel_lift_theta: float = 0.236, pose: DemoPose | None
     ----------
     model : BipedModel
     heel_lift_theta : float
-        Hip lead over the stance heel (m) at which the flat-foot phase ends.
+        Hip lead over the stance heel (m) at which the flat-foot phase ends (the threshold of
+        the default heel-lift guard, :func:`walkbmi.hybrid.guards.heel_lift`).
     pose : DemoPose, optional
         The initial heel-strike pose and velocity.
     **gains
@@ -251,7 +265,8 @@ def demo_walk_start(model, heel_lift_theta: float = 0.236, pose: DemoPose | None
     -------
     hybrid_model : HybridModel
     x0 : ndarray (28,)
-        On the heel-roll manifold ``X_1``.
+        On the heel-roll manifold ``X_1`` (:func:`heel_strike_state`; hips moving forward at
+        about 1.0 m/s with the defaults).
     controller : DemoController
         Callable ``controller(phase, t, x) -> u (8,)``.
 

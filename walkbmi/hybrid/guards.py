@@ -10,7 +10,9 @@ the transition. The defaults:
 * ``3 -> 1`` swing-heel strike: swing heel height reaches 0 going down.
 
 Fall events (terminal, reported as a fall): torso origin below ``fall_height``; any swing foot
-point more than ``penetration_tol`` below the ground other than the guard's own point.
+point more than ``penetration_tol`` below the ground other than the guard's own point; in
+toe-roll, the lifted stance heel going below the ground. A phase that *starts* with one of these
+already negative ends at once as a fall (a zero crossing alone would miss it).
 """
 from __future__ import annotations
 
@@ -57,6 +59,9 @@ def swing_heel_strike(model) -> Guard:
 def fall_events(model, phase: int, fall_height: float, penetration_tol: float = 1e-4) -> list:
     """(name, value function) pairs that end a run when they cross zero going down."""
     events = [("torso below fall height", lambda x: x[IDX["z"]] - fall_height)]
+    if phase == 3:  # the lifted stance heel rotates about the toe line and must stay up
+        events.append(("stance heel st_h went through the ground",
+                       lambda x: model.point("st_h", x[:N_Q])[2] + penetration_tol))
     for k in ("h", "rt", "lt"):
         if phase == 3 and k == "h":
             continue  # the swing heel is phase 3's guard

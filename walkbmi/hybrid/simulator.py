@@ -221,6 +221,11 @@ class HybridModel:
         events = [G.as_solve_ivp_event(guard.value, guard.direction)]
         names = ["guard"]
         for name, fn in G.fall_events(self.model, phase, self.fall_height):
+            if fn(x0) < 0:  # already through the ground at the start of the phase
+                u0 = self._controller_call(controller, phase, 0.0, x0)
+                lam0 = dom.dynamics(x0[:N_Q], x0[N_Q:], u0)[1]
+                return Segment(phase, step, np.array([t0]), x0[None, :], u0[None, :],
+                               lam0[None, :], 0), f"{name} (at the start of the phase)"
             events.append(G.as_solve_ivp_event(fn, -1))
             names.append(name)
         sol = solve_ivp(rhs, (t0, t0 + max_time), x0, method="DOP853", rtol=rtol, atol=atol,

@@ -1,0 +1,1 @@
+"""Virtual-constraint controllers: phasing variable, desired evolution, xi packing, Gamma_i."""
