@@ -101,9 +101,12 @@ def gait_summary(gait, path) -> dict:
             "heel_lift_theta": md["heel_lift_theta"],
             "ipopt_iterations": s["iter_count"], "solve_seconds": s["solve_seconds"],
             "ipopt_seconds": s["ipopt_seconds"], "nlp_setup_seconds": s["setup_seconds"],
+            "solver_construction_seconds": s.get("solver_construction_seconds", 0.0),
             "function_evaluation_seconds": evaluations,
-            # IPOPT's own work besides evaluating functions: mostly MUMPS factorizations
-            "linear_solver_seconds": s["ipopt_seconds"] - evaluations,
+            # IPOPT's own work besides evaluating functions and building the solver: mostly
+            # MUMPS factorizations
+            "linear_solver_seconds": s["ipopt_seconds"] - evaluations
+            - s.get("solver_construction_seconds", 0.0),
             "max_constraint_violation": s["max_constraint_violation"],
             "collocation_periodicity_error": md["collocation_resimulation"]["periodicity_error"],
             "polish_residual": md["polish"]["residual"],

@@ -152,7 +152,7 @@ def solve_gait(model, opts: GaitOptions | None = None, progress=None, guess=None
     model : BipedModel
     opts : GaitOptions
     progress : callable, optional
-        Called with (iteration, objective, primal infeasibility) at every IPOPT iteration.
+        Called with (iteration, objective) at every IPOPT iteration.
     guess : GaitSolution, optional
         Warm start (e.g. a gait at a nearby speed); the built-in kinematic guess otherwise.
 
@@ -179,6 +179,7 @@ def solve_gait(model, opts: GaitOptions | None = None, progress=None, guess=None
         groups.setdefault(group, []).append(expr)
 
     cost = 0
+    t_setup = time.perf_counter()
     for i in (1, 2, 3):
         N = opts.intervals[i - 1]
         P = 2 * N + 1
@@ -269,19 +270,20 @@ def solve_gait(model, opts: GaitOptions | None = None, progress=None, guess=None
         opti.set_initial(V[i]["lv"], _resample(gi["lam"], nodes[i]).T / Mg)
         opti.set_initial(V[i]["T"], durations[i - 1])
     opti.set_initial(qdp, g[1]["qd"][0] @ np.asarray(S))
-    history = []
+    first_iteration = []
 
     def callback(it):
-        obj = float(opti.debug.value(cost))
-        history.append(it)
+        if not first_iteration:  # CasADi builds the solver inside opti.solve()
+            first_iteration.append(time.perf_counter())
         if progress is not None:
-            progress(it, obj)
+            progress(it, float(opti.debug.value(cost)))
 
     opti.callback(callback)
     opti.solver("ipopt", {"print_time": False, "expand": True},
                 {"max_iter": opts.max_iter, "tol": opts.tol, "print_level": opts.print_level,
                  "sb": "yes", "mu_strategy": "adaptive"})
-    t_solve = time.perf_counter()
+    setup_seconds = time.perf_counter() - t_setup
+    t_solve = t_solve_begin = time.perf_counter()
     try:
         sol = opti.solve()
         ok = True
@@ -314,8 +316,9 @@ def solve_gait(model, opts: GaitOptions | None = None, progress=None, guess=None
             "t_wall_nlp_grad_f": _t(stats, "nlp_grad_f"),
             "t_wall_nlp_jac_g": _t(stats, "nlp_jac_g"),
             "t_wall_nlp_hess_l": _t(stats, "nlp_hess_l"),
-            "ipopt_seconds": t_solve,
-            "setup_seconds": t_solve_start_setup(t_start, t_solve),
+            "ipopt_seconds": t_solve, "setup_seconds": setup_seconds,
+            "solver_construction_seconds": (first_iteration[0] - t_solve_begin
+                                            if first_iteration else 0.0),
             "history_obj": list(map(float, it.get("obj", []))),
             "history_inf_pr": list(map(float, it.get("inf_pr", []))),
             "history_inf_du": list(map(float, it.get("inf_du", []))),
@@ -341,11 +344,6 @@ def _check_request(opts: GaitOptions) -> None:
             f"{t_max:.2f} s, but step_length_bounds are {lo}-{hi} m")
 
 
-def t_solve_start_setup(t_start, t_solve):
-    """Seconds spent building the NLP (everything before and after IPOPT itself)."""
-    return time.perf_counter() - t_start - t_solve
-
-
 def _t(stats, name):
     return float(stats.get(f"t_wall_{name}", np.nan))
 
@@ -357,10 +355,6 @@ def _resample(arr, n):
     s_old = np.linspace(0, 1, arr.shape[0])
     s_new = np.linspace(0, 1, n)
     return np.array([np.interp(s_new, s_old, arr[:, j]) for j in range(arr.shape[1])]).T
-
-
-def _violation(expr_value, expr):
-    return float(np.max(np.abs(np.atleast_1d(expr_value)))) if expr_value is not None else 0.0
 
 
 def _max_violation(sol, groups) -> float:
