@@ -1,0 +1,121 @@
+"""Controllers, invariant orbit and Poincare Jacobian against independent checks."""
+import numpy as np
+import pytest
+
+from walkbmi.control.desired import fit_piecewise
+from walkbmi.control.params import N_XI, XiError, check_xi, pack, unpack, xi0
+from walkbmi.coordinates import N_Q
+from walkbmi.poincare import section
+
+
+@pytest.fixture(scope="module")
+def orbit(model):
+    from walkbmi.control.orbit import default_orbit_path, load_orbit
+    from walkbmi.hybrid import HybridModel
+
+    return load_orbit(default_orbit_path(), HybridModel(model))
+
+
+@pytest.fixture(scope="module")
+def jac(orbit):
+    from walkbmi.poincare.variational import PoincareJacobian
+
+    return PoincareJacobian(orbit)
+
+
+def test_xi_packing_roundtrip_and_xi0():
+    assert N_XI == 275 == 23 * 11 + 22
+    rng = np.random.default_rng(0)
+    xi = rng.normal(size=N_XI)
+    mats = unpack(xi)
+    assert mats["H1"].shape == (8, 14) and mats["H2"].shape == (7, 14)
+    assert mats["K2"].shape == (1, 28) and mats["H3"].shape == (8, 14)
+    assert np.all(mats["H1"][:, :3] == 0) and np.all(mats["K2"][0, [0, 1, 2, 14, 15, 16]] == 0)
+    np.testing.assert_array_equal(pack(**mats), xi)
+    m0 = unpack(xi0())
+    np.testing.assert_array_equal(m0["H1"][:, 6:], np.eye(8))
+    assert np.all(m0["K2"] == 0) and m0["H2"][:, 9].sum() == 0  # no stance-ankle output
+
+
+def test_bad_xi_is_named():
+    with pytest.raises(XiError, match=r"shape \(275,\)"):
+        check_xi(np.zeros(274))
+    bad = xi0()
+    bad[7] = np.nan
+    with pytest.raises(XiError, match="non-finite entries at \\[7\\]"):
+        check_xi(bad)
+
+
+def test_piecewise_chebyshev_derivatives_match_finite_differences():
+    t = np.linspace(0, 1, 300)
+    f = np.c_[np.sin(3 * t), np.exp(t)]
+    p = fit_piecewise(t, f, np.array([0.0, 0.3, 1.0]))
+    for x in (0.1, 0.6):
+        for order in (1, 2):
+            fd = (p(x + 1e-5, order - 1) - p(x - 1e-5, order - 1)) / 2e-5
+            np.testing.assert_allclose(p(x, order), fd, rtol=1e-6)
+
+
+def test_orbit_is_invariant_for_random_xi(orbit):
+    """Assumption 3: the fixed point does not move with xi, and Gamma_i = u* on the orbit."""
+    from walkbmi.control.orbit import invariance_error
+
+    e0 = invariance_error(orbit, xi0())
+    assert e0["fixed_point_error"] <= 1e-7
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        e = invariance_error(orbit, xi0() + 0.1 * rng.normal(size=N_XI))
+        assert e["fixed_point_error"] <= 1e-7
+        assert e["control_error"] <= 1e-3  # N m, against torques of tens of N m
+
+
+def test_orbit_lies_on_the_section(orbit, model):
+    section.check_on_section(model, orbit.x_star)
+    z = section.to_coordinates(orbit.x_star)
+    x = section.from_coordinates(model, z, orbit.x_star[section.ELIMINATED])
+    np.testing.assert_allclose(x, orbit.x_star, atol=1e-10)
+
+
+def test_jacobian_matches_finite_differences(orbit, jac):
+    from walkbmi.control.orbit import fd_section_jacobian
+
+    rng = np.random.default_rng(2)
+    for xi in (xi0(), xi0() + 0.1 * rng.normal(size=N_XI)):
+        A = jac.jacobian(xi)
+        assert A.shape == (21, 21)
+        Afd = fd_section_jacobian(orbit.closed_loop, orbit.x_star, xi)
+        assert np.linalg.norm(A - Afd) / np.linalg.norm(Afd) <= 1e-5
+
+
+def test_monodromy_eigenvalues_are_those_of_A(jac):
+    """M (28x28) maps into the 21-dim tangent space of the section: its spectrum is A's plus
+    seven zeros."""
+    xi = xi0()
+    M = jac.monodromy(xi)
+    A = jac.jacobian(xi)
+    ev_M = np.linalg.eigvals(M)
+    ev_A = np.linalg.eigvals(A)
+    mags_M = np.sort(np.abs(ev_M))[::-1]
+    mags_A = np.sort(np.abs(ev_A))[::-1]
+    np.testing.assert_allclose(mags_M[:21], mags_A, rtol=1e-5, atol=1e-7)
+    assert np.all(mags_M[21:] <= 1e-7)
+
+
+def test_off_section_state_is_refused(orbit, model):
+    x = orbit.x_star.copy()
+    x[2] += 0.01
+    with pytest.raises(section.SectionError, match="heel"):
+        section.check_on_section(model, x)
+    with pytest.raises(section.SectionError, match="shape"):
+        section.from_coordinates(model, np.zeros(20))
+
+
+def test_singular_decoupling_is_reported(orbit):
+    from walkbmi.control.virtual import SingularDecouplingError
+
+    xi = xi0()
+    mats = unpack(xi)
+    mats["H1"][1] = mats["H1"][0]  # two identical outputs
+    x = orbit.x_star
+    with pytest.raises(SingularDecouplingError, match="phase 1"):
+        orbit.closed_loop.control(1, x, pack(**mats))

@@ -1,0 +1,294 @@
+"""The Jacobian A(xi) of the Poincare map by variational equations (no finite differences).
+
+Along the invariant orbit every state, input, switching time and guard crossing is independent
+of xi (Assumption 3), so the closed-loop Jacobian splits into xi-independent pieces computed once
+per orbit point and a small xi-dependent product:
+
+    df_cl/dx = F_x + F_u Gamma_x(xi),   Gamma_x = -(H E_u)^-1 H W        (phases 1, 3)
+
+with ``F_x, F_u`` the open-loop Jacobians at the nominal input (implicit differentiation of the
+constrained dynamics (2)-(3): recursive Newton-Euler and contact Jacobians, one 20x20 KKT solve),
+``E_u = (I - q_d' e_y^T) dqdd/du`` and ``W = d/dx [e_dd + K_D/eps e_d + K_P/eps^2 e]`` for the
+error ``e = q - q_d(theta)`` (the outputs are ``y = H e``). Phase 2 adds the ankle law (13).
+
+The state-transition matrix of each phase solves ``Phi' = (df_cl/dx) Phi`` along the recorded
+orbit; at each guard the saltation projection ``I - f^- grad g^T / (grad g . f^-)`` and the reset
+Jacobian (CasADi AD of the impact map and relabeling) follow. The 28x28 monodromy
+``M = Pi_1 Phi_1 DDelta_31 Pi_3 Phi_3 Pi_2 Phi_2 DDelta_12`` maps into the section's tangent
+space; ``A = E M T`` in the 21 section coordinates.
+"""
+from __future__ import annotations
+
+import time
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from walkbmi.compiled import CompiledFunction
+from walkbmi.control.params import ANKLE_INPUT, check_xi, unpack
+from walkbmi.control.phasing import THETA_INDEX
+from walkbmi.coordinates import IDX, N_Q, N_U
+from walkbmi.hybrid.impacts import mirror_matrix
+from walkbmi.model.rnea import inverse_dynamics
+from walkbmi.poincare import section
+from walkbmi.poincare.map import poincare_map
+
+N_X = 2 * N_Q
+REM = [j for j in range(N_U) if j != ANKLE_INPUT]
+
+
+class Linearization:
+    """xi-independent Jacobian pieces along an orbit's closed loop."""
+
+    def __init__(self, closed_loop):
+        self.cl = closed_loop
+        self.model = closed_loop.model
+        self.hybrid = closed_loop.hybrid
+        self.B = self.model.B
+
+    def _kkt_pieces(self, i):
+        cache = self.__dict__.setdefault("_kkt", {})
+        if i not in cache:
+            m = self.model
+            q, qd = m.q_sx, m.qd_sx
+            qdd = ca.SX.sym("qdd", N_Q)
+            k = self.hybrid.domains[i].n_constraints
+            lam = ca.SX.sym("lam", k)
+            J, dJ = self.hybrid.domains[i].sx_jacobian()
+            tau = inverse_dynamics(m.params, q, qd, qdd)
+            c = J @ qdd + dJ
+            outs = [ca.jacobian(tau, q), ca.jacobian(tau, qd), ca.jacobian(J.T @ lam, q),
+                    ca.jacobian(c, q), ca.jacobian(c, qd), J, m.sx("D")]
+            fn = ca.Function(f"lin{i}_{m.hash}", [q, qd, qdd, lam], outs)
+            cache[i] = CompiledFunction(fn, compile=m._compile)
+        return cache[i]
+
+    def open_loop(self, i, x, u):
+        """``F_x`` (14x28, the qdd rows) and ``F_u`` (14x8) at (x, u)."""
+        q, qd = x[:N_Q], x[N_Q:]
+        qdd, lam = self.hybrid.domains[i].dynamics(q, qd, u)
+        tq, tqd, jl, cq, cqd, J, D = self._kkt_pieces(i)(q, qd, qdd, lam)
+        k = J.shape[0]
+        K = np.block([[D, -J.T], [J, np.zeros((k, k))]])
+        rhs = np.zeros((N_Q + k, N_X + N_U))
+        rhs[:N_Q, :N_Q] = -(tq - jl)
+        rhs[:N_Q, N_Q:N_X] = -tqd
+        rhs[N_Q:, :N_Q] = -cq
+        rhs[N_Q:, N_Q:N_X] = -cqd
+        rhs[:N_Q, N_X:] = self.B
+        sol = np.linalg.solve(K, rhs)[:N_Q]
+        return sol[:, :N_X], sol[:, N_X:], qdd
+
+    def pieces(self, i, x):
+        """(F_x 28x28, F_u 28x8, W 14x28, E_u 14x8, extra) at an orbit state x."""
+        d = self.cl.desired
+        th, thd = x[THETA_INDEX], x[N_Q + THETA_INDEX]
+        u = self.cl.control(i, x, self._xi0)
+        Fq, Fu, qdd = self.open_loop(i, x, u)
+        d1, d2, d3 = (d.q_d[i](th, k) for k in (1, 2, 3))
+        ey = np.zeros(N_Q)
+        ey[THETA_INDEX] = 1.0
+        P = np.eye(N_Q) - np.outer(d1, ey)
+        g = self.cl.gains
+        thdd = qdd[THETA_INDEX]
+        e_x = np.hstack([P, np.zeros((N_Q, N_Q))])
+        ed_x = np.hstack([-thd * np.outer(d2, ey), P])
+        edd_x = P @ Fq
+        edd_x[:, :N_Q] -= np.outer(d2 * thdd + d3 * thd**2, ey)
+        edd_x[:, N_Q:] -= 2 * thd * np.outer(d2, ey)
+        W = edd_x + g.kd / g.eps * ed_x + g.kp / g.eps**2 * e_x
+        Eu = P @ Fu
+        F_x = np.zeros((N_X, N_X))
+        F_x[:N_Q, N_Q:] = np.eye(N_Q)
+        F_x[N_Q:] = Fq
+        F_u = np.vstack([np.zeros((N_Q, N_U)), Fu])
+        extra = None
+        if i == 2:  # d u_A / dx pieces: u_A*'(theta) and x_d2'(theta)
+            rate = d.theta_rate[2](th)[0]
+            rate1 = d.theta_rate[2](th, 1)[0]
+            xd_prime = np.concatenate([d1, d2 * rate + d1 * rate1])
+            extra = (d.u_ankle(th, 1)[0], xd_prime)
+        return F_x, F_u, W, Eu, extra
+
+    @cached_property
+    def _xi0(self):
+        from walkbmi.control.params import xi0
+
+        return xi0()
+
+    def closed_loop_jacobian(self, i, pieces, mats):
+        """``df_cl/dx`` from the pieces and the unpacked xi matrices."""
+        F_x, F_u, W, Eu, extra = pieces
+        if i != 2:
+            H = mats[f"H{i}"]
+            Gx = -np.linalg.solve(H @ Eu, H @ W)
+        else:
+            H, K2 = mats["H2"], mats["K2"]
+            uA_prime, xd_prime = extra
+            e_th = np.zeros(N_X)
+            e_th[THETA_INDEX] = 1.0
+            duA = uA_prime * e_th - (K2 @ (np.eye(N_X) - np.outer(xd_prime, e_th)))[0]
+            Grem = -np.linalg.solve(H @ Eu[:, REM], H @ (W + np.outer(Eu[:, ANKLE_INPUT], duA)))
+            Gx = np.zeros((N_U, N_X))
+            Gx[REM] = Grem
+            Gx[ANKLE_INPUT] = duA
+        return F_x + F_u @ Gx
+
+
+def _guard_gradient(model, i, x):
+    q = x[:N_Q]
+    g = np.zeros(N_X)
+    if i == 1:
+        g[:N_Q] = 0.5 * (model.point_jacobian("st_rt", q)[2] + model.point_jacobian("st_lt", q)[2])
+    elif i == 2:
+        g[:N_Q] = -model.point_jacobian("st_h", q)[1]
+        g[IDX["y"]] += 1.0
+    else:
+        g[:N_Q] = model.point_jacobian("sw_h", q)[2]
+    return g
+
+
+class ResetJacobians:
+    """CasADi AD of Delta_{1->2} (impact, whole stance foot stops) and Delta_{3->1} (swing-heel
+    impact, then mirror + swap + re-origin), evaluated by CasADi's VM (twice per map)."""
+
+    def __init__(self, hybrid):
+        m = hybrid.model
+        q, qd = m.q_sx, m.qd_sx
+        x = ca.vertcat(q, qd)
+        D = m.sx("D")
+
+        def impact(J):
+            DinvJT = ca.solve(D, J.T)
+            lam = -ca.solve(J @ DinvJT, J @ qd)
+            return qd + DinvJT @ lam
+
+        J2 = hybrid.domains[2].sx_jacobian()[0]
+        d12 = ca.vertcat(q, impact(J2))
+        S = ca.DM(mirror_matrix())
+        qp = S @ q
+        heel = ca.Function("heel", [m.q_sx], [m.sx("p_st_h")])(qp)
+        qp = qp - ca.vertcat(heel[0], heel[1], ca.SX.zeros(N_Q - 2))
+        d31 = ca.vertcat(qp, S @ impact(m.sx("J_sw_h")))
+        self.d12 = ca.Function("dD12", [x], [ca.jacobian(d12, x)])
+        self.d31 = ca.Function("dD31", [x], [ca.jacobian(d31, x)])
+
+    def __call__(self, i, x):
+        return np.array((self.d12 if i == 1 else self.d31)(x))
+
+
+_S15 = np.sqrt(15.0)
+GAUSS_C = np.array([0.5 - _S15 / 10, 0.5, 0.5 + _S15 / 10])
+GAUSS_B = np.array([5 / 18, 4 / 9, 5 / 18])
+GAUSS_A = np.array([[5 / 36, 2 / 9 - _S15 / 15, 5 / 36 - _S15 / 30],
+                    [5 / 36 + _S15 / 24, 2 / 9, 5 / 36 - _S15 / 24],
+                    [5 / 36 + _S15 / 30, 2 / 9 + _S15 / 15, 5 / 36]])
+
+
+class PoincareJacobian:
+    """A(xi) on an orbit: ``jacobian(xi)`` returns A (21x21), ``monodromy(xi)`` the 28x28 M.
+
+    The xi-independent pieces are evaluated once, at the nodes of a 3-stage Gauss-Legendre
+    (order 6) discretization of each phase that steps exactly onto the breakpoints of the
+    desired evolution (where the nominal inputs have kinks); for each xi only the small product
+    ``F_x + F_u Gamma_x(xi)`` and one 84x84 linear solve per step remain. ``substeps`` steps per
+    collocation interval; ``method="adaptive"`` integrates with DOP853 instead (slow; a check).
+    """
+
+    def __init__(self, orbit, substeps: int = 4, method: str = "gauss", rtol: float = 1e-9):
+        t0 = time.perf_counter()
+        self.orbit = orbit
+        self.cl = orbit.closed_loop
+        self.model = self.cl.model
+        self.lin = Linearization(self.cl)
+        self.resets = ResetJacobians(self.cl.hybrid)
+        self.method, self.rtol = method, rtol
+        self._xi0 = self.lin._xi0
+        _, self.record = poincare_map(self.cl, orbit.x_star, self._xi0, record=True)
+        self.T = section.tangent_basis(self.model, orbit.x_star)
+        self.D12 = self.resets(1, orbit.x_star)
+        self.D31 = self.resets(3, self.record["x_minus"][3])
+        self.guard = {}
+        for i in (1, 2, 3):
+            x_end = self.record["x_minus"][i]
+            self.guard[i] = (x_end, _guard_gradient(self.model, i, x_end))
+        self.steps, self.nodes = {}, {}
+        if method == "gauss":
+            for i in (1, 2, 3):
+                cuts = self._break_times(i)
+                grid = np.concatenate([np.linspace(a, b, substeps + 1)[:-1]
+                                       for a, b in zip(cuts[:-1], cuts[1:])] + [[cuts[-1]]])
+                h = np.diff(grid)
+                self.steps[i] = h
+                sol = self.record["sol"][i]
+                self.nodes[i] = [[self.lin.pieces(i, sol.sol(t + c * hk)) for c in GAUSS_C]
+                                 for t, hk in zip(grid[:-1], h)]
+        self.setup_seconds = time.perf_counter() - t0
+
+    def _break_times(self, i):
+        """Phase times at which theta crosses the desired evolution's breakpoints."""
+        from scipy.optimize import brentq
+
+        sol = self.record["sol"][i]
+        T = self.record["duration"][i]
+        th = lambda t: sol.sol(t)[THETA_INDEX]  # noqa: E731
+        cuts = [0.0]
+        for b in self.cl.desired.q_d[i].breaks[1:-1]:
+            if th(0.0) < b < th(T):
+                cuts.append(brentq(lambda t: th(t) - b, 0.0, T, xtol=1e-15))
+        cuts.append(T)
+        return np.array(sorted(cuts))
+
+    def _transition_gauss(self, i, mats):
+        Phi = np.eye(N_X)
+        a_kron = np.kron(GAUSS_A, np.eye(N_X))
+        for h, pieces in zip(self.steps[i], self.nodes[i]):
+            As = [self.lin.closed_loop_jacobian(i, p, mats) for p in pieces]
+            Ablk = np.zeros((3 * N_X, 3 * N_X))
+            for j, Aj in enumerate(As):
+                Ablk[j * N_X:(j + 1) * N_X, j * N_X:(j + 1) * N_X] = Aj
+            rhs = np.vstack([Aj @ Phi for Aj in As])
+            K = np.linalg.solve(np.eye(3 * N_X) - h * Ablk @ a_kron, rhs)
+            Phi = Phi + h * sum(GAUSS_B[j] * K[j * N_X:(j + 1) * N_X] for j in range(3))
+        return Phi
+
+    def _transition_adaptive(self, i, mats):
+        sol = self.record["sol"][i]
+        lin = self.lin
+
+        def rhs(t, phi):
+            A = lin.closed_loop_jacobian(i, lin.pieces(i, sol.sol(t)), mats)
+            return (A @ phi.reshape(N_X, N_X)).ravel()
+
+        phi = np.eye(N_X).ravel()
+        cuts = self._break_times(i)
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            phi = solve_ivp(rhs, (a, b), phi, method="DOP853", rtol=self.rtol,
+                            atol=self.rtol).y[:, -1]
+        return phi.reshape(N_X, N_X)
+
+    def _phase_map(self, i, mats, xi):
+        Phi = (self._transition_gauss if self.method == "gauss"
+               else self._transition_adaptive)(i, mats)
+        x_end, g = self.guard[i]
+        f = self.cl.rhs(i)(x_end, xi)[0]
+        return (np.eye(N_X) - np.outer(f, g) / (g @ f)) @ Phi  # saltation projection
+
+    def monodromy(self, xi):
+        """The 28x28 linearization of P in the ambient state space (rank 21)."""
+        xi = check_xi(xi)
+        mats = unpack(xi)
+        M2 = self._phase_map(2, mats, xi)
+        M3 = self._phase_map(3, mats, xi)
+        M1 = self._phase_map(1, mats, xi)
+        return M1 @ self.D31 @ M3 @ M2 @ self.D12
+
+    def jacobian(self, xi):
+        """A(xi), 21x21, in the coordinates of :mod:`walkbmi.poincare.section`."""
+        t0 = time.perf_counter()
+        M = self.monodromy(xi)
+        A = M[list(section.COORDS)] @ self.T
+        self.seconds = time.perf_counter() - t0
+        return A
