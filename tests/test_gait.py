@@ -99,24 +99,3 @@ def test_input_interpolant_is_the_collocation_quadratic():
     u = input_interpolant(t[:3] * 2 / 2, f(t[:3])[:, None])
     for s in np.linspace(0, 0.5, 7):
         assert u(s)[0] == pytest.approx(f(s))
-
-
-@pytest.mark.slow
-def test_cli_gait_reproduces_committed_gait(tmp_path, capsys, gait):
-    """The full optimization from the built-in guess, through the CLI, once in the suite."""
-    from walkbmi.cli import main
-
-    assert main(["gait", "--out", str(tmp_path), "--json"]) == 0
-    s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    for key in ("status", "speed_mps", "step_length_m", "durations_s", "ipopt_iterations",
-                "solve_seconds", "max_constraint_violation", "resim_periodicity_error",
-                "min_normal_force_N", "max_friction_ratio", "gait_file"):
-        assert key in s
-    assert s["status"] == "Solve_Succeeded"
-    assert s["max_constraint_violation"] <= 1e-6
-    assert s["resim_periodicity_error"] <= 1e-4
-    assert s["max_friction_ratio"] <= 0.6
-    fresh = load_gait(s["gait_file"])
-    # nothing cached can go stale unseen: the committed gait is what the code makes now
-    np.testing.assert_allclose(fresh.durations, gait.durations, atol=1e-5)
-    np.testing.assert_allclose(fresh.x_start[:N_Q], gait.x_start[:N_Q], atol=1e-4)

@@ -213,22 +213,6 @@ def test_cli_regenerate_writes_identical_module(tmp_path, monkeypatch):
     assert codegen.DEFAULT_MODULE.read_text() == before
 
 
-def test_main_job_command_runs(tmp_path):
-    """README's first command's job: `walkbmi design` through the installed entry point."""
-    import subprocess
-    import sys
-
-    exe = Path(sys.executable).parent / "walkbmi"
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "walkbmi.cli"]
-    proc = subprocess.run(cmd + ["design", "--out", str(tmp_path), "--json"],
-                          capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr
-    summary = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert summary["stages"][0] == "model"
-    assert summary["model"]["crosscheck"]["D_max_err"] < 1e-9
-    assert (tmp_path / "model.json").exists() and (tmp_path / "figures" / "model.png").exists()
-
-
 def test_rnea_matches_generated_lagrangian_dynamics(model, rng):
     """Two independent derivations: recursive Newton-Euler vs the Lagrangian code."""
     from walkbmi.model.rnea import inverse_dynamics_function

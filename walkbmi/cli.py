@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 #: the stages of the full design, in order (the ones implemented so far)
-DESIGN_STAGES = ("model",)
+DESIGN_STAGES = ("model", "gait", "orbit", "poincare")
 
 
 def _jsonable(obj):
@@ -51,6 +51,12 @@ def build_parser() -> argparse.ArgumentParser:
     g = sub.add_parser("gait", help="optimize a periodic gait (collocation + IPOPT), verify it")
     _common(g)
     g.add_argument("--speed", type=float, default=0.8, help="average speed, m/s (default 0.8)")
+    o = sub.add_parser("orbit", help="invariant closed-loop orbit from the gait (Newton)")
+    _common(o)
+    pc = sub.add_parser("poincare", help="Poincare Jacobian A(xi) by variational equations")
+    _common(pc)
+    pc.add_argument("--xi", type=Path, default=None, help=".npy file of xi (default: xi0)")
+    pc.add_argument("--no-fd", action="store_true", help="skip the finite-difference check")
     d = sub.add_parser("design", help="run every stage in order (resumes from --out)")
     _common(d)
     return parser
@@ -70,6 +76,61 @@ def _print_summary(stage: str, summary: dict, as_json: bool) -> None:
             print(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")
 
 
+def _resumable(stage: str, out: Path, data) -> dict | None:
+    """The saved summary of a finished stage whose artifact is valid for this model, or None."""
+    from walkbmi.model.numeric import BipedModel
+
+    artifact = {"gait": "gait.npz", "orbit": "orbit.npz"}.get(stage)
+    summary = out / f"{stage}.json"
+    if artifact is None or not (out / artifact).exists() or not summary.exists():
+        return None
+    try:
+        model = BipedModel(data)
+        if stage == "gait":
+            from walkbmi.gait.gaitfile import load_gait
+
+            load_gait(out / artifact, model)
+        else:
+            from walkbmi.control.orbit import load_orbit
+            from walkbmi.hybrid import HybridModel
+
+            load_orbit(out / artifact, HybridModel(model))
+    except Exception:  # noqa: BLE001 - anything unusable is simply recomputed
+        return None
+    return json.loads(summary.read_text())
+
+
+def design(args) -> dict:
+    """Every stage in order; finished stages found in ``--out`` are reused (resume)."""
+    from tqdm import tqdm
+
+    from walkbmi import stages
+
+    t0 = time.perf_counter()
+    summary, seconds, resumed = {}, {}, []
+    bar = tqdm(DESIGN_STAGES, desc="walkbmi design", file=sys.stderr)
+    for stage in bar:
+        bar.set_postfix(stage=stage)
+        t = time.perf_counter()
+        previous = _resumable(stage, args.out, args.data)
+        if previous is not None:
+            summary[stage] = previous
+            resumed.append(stage)
+        elif stage == "model":
+            summary[stage] = stages.model_stage(args.out, data=args.data)
+        elif stage == "gait":
+            summary[stage] = stages.gait_stage(args.out, data=args.data)
+        elif stage == "orbit":
+            summary[stage] = stages.orbit_stage(args.out, data=args.data,
+                                                log=lambda m: bar.write(m))
+        elif stage == "poincare":
+            summary[stage] = stages.poincare_stage(args.out, data=args.data)
+        seconds[stage] = time.perf_counter() - t
+    summary.update(stages=list(DESIGN_STAGES), resumed=resumed, stage_seconds=seconds,
+                   total_seconds=time.perf_counter() - t0)
+    return summary
+
+
 def run(args) -> dict:
     from walkbmi import stages
 
@@ -78,25 +139,22 @@ def run(args) -> dict:
                                   urdf=args.urdf, n_states=args.states, seed=args.seed)
     if args.stage == "gait":
         return stages.gait_stage(args.out, speed=args.speed, data=args.data)
+    if args.stage == "orbit":
+        return stages.orbit_stage(args.out, data=args.data,
+                                  log=lambda m: print(m, file=sys.stderr))
+    if args.stage == "poincare":
+        return stages.poincare_stage(args.out, data=args.data, xi_file=args.xi,
+                                     finite_differences=not args.no_fd)
     if args.stage == "design":
-        from tqdm import tqdm
-
-        t0 = time.perf_counter()
-        summary, seconds = {}, {}
-        for stage in tqdm(DESIGN_STAGES, desc="walkbmi design", file=sys.stderr):
-            t = time.perf_counter()
-            if stage == "model":
-                summary["model"] = stages.model_stage(args.out, data=args.data)
-            seconds[stage] = time.perf_counter() - t
-        summary["stage_seconds"] = seconds
-        summary["stages"] = list(DESIGN_STAGES)
-        summary["total_seconds"] = time.perf_counter() - t0
-        return summary
+        return design(args)
     raise AssertionError(args.stage)
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    from walkbmi.control.orbit import OrbitError
+    from walkbmi.control.params import XiError
+    from walkbmi.gait.gaitfile import GaitFileError
     from walkbmi.gait.generate import GaitVerificationError
     from walkbmi.gait.nlp import GaitSolveError
     from walkbmi.gait.polish import PolishError
@@ -106,7 +164,7 @@ def main(argv=None) -> int:
     try:
         summary = run(args)
     except (ModelDataError, StaleModelError, OSError, ValueError, GaitSolveError,
-            GaitVerificationError, PolishError) as exc:
+            GaitVerificationError, PolishError, GaitFileError, OrbitError, XiError) as exc:
         print(f"walkbmi {args.stage}: error: {exc}", file=sys.stderr)
         return 2
     _print_summary(args.stage, summary, args.json)

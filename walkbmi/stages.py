@@ -159,3 +159,99 @@ def gait_stage(out: Path, speed: float = 0.8, data=None, progress: bool = True) 
     summary = gait_summary(gait, path)
     _write_json(out / "gait.json", summary)
     return summary
+
+
+def _load_gait_for(model, out: Path):
+    """The gait in the output folder if there is one, else the packaged default."""
+    from walkbmi.gait.gaitfile import default_gait_path, load_gait
+
+    path = out / "gait.npz"
+    return load_gait(path if path.exists() else default_gait_path(), model), path
+
+
+def orbit_stage(out: Path, data=None, log=None) -> dict:
+    """Build the invariant closed-loop orbit from the gait; write ``orbit.npz``, ``orbit.json``.
+
+    Keys: ``fixed_point_residual``, ``invariance_error`` (largest fixed-point displacement over
+    three random xi near xi0), ``control_invariance_error``, ``periods_s``, ``seconds``.
+    """
+    import numpy as np
+
+    from walkbmi.control.orbit import build_orbit, invariance_error, save_orbit
+    from walkbmi.control.params import xi0
+    from walkbmi.hybrid import HybridModel
+    from walkbmi.model.numeric import BipedModel
+    from walkbmi.poincare.variational import PoincareJacobian
+
+    out = check_writable(out)
+    model = BipedModel(data)
+    gait, _ = _load_gait_for(model, out)
+    hybrid = HybridModel(model, heel_lift_theta=gait.heel_lift_theta)
+    t0 = time.perf_counter()
+
+    def jacobian(cl, x, xi):  # exact A for Newton (orbit-local: built at the current guess)
+        from walkbmi.control.orbit import Orbit
+
+        return PoincareJacobian(Orbit(x, {}, cl.desired, cl)).jacobian(xi)
+
+    orbit = build_orbit(hybrid, gait, jacobian=jacobian, log=log)
+    rng = np.random.default_rng(0)
+    inv = [invariance_error(orbit, xi0() + 0.1 * rng.normal(size=xi0().size)) for _ in range(3)]
+    save_orbit(orbit, out / "orbit.npz", model.hash, gait.metadata)
+    summary = {"fixed_point_residual": orbit.info["newton_history_2"][-1]
+               if len(orbit.info["newton_history_2"]) == 1
+               else min(orbit.info["newton_history_2"]),
+               "newton_history": [orbit.info["newton_history_1"], orbit.info["newton_history_2"]],
+               "invariance_error": max(e["fixed_point_error"] for e in inv),
+               "control_invariance_error": max(e["control_error"] for e in inv),
+               "periods_s": [orbit.durations[i] for i in (1, 2, 3)],
+               "seconds": time.perf_counter() - t0, "orbit_file": str(out / "orbit.npz")}
+    _write_json(out / "orbit.json", summary)
+    return summary
+
+
+def _load_orbit_for(model, out: Path):
+    from walkbmi.control.orbit import default_orbit_path, load_orbit
+    from walkbmi.hybrid import HybridModel
+
+    path = out / "orbit.npz"
+    return load_orbit(path if path.exists() else default_orbit_path(), HybridModel(model))
+
+
+def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool = True) -> dict:
+    """A(xi) (xi0 unless ``xi_file``) by variational equations, checked by finite differences.
+
+    Keys: ``section_dim``, ``spectral_radius``, ``eigenvalues`` ([re, im] pairs),
+    ``fd_relative_error``, ``jacobian_seconds`` (including the once-per-orbit setup),
+    ``jacobian_seconds_per_xi``, ``finite_difference_seconds``.
+    """
+    import numpy as np
+
+    from walkbmi.control.orbit import fd_section_jacobian
+    from walkbmi.control.params import check_xi, xi0
+    from walkbmi.model.numeric import BipedModel
+    from walkbmi.poincare.section import DIM
+    from walkbmi.poincare.variational import PoincareJacobian
+
+    out = check_writable(out)
+    model = BipedModel(data)
+    orbit = _load_orbit_for(model, out)
+    xi = xi0() if xi_file is None else check_xi(np.load(xi_file))
+    t0 = time.perf_counter()
+    pj = PoincareJacobian(orbit)
+    A = pj.jacobian(xi)
+    t_jac = time.perf_counter() - t0
+    ev = np.linalg.eigvals(A)
+    summary = {"section_dim": DIM, "spectral_radius": float(np.abs(ev).max()),
+               "eigenvalues": [[float(e.real), float(e.imag)] for e in
+                               sorted(ev, key=lambda e: -abs(e))],
+               "jacobian_seconds": t_jac, "jacobian_seconds_per_xi": pj.seconds}
+    if finite_differences:
+        t1 = time.perf_counter()
+        Afd = fd_section_jacobian(orbit.closed_loop, orbit.x_star, xi)
+        summary["finite_difference_seconds"] = time.perf_counter() - t1
+        summary["fd_relative_error"] = float(np.linalg.norm(A - Afd) / np.linalg.norm(Afd))
+        summary["speedup_vs_finite_differences"] = summary["finite_difference_seconds"] / t_jac
+    np.save(out / "A.npy", A)
+    _write_json(out / "poincare.json", summary)
+    return summary

@@ -46,7 +46,12 @@ class PiecewiseChebyshev:
         symbolic = isinstance(th, (ca.SX, ca.MX))
         if not symbolic:
             k = int(np.clip(np.searchsorted(self.breaks, th) - 1, 0, len(self.breaks) - 2))
-            return np.array(self._piece_eval(k, th, order))
+            a, b = self.breaks[k], self.breaks[k + 1]
+            c = self.coefs[k]
+            if order:
+                c = np.polynomial.chebyshev.chebder(c, order, axis=0)
+            s = (2 * th - (a + b)) / (b - a)
+            return np.polynomial.chebyshev.chebval(s, c) * (2 / (b - a)) ** order
         # outside the breakpoints the end pieces extrapolate smoothly
         result = ca.vertcat(*self._piece_eval(len(self.breaks) - 2, th, order))
         for k in range(len(self.breaks) - 3, -1, -1):

@@ -1,0 +1,71 @@
+"""README's first command: `walkbmi design` end to end from nothing, once in the suite.
+
+It recomputes everything the notebooks and other tests load from committed files (gait,
+orbit), so nothing cached can go stale unseen: the fresh artifacts must reproduce them.
+"""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope="module")
+def design_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("design")
+    exe = Path(sys.executable).parent / "walkbmi"
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "walkbmi.cli"]
+    proc = subprocess.run(cmd + ["design", "--out", str(out), "--json"], capture_output=True,
+                          text=True, timeout=3000)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out, json.loads(proc.stdout.strip().splitlines()[-1]), cmd
+
+
+@pytest.mark.slow
+def test_design_summary(design_run):
+    out, s, _ = design_run
+    assert s["stages"] == ["model", "gait", "orbit", "poincare"] and s["resumed"] == []
+    assert s["model"]["crosscheck"]["D_max_err"] < 1e-9
+    g = s["gait"]
+    for key in ("status", "speed_mps", "step_length_m", "durations_s", "ipopt_iterations",
+                "solve_seconds", "max_constraint_violation", "resim_periodicity_error",
+                "min_normal_force_N", "max_friction_ratio", "gait_file"):
+        assert key in g
+    assert g["status"] == "Solve_Succeeded" and g["max_constraint_violation"] <= 1e-6
+    assert g["resim_periodicity_error"] <= 1e-4 and g["max_friction_ratio"] <= 0.6
+    o = s["orbit"]
+    assert o["fixed_point_residual"] <= 1e-7 and o["invariance_error"] <= 1e-7
+    p = s["poincare"]
+    assert p["section_dim"] == 21 and p["fd_relative_error"] <= 1e-5
+    assert len(p["eigenvalues"]) == 21
+
+
+@pytest.mark.slow
+def test_design_reproduces_committed_artifacts(design_run, model):
+    from walkbmi.control.orbit import default_orbit_path, load_orbit
+    from walkbmi.gait.gaitfile import default_gait_path, load_gait
+    from walkbmi.hybrid import HybridModel
+
+    out, s, _ = design_run
+    fresh, committed = load_gait(out / "gait.npz", model), load_gait(default_gait_path(), model)
+    np.testing.assert_allclose(fresh.durations, committed.durations, atol=1e-5)
+    np.testing.assert_allclose(fresh.x_start, committed.x_start, atol=1e-4)
+    o_new = load_orbit(out / "orbit.npz", HybridModel(model))
+    o_old = load_orbit(default_orbit_path(), HybridModel(model))
+    np.testing.assert_allclose(o_new.x_star, o_old.x_star, atol=1e-4)
+    committed_rho = np.abs(np.linalg.eigvals(
+        __import__("walkbmi.poincare.variational", fromlist=["x"]).PoincareJacobian(o_old)
+        .jacobian(__import__("walkbmi.control.params", fromlist=["x"]).xi0()))).max()
+    assert s["poincare"]["spectral_radius"] == pytest.approx(committed_rho, rel=1e-4)
+
+
+@pytest.mark.slow
+def test_design_resumes(design_run):
+    out, _, cmd = design_run
+    proc = subprocess.run(cmd + ["design", "--out", str(out), "--json"], capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    s = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert s["resumed"] == ["gait", "orbit"]
