@@ -108,6 +108,12 @@ def test_off_section_state_is_refused(orbit, model):
         section.check_on_section(model, x)
     with pytest.raises(section.SectionError, match="shape"):
         section.from_coordinates(model, np.zeros(20))
+    from walkbmi.poincare.map import poincare_map
+
+    with pytest.raises(section.SectionError, match="heel"):
+        poincare_map(orbit.closed_loop, x, xi0())
+    with pytest.raises(XiError, match="shape"):
+        poincare_map(orbit.closed_loop, orbit.x_star, np.zeros(3))
 
 
 def test_singular_decoupling_is_reported(orbit):

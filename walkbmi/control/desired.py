@@ -3,8 +3,9 @@
 Built from samples of the exact orbit: each phase is cut at the collocation's interval
 boundaries (where the nominal inputs have kinks; inside an interval the orbit is smooth) and on
 every piece each coordinate is fitted by a Chebyshev series in theta by least squares on
-oversampled Chebyshev points, so the fit error is at the level of the integrator (about 1e-11)
-and its theta-derivatives are accurate too. Evaluation works on numpy scalars and on CasADi
+oversampled Chebyshev points: on the samples the fit error is about 1e-12, and along the whole
+closed-loop orbit max |q - q_d(theta)| is about 2e-9 (largest in phase 1); the theta-derivatives
+are accurate too. Evaluation works on numpy scalars and on CasADi
 symbols (piece selection by ``if_else``), so the controllers are exact SX expressions.
 """
 from __future__ import annotations

@@ -84,7 +84,7 @@ def desired_from_gait(hybrid, gait) -> tuple[DesiredEvolution, dict]:
     return fit_desired(samples, breaks, ANKLE_INPUT), t_nodes
 
 
-def fd_section_jacobian(cl, x, xi, h=4e-5, rtol=1e-12):
+def fd_section_jacobian(cl, x, xi, h=1e-4, rtol=1e-12):
     """Central finite differences of P in section coordinates (21 x 21): the reference the
     variational Jacobian is tested against, and a fallback for Newton."""
     z = section.to_coordinates(x)

@@ -42,10 +42,16 @@ def closed_loop_flow(closed_loop, i, x0, xi, rtol=1e-11, dense=False, max_time=2
 def poincare_map(closed_loop, x, xi, rtol=1e-11, record=False):
     """P(x, xi): next pre-toe-strike state from the pre-toe-strike state ``x``.
 
+    Raises :class:`walkbmi.poincare.section.SectionError` if ``x`` is not on S_{1->2} and
+    :class:`walkbmi.control.params.XiError` for a malformed ``xi``.
+
     With ``record=True`` also returns a dict with each phase's start/end states, durations and
     dense solutions (the data the variational equations run along).
     """
+    from walkbmi.poincare.section import check_on_section
+
     xi = check_xi(xi)
+    check_on_section(closed_loop.model, x)
     hybrid = closed_loop.hybrid
     rec = {"x_minus": {}, "x_plus": {}, "duration": {}, "sol": {}}
     xk, _ = hybrid.reset(1, np.asarray(x, dtype=float))

@@ -15,7 +15,8 @@ The state-transition matrix of each phase solves ``Phi' = (df_cl/dx) Phi`` along
 orbit; at each guard the saltation projection ``I - f^- grad g^T / (grad g . f^-)`` and the reset
 Jacobian (CasADi AD of the impact map and relabeling) follow. The 28x28 monodromy
 ``M = Pi_1 Phi_1 DDelta_31 Pi_3 Phi_3 Pi_2 Phi_2 DDelta_12`` maps into the section's tangent
-space; ``A = E M T`` in the 21 section coordinates.
+space (rank at most 21; its nonzero spectrum is A's); ``A = E M T`` in the 21 section
+coordinates.
 """
 from __future__ import annotations
 
@@ -205,6 +206,7 @@ class PoincareJacobian:
         self.lin = Linearization(self.cl)
         self.resets = ResetJacobians(self.cl.hybrid)
         self.method, self.rtol = method, rtol
+        self.seconds = None  # of the last jacobian() call
         self._xi0 = self.lin._xi0
         _, self.record = poincare_map(self.cl, orbit.x_star, self._xi0, record=True)
         self.T = section.tangent_basis(self.model, orbit.x_star)
@@ -277,7 +279,7 @@ class PoincareJacobian:
         return (np.eye(N_X) - np.outer(f, g) / (g @ f)) @ Phi  # saltation projection
 
     def monodromy(self, xi):
-        """The 28x28 linearization of P in the ambient state space (rank 21)."""
+        """The 28x28 linearization of P in the ambient state space (rank at most 21)."""
         xi = check_xi(xi)
         mats = unpack(xi)
         M2 = self._phase_map(2, mats, xi)
