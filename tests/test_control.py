@@ -125,3 +125,20 @@ def test_singular_decoupling_is_reported(orbit):
     x = orbit.x_star
     with pytest.raises(SingularDecouplingError, match="phase 1"):
         orbit.closed_loop.control(1, x, pack(**mats))
+
+
+def test_sensitivity_matches_finite_differences_of_A(jac):
+    """A-bar (21x21x275) against central differences of A along 10 random unit directions."""
+    from walkbmi.poincare.sensitivity import Sensitivity
+
+    rng = np.random.default_rng(3)
+    xi = xi0() + 0.05 * rng.normal(size=N_XI)
+    A, Abar = Sensitivity(jac).compute(xi)
+    assert Abar.shape == (21, 21, N_XI)
+    np.testing.assert_allclose(A, jac.jacobian(xi), atol=1e-10)
+    for _ in range(10):
+        v = rng.normal(size=N_XI)
+        v /= np.linalg.norm(v)
+        h = 1e-5
+        fd = (jac.jacobian(xi + h * v) - jac.jacobian(xi - h * v)) / (2 * h)
+        assert np.linalg.norm(Abar @ v - fd) / np.linalg.norm(fd) <= 1e-4
