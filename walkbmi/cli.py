@@ -57,6 +57,11 @@ def build_parser() -> argparse.ArgumentParser:
     _common(pc)
     pc.add_argument("--xi", type=Path, default=None, help=".npy file of xi (default: xi0)")
     pc.add_argument("--no-fd", action="store_true", help="skip the finite-difference check")
+    b = sub.add_parser("bmi", help="iterative BMI: from xi0 to rho(A(xi)) <= --rho-target")
+    _common(b)
+    b.add_argument("--rho-target", type=float, default=0.75)
+    b.add_argument("--max-iterations", type=int, default=8)
+    b.add_argument("--weight", type=float, default=1000.0, help="w of the cost (19), > 0")
     d = sub.add_parser("design", help="run every stage in order (resumes from --out)")
     _common(d)
     return parser
@@ -145,6 +150,10 @@ def run(args) -> dict:
     if args.stage == "poincare":
         return stages.poincare_stage(args.out, data=args.data, xi_file=args.xi,
                                      finite_differences=not args.no_fd)
+    if args.stage == "bmi":
+        return stages.bmi_stage(args.out, data=args.data, rho_target=args.rho_target,
+                                max_iterations=args.max_iterations, w=args.weight,
+                                log=lambda m: print(m, file=sys.stderr))
     if args.stage == "design":
         return design(args)
     raise AssertionError(args.stage)
@@ -152,6 +161,7 @@ def run(args) -> dict:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    from walkbmi.bmi.step import BMIError
     from walkbmi.control.orbit import OrbitError
     from walkbmi.control.params import XiError
     from walkbmi.gait.gaitfile import GaitFileError
@@ -164,7 +174,7 @@ def main(argv=None) -> int:
     try:
         summary = run(args)
     except (ModelDataError, StaleModelError, OSError, ValueError, GaitSolveError,
-            GaitVerificationError, PolishError, GaitFileError, OrbitError, XiError) as exc:
+            GaitVerificationError, PolishError, GaitFileError, OrbitError, XiError, BMIError) as exc:
         print(f"walkbmi {args.stage}: error: {exc}", file=sys.stderr)
         return 2
     _print_summary(args.stage, summary, args.json)

@@ -255,3 +255,60 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
     np.save(out / "A.npy", A)
     _write_json(out / "poincare.json", summary)
     return summary
+
+
+def bmi_stage(out: Path, data=None, rho_target: float = 0.75, max_iterations: int = 8,
+              w: float = 1000.0, log=None) -> dict:
+    """The iterative BMI from xi0 on the orbit in ``out`` (or the packaged one); resumes from
+    ``out/bmi_checkpoint.npz``. Writes ``xi_star.npy``, ``bmi.json`` and
+    ``figures/bmi_rho.png``.
+
+    Keys: ``iterations``, ``rho`` (one per iterate, xi0 first), ``rho_predicted``,
+    ``converged``, ``seconds_per_iteration``, ``sensitivity_seconds``, ``sdp_seconds``,
+    ``theorem1_in_hull``, ``theorem1_distance``, ``rejected_steps``, ``xi_file``.
+    """
+    import numpy as np
+
+    from walkbmi.bmi.iteration import run_bmi, theorem1_check
+    from walkbmi.model.numeric import BipedModel
+    from walkbmi.poincare.sensitivity import Sensitivity
+    from walkbmi.poincare.variational import PoincareJacobian
+
+    out = check_writable(out)
+    model = BipedModel(data)
+    orbit = _load_orbit_for(model, out)
+    pj = PoincareJacobian(orbit)
+    hist = run_bmi(Sensitivity(pj), rho_target=rho_target, max_iterations=max_iterations, w=w,
+                   checkpoint_dir=out, progress=log)
+    xi_star = np.asarray(hist.xi[-1])
+    np.save(out / "xi_star.npy", xi_star)
+    th = theorem1_check(hist.Ahat, pj.jacobian(xi_star))
+    summary = {"iterations": len(hist.xi) - 1, "rho": hist.rho,
+               "rho_predicted": hist.rho_predicted, "converged": hist.rho[-1] <= rho_target,
+               "rho_target": rho_target, "gamma": hist.gamma, "eta": hist.eta,
+               "seconds_per_iteration": hist.seconds,
+               "sensitivity_seconds": hist.sensitivity_seconds, "sdp_seconds": hist.sdp_seconds,
+               "theorem1_in_hull": th["in_hull"], "theorem1_distance": th["distance"],
+               "rejected_steps": hist.rejected, "xi_file": str(out / "xi_star.npy")}
+    _bmi_figure(hist, out / "figures" / "bmi_rho.png")
+    _write_json(out / "bmi.json", summary)
+    return summary
+
+
+def _bmi_figure(hist, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    ax.plot(range(len(hist.rho)), hist.rho, "o-", label="true rho(A(xi^l))")
+    ax.plot(range(1, len(hist.rho)), hist.rho_predicted, "s--", label="predicted rho(Ahat)")
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.set_xlabel("BMI iteration l")
+    ax.set_ylabel("spectral radius")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -1,0 +1,153 @@
+"""The iterative BMI algorithm (23) with a trust region, checkpoints, and the Theorem 1 check.
+
+Iteration l: sensitivity (A, A-bar) at xi^l -> BMI step (:func:`walkbmi.bmi.step.bmi_step`)
+-> xi^{l+1} = xi^l + dxi -> the true A(xi^{l+1}). The orbit is invariant (Assumption 3), so the
+true A is recomputed on the same orbit; no re-polishing is needed (the invariance error is
+measured by ``walkbmi orbit``). The first-order model (18) is trusted only within
+``|dxi|^2 <= eta_max``: a step whose true spectral radius is not below the current one is
+rejected and eta_max halved (the paper's algorithm stops instead; rejected steps are recorded);
+a step that does at least half as well as predicted doubles it (up to ``eta_cap``).
+
+Each accepted iteration is checkpointed to ``<dir>/bmi_checkpoint.npz`` (xi, rho, predicted rho,
+gamma, eta, seconds, the Ahat^l and W^l for Theorem 1); :func:`run_bmi` resumes from it.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from walkbmi.bmi.step import BMIError, bmi_step
+from walkbmi.control.params import check_xi, xi0
+
+
+@dataclass
+class BMIHistory:
+    xi: list = field(default_factory=list)  # xi^0, xi^1, ...
+    rho: list = field(default_factory=list)  # rho(A(xi^l))
+    rho_predicted: list = field(default_factory=list)  # rho(Ahat^l) of accepted steps
+    gamma: list = field(default_factory=list)
+    eta: list = field(default_factory=list)
+    seconds: list = field(default_factory=list)
+    sensitivity_seconds: list = field(default_factory=list)
+    sdp_seconds: list = field(default_factory=list)
+    Ahat: list = field(default_factory=list)
+    W: list = field(default_factory=list)
+    rejected: list = field(default_factory=list)  # (iteration, eta_max, rho_true)
+    eta_max: float = 1.0
+
+    def save(self, path: Path) -> None:
+        arrays = {"xi": np.array(self.xi), "Ahat": np.array(self.Ahat).reshape(-1, 21, 21),
+                  "W": np.array(self.W).reshape(-1, 21, 21)}
+        meta = {k: getattr(self, k) for k in ("rho", "rho_predicted", "gamma", "eta", "seconds",
+                                              "sensitivity_seconds", "sdp_seconds", "rejected",
+                                              "eta_max")}
+        tmp = path.with_name(path.name + ".partial")
+        with open(tmp, "wb") as f:
+            np.savez(f, meta=np.array(json.dumps(meta)), **arrays)
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: Path) -> "BMIHistory":
+        with np.load(path) as z:
+            meta = json.loads(str(z["meta"]))
+            h = cls(xi=list(z["xi"]), Ahat=list(z["Ahat"]), W=list(z["W"]))
+        for k, v in meta.items():
+            setattr(h, k, v)
+        return h
+
+
+def theorem1_check(Ahats, A_final) -> dict:
+    """Is A(xi^N) in the convex hull of the Ahat^l (Theorem 1)? LP in the weights alpha:
+    minimize the entrywise 1-norm distance ``|sum alpha_l Ahat^l - A(xi^N)|_1``."""
+    from scipy.optimize import linprog
+
+    if not Ahats:
+        return {"in_hull": False, "distance": float("inf"), "alpha": []}
+    V = np.array([a.ravel() for a in Ahats]).T  # 441 x N
+    n, N = V.shape
+    # variables: alpha (N), slack s (n); |V alpha - a| <= s
+    c = np.concatenate([np.zeros(N), np.ones(n)])
+    a = A_final.ravel()
+    A_ub = np.block([[V, -np.eye(n)], [-V, -np.eye(n)]])
+    b_ub = np.concatenate([a, -a])
+    A_eq = np.concatenate([np.ones(N), np.zeros(n)])[None, :]
+    res = linprog(c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=[1.0],
+                  bounds=[(0, None)] * (N + n), method="highs")
+    dist = float(res.fun) if res.success else float("inf")
+    scale = max(1.0, float(np.abs(a).sum()))
+    return {"in_hull": bool(res.success and dist <= 1e-6 * scale), "distance": dist,
+            "relative_distance": dist / scale,
+            "alpha": res.x[:N].tolist() if res.success else []}
+
+
+def run_bmi(sensitivity, xi_start=None, rho_target: float = 0.75, max_iterations: int = 8,
+            w: float = 1000.0, eta_max: float = 4.0, eta_cap: float = 16.0,
+            checkpoint_dir=None, progress=None) -> BMIHistory:
+    """Iterate BMI steps from ``xi_start`` (xi0) until rho(A) <= rho_target.
+
+    Raises
+    ------
+    BMIError
+        If a BMI step's SDP fails even at the smallest trust region.
+    """
+    pj = sensitivity.pj
+    path = Path(checkpoint_dir) / "bmi_checkpoint.npz" if checkpoint_dir else None
+    if path is not None and path.exists():
+        hist = BMIHistory.load(path)
+    else:
+        xi = check_xi(xi0() if xi_start is None else xi_start)
+        A = pj.jacobian(xi)
+        hist = BMIHistory(xi=[xi], rho=[float(np.abs(np.linalg.eigvals(A)).max())],
+                          eta_max=eta_max)
+    it = len(hist.xi) - 1
+    while hist.rho[-1] > rho_target and it < max_iterations:
+        t0 = time.perf_counter()
+        xi = np.asarray(hist.xi[-1])
+        A, Abar = sensitivity.compute(xi)
+        t_sens = time.perf_counter() - t0
+        sdp = 0.0
+        while True:
+            try:
+                step = bmi_step(A, Abar, w=w, eta_max=hist.eta_max)
+                sdp += step.sdp_seconds
+            except BMIError:
+                if hist.eta_max < 1e-6:
+                    raise
+                hist.eta_max /= 2
+                continue
+            xi_new = xi + step.dxi
+            rho_new = float(np.abs(np.linalg.eigvals(pj.jacobian(xi_new))).max())
+            if rho_new < hist.rho[-1]:
+                break
+            hist.rejected.append((it, hist.eta_max, rho_new))
+            if progress:
+                progress(f"iteration {it + 1}: step rejected (rho {rho_new:.4f}), trust region "
+                         f"eta_max {hist.eta_max:.3g} -> {hist.eta_max / 2:.3g}")
+            hist.eta_max /= 2
+            if hist.eta_max < 1e-6:
+                raise BMIError("no step within the trust region lowers the spectral radius")
+        predicted_gain = hist.rho[-1] - step.rho_predicted
+        if predicted_gain > 0 and hist.rho[-1] - rho_new >= 0.5 * predicted_gain:
+            hist.eta_max = min(2 * hist.eta_max, eta_cap)
+        it += 1
+        hist.xi.append(xi_new)
+        hist.rho.append(rho_new)
+        hist.rho_predicted.append(step.rho_predicted)
+        hist.gamma.append(step.gamma)
+        hist.eta.append(step.eta)
+        hist.Ahat.append(A + Abar @ step.dxi)
+        hist.W.append(step.W)
+        hist.sensitivity_seconds.append(t_sens)
+        hist.sdp_seconds.append(sdp)
+        hist.seconds.append(time.perf_counter() - t0)
+        if path is not None:
+            hist.save(path)
+        if progress:
+            progress(f"iteration {it}: rho {hist.rho[-2]:.4f} -> {rho_new:.4f} (predicted "
+                     f"{step.rho_predicted:.4f}), gamma {step.gamma:.4f}, |dxi|^2 {step.eta:.3g},"
+                     f" {hist.seconds[-1]:.1f} s")
+    return hist

@@ -1,0 +1,127 @@
+"""One BMI step (19)-(22) by alternating LMIs (cvxpy + Clarabel; PENBMI is not available).
+
+    min  -w gamma + eta
+    s.t. [[W, Ahat W], [*, (1 - gamma) W]] >= margin I,   Ahat = A + sum_k Abar_k dxi_k   (20)
+         [[I, dxi], [*, eta]] >= 0  (eta >= |dxi|^2),  eta <= eta_max                   (21)
+         W >= I (normalization: the LMI is homogeneous in W)
+
+The product Ahat W is bilinear in (dxi, W). We alternate two convex blocks:
+
+* W-block: with dxi fixed, the best W solves ``Ahat W Ahat^T <= (1 - gamma) W``; we take the
+  discrete Lyapunov solution for ``Ahat / (rho(Ahat) + delta)`` (closed form), which attains
+  ``gamma = 1 - (rho(Ahat) + delta)^2``, within ``delta`` of the supremum ``1 - rho(Ahat)^2``;
+* dxi-block: with W fixed, (20)-(21) is an LMI in (dxi, gamma, eta): one SDP.
+
+Convergence property: every dxi-block starts feasible at the previous dxi (so no step can make
+the objective worse than the previous block's value, up to the W-block's margin ``delta``), and
+the alternation stops when the objective improves by less than ``tol``: a partial optimum of the
+BMI (no block can improve), the guarantee of alternating methods; unlike the inner convex
+approximation of Tran Dinh et al. it does not certify a KKT point. gamma may be negative at an
+unstable start (rho(A) > 1), and is required positive only for success.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+
+class BMIError(RuntimeError):
+    """An SDP of the BMI step failed or was infeasible."""
+
+
+@dataclass
+class StepResult:
+    dxi: np.ndarray
+    gamma: float
+    eta: float
+    W: np.ndarray
+    rho_predicted: float
+    sdp_seconds: float
+    alternations: int
+    status: str
+
+
+def lyapunov_W(A, delta=1e-3):
+    """W >= I with ``A W A^T <= (rho(A) + delta)^2 W`` (discrete Lyapunov, scaled)."""
+    rho = float(np.max(np.abs(np.linalg.eigvals(A))))
+    As = A / (rho + delta)
+    W = sla.solve_discrete_lyapunov(As, np.eye(A.shape[0]))
+    W = 0.5 * (W + W.T)
+    W /= np.linalg.eigvalsh(W).max()
+    return W, rho
+
+
+def balance(A, Abar):
+    """Diagonal similarity ``D^-1 A D`` (and the same for every A-bar_k) that balances the rows
+    and columns of A: the section coordinates mix angles and rates, and an unbalanced A makes
+    the LMIs badly conditioned. Eigenvalues, and so the BMI's meaning, are unchanged."""
+    _, (scale, _) = sla.matrix_balance(A, permute=False, separate=True)
+    Di = 1.0 / scale
+    return (Di[:, None] * A * scale[None, :],
+            Di[:, None, None] * Abar * scale[None, :, None])
+
+
+def dxi_block(A, Abar, W, w, eta_max, margin=1e-9, solver="CLARABEL"):
+    """The LMI in (dxi, gamma, eta) for fixed W. Returns (dxi, gamma, eta, seconds, status)."""
+    import cvxpy as cp
+
+    n, _, p = Abar.shape
+    dxi = cp.Variable(p)
+    gamma = cp.Variable()
+    eta = cp.Variable()
+    AW = A @ W
+    AbarW = np.einsum("ijk,jl->ilk", Abar, W).reshape(n * n, p)
+    AhatW = AW + cp.reshape(AbarW @ dxi, (n, n), order="C")
+    M = cp.bmat([[W, AhatW], [AhatW.T, (1 - gamma) * W]])
+    Ms = (M + M.T) / 2
+    # (21) by the Schur complement is |dxi|^2 <= eta: a second-order cone (a 276x276 PSD block
+    # would say the same at far greater cost)
+    cons = [Ms >> margin * np.eye(2 * n), cp.sum_squares(dxi) <= eta, eta <= eta_max,
+            gamma <= 1]
+    prob = cp.Problem(cp.Minimize(-gamma + eta / w), cons)  # (19) divided by w: better scaled
+    t0 = time.perf_counter()
+    errors = []
+    for name in (solver, "SCS"):  # SCS (first-order) as a fallback when Clarabel breaks down
+        try:
+            prob.solve(solver=name, **({"eps": 1e-7, "max_iters": 20000} if name == "SCS"
+                                       else {}))
+            if prob.status in ("optimal", "optimal_inaccurate") and dxi.value is not None:
+                break
+            errors.append(f"{name}: status {prob.status}")
+        except cp.SolverError as exc:
+            errors.append(f"{name}: {exc}")
+    else:
+        raise BMIError("SDP failed (W fixed block): " + "; ".join(errors))
+    seconds = time.perf_counter() - t0
+    return np.asarray(dxi.value), float(gamma.value), float(eta.value), seconds, prob.status
+
+
+def bmi_step(A, Abar, w=1.0, eta_max=1.0, max_alternations=8, tol=1e-4,
+             delta=1e-3) -> StepResult:
+    """Solve (19)-(22) locally by alternating the W and dxi blocks (see module docstring)."""
+    if not w > 0:
+        raise ValueError(f"weight w must be positive, got {w}")
+    if not np.all(np.isfinite(Abar)):
+        raise ValueError("sensitivity A-bar has non-finite entries")
+    A, Abar = balance(A, Abar)
+    dxi = np.zeros(Abar.shape[2])
+    best = None
+    sdp_seconds = 0.0
+    status = "?"
+    for it in range(1, max_alternations + 1):
+        Ahat = A + Abar @ dxi
+        W, _ = lyapunov_W(Ahat, delta)
+        dxi, gamma, eta, s, status = dxi_block(A, Abar, W, w, eta_max)
+        sdp_seconds += s
+        obj = -w * gamma + eta
+        if best is not None and obj > best[0] - tol:
+            if obj < best[0]:
+                best = (obj, dxi, gamma, eta, W)
+            break
+        best = (obj, dxi, gamma, eta, W)
+    _, dxi, gamma, eta, W = best
+    rho_pred = float(np.max(np.abs(np.linalg.eigvals(A + Abar @ dxi))))
+    return StepResult(dxi, gamma, eta, W, rho_pred, sdp_seconds, it, status)
