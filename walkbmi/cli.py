@@ -14,20 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from walkbmi.jsonable import jsonable
+
 #: the stages of the full design, in order (the ones implemented so far)
 DESIGN_STAGES = ("model", "gait", "orbit", "poincare")
 
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    return obj
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -69,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _print_summary(stage: str, summary: dict, as_json: bool) -> None:
     if as_json:
-        print(json.dumps(_jsonable(summary)))
+        print(json.dumps(jsonable(summary)))
         return
     print(f"walkbmi {stage}:")
     for k, v in summary.items():

@@ -6,6 +6,8 @@ import time
 
 import numpy as np
 
+from walkbmi.jsonable import jsonable
+
 from walkbmi.coordinates import N_Q
 from walkbmi.gait.gaitfile import FORMAT, Gait
 from walkbmi.gait.nlp import GaitOptions, solve_gait
@@ -80,7 +82,7 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print) 
             "collocation_resimulation": {
                 "phase_end_errors": collocation_check["phase_end_errors"],
                 "periodicity_error": collocation_check["periodicity_error"]},
-            "options": _jsonable(dataclasses.asdict(opts))}
+            "options": jsonable(dataclasses.asdict(opts))}
     gait = Gait(phases, gait_inputs, x_start, meta)
     meta["verification"] = verify_exact(model, gait)
     meta["total_seconds"] = time.perf_counter() - t0
@@ -117,15 +119,3 @@ def verify_exact(model, gait: Gait, rtol: float = 1e-11) -> dict:
     else:
         out["periodicity_error"] = float("inf")
     return out
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    return obj
