@@ -198,9 +198,7 @@ def orbit_stage(out: Path, data=None, log=None) -> dict:
     rng = np.random.default_rng(0)
     inv = [invariance_error(orbit, xi0() + 0.1 * rng.normal(size=xi0().size)) for _ in range(3)]
     save_orbit(orbit, out / "orbit.npz", model.hash, gait.metadata)
-    summary = {"fixed_point_residual": orbit.info["newton_history_2"][-1]
-               if len(orbit.info["newton_history_2"]) == 1
-               else min(orbit.info["newton_history_2"]),
+    summary = {"fixed_point_residual": min(orbit.info["newton_history_2"]),
                "newton_history": [orbit.info["newton_history_1"], orbit.info["newton_history_2"]],
                "invariance_error": max(e["fixed_point_error"] for e in inv),
                "control_invariance_error": max(e["control_error"] for e in inv),

@@ -17,11 +17,11 @@ end of phase 2.
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from walkbmi.coordinates import N_Q
 from walkbmi.gait.verify import input_interpolant
 from walkbmi.hybrid.guards import hip_ahead_of_heel
+from walkbmi.hybrid.simulator import flow_to_guard
 
 
 class PolishError(RuntimeError):
@@ -37,22 +37,9 @@ def phase_flow(hybrid, i, x0, u_of_t, duration=None, rtol=1e-11, dense=False):
         qdd, _ = dom.dynamics(x[:N_Q], x[N_Q:], u_of_t(t))
         return np.concatenate([x[N_Q:], qdd])
 
-    events = None
-    t_max = duration if duration is not None else 3.0
-    if duration is None:
-        g = hybrid.guards[i]
-
-        def event(_t, x):
-            return g.value(x)
-        event.terminal, event.direction = True, g.direction
-        events = [event]
-    sol = solve_ivp(rhs, (0.0, t_max), x0, method="DOP853", rtol=rtol, atol=rtol,
-                    events=events, dense_output=dense)
-    if duration is None:
-        if not len(sol.t_events[0]):
-            raise PolishError(f"phase {i}: guard {hybrid.guards[i].name} not reached")
-        return sol.y_events[0][0], float(sol.t_events[0][0]), sol
-    return sol.y[:, -1], float(sol.t[-1]), sol
+    guard = None if duration is not None else hybrid.guards[i]
+    return flow_to_guard(rhs, x0, guard, duration, rtol=rtol, dense=dense, max_time=3.0,
+                         error=lambda msg: PolishError(f"phase {i}: {msg}"))
 
 
 def _maps(hybrid, gait_inputs, T2):

@@ -14,7 +14,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from walkbmi.coordinates import N_Q
-from walkbmi.hybrid.admissibility import check_segment
+from walkbmi.hybrid.admissibility import check_segment, merge_extremes
 
 
 def input_interpolant(t_points, u_points):
@@ -69,10 +69,7 @@ def verify_gait(hybrid, gait, rtol: float = 1e-10) -> dict:
         lams = np.array([dom.dynamics(x[:N_Q], x[N_Q:], u)[1] for x, u in zip(xs, us)])
         v, ext = check_segment(model, i, 0, ts, xs, lams, hybrid.mu)
         violations += v
-        for k, val in ext.items():
-            prev = extremes.get(k)
-            if prev is None or ((val > prev) if k == "friction_ratio" else (val < prev)):
-                extremes[k] = val
+        merge_extremes(extremes, ext)
     start = np.concatenate([gait.phases[1]["q"][0], gait.phases[1]["qd"][0]])
     after_step, _ = hybrid.reset(3, ends[3])
     after_12, _ = hybrid.reset(1, ends[1])

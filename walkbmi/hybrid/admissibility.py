@@ -90,18 +90,29 @@ def check_sample(model, phase: int, q, lam, mu: float) -> dict:
     return out
 
 
+def is_worse(name: str, value, than) -> bool:
+    """Whether ``value`` of quantity ``name`` is less admissible than ``than`` (None: yes).
+    The friction ratio is bad when high, every other quantity when low."""
+    if than is None:
+        return True
+    return value > than if name == "friction_ratio" else value < than
+
+
+def merge_extremes(into: dict, new: dict) -> dict:
+    """Keep, per quantity, the least admissible of the values in ``into`` and ``new``."""
+    for name, value in new.items():
+        if is_worse(name, value, into.get(name)):
+            into[name] = value
+    return into
+
+
 def check_segment(model, phase, step, ts, xs, lams, mu) -> tuple[list, dict]:
     """Check samples of one phase visit; return violations and the extreme values."""
     worst: dict = {}
     extremes: dict = {}
     for t, x, lam in zip(ts, xs, lams):
         for name, (value, limit, ok) in check_sample(model, phase, x[:N_Q], lam, mu).items():
-            lo_is_bad = name != "friction_ratio"
-            prev = extremes.get(name)
-            if prev is None or (value < prev if lo_is_bad else value > prev):
-                extremes[name] = value
-            if not ok:
-                w = worst.get(name)
-                if w is None or (value < w.value if lo_is_bad else value > w.value):
-                    worst[name] = Violation(float(t), phase, step, name, float(value), limit)
+            merge_extremes(extremes, {name: value})
+            if not ok and is_worse(name, value, getattr(worst.get(name), "value", None)):
+                worst[name] = Violation(float(t), phase, step, name, float(value), limit)
     return list(worst.values()), extremes

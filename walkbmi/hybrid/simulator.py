@@ -20,7 +20,7 @@ from scipy.integrate import solve_ivp
 
 from walkbmi.coordinates import IDX, N_Q, N_U
 from walkbmi.hybrid import guards as G
-from walkbmi.hybrid.admissibility import check_segment
+from walkbmi.hybrid.admissibility import check_segment, merge_extremes
 from walkbmi.hybrid.domains import PhaseStateError, walking_domains
 from walkbmi.hybrid.impacts import impact, relabel
 
@@ -173,10 +173,7 @@ class HybridModel:
             if check_admissibility:
                 viol, ext = check_segment(self.model, phase, step, seg.t, seg.x, seg.lam, self.mu)
                 traj.violations += viol
-                for k, v in ext.items():
-                    prev = traj.extremes.get(k)
-                    if prev is None or ((v > prev) if k == "friction_ratio" else (v < prev)):
-                        traj.extremes[k] = v
+                merge_extremes(traj.extremes, ext)
             if hit != "guard":
                 traj.status = "missed guard" if hit == "timeout" else "fell"
                 traj.reason = (f"step {step} phase {phase}: " +
@@ -245,6 +242,34 @@ class HybridModel:
                        for t, x in zip(ts, xs)])
         lams = np.array([dom.dynamics(x[:N_Q], x[N_Q:], u)[1] for x, u in zip(xs, us)])
         return Segment(phase, step, ts, xs, us, lams, count[0]), hit
+
+
+class MissedGuardError(RuntimeError):
+    """A flow did not reach its guard within the allowed time."""
+
+
+def flow_to_guard(rhs, x0, guard=None, duration=None, rtol=1e-11, dense=False,
+                  max_time=2.0, error=MissedGuardError):
+    """Integrate ``x' = rhs(t, x)`` (phase time from 0) until ``guard`` is crossed in its
+    direction, or for a fixed ``duration`` when ``guard`` is None.
+
+    Returns (end state, end time, solve_ivp solution); raises ``error`` if the guard is not
+    reached within ``max_time``. The stripped-down flow of the orbit and Poincare machinery,
+    without the simulator's fall events and admissibility bookkeeping."""
+    events = None
+    if guard is not None:
+        def event(_t, x):
+            return guard.value(x)
+        event.terminal, event.direction = True, guard.direction
+        events = [event]
+    t_end = duration if guard is None else max_time
+    sol = solve_ivp(rhs, (0.0, t_end), x0, method="DOP853", rtol=rtol, atol=rtol,
+                    events=events, dense_output=dense)
+    if guard is None:
+        return sol.y[:, -1], float(sol.t[-1]), sol
+    if not len(sol.t_events[0]):
+        raise error(f"{guard.name} not reached within {max_time} s ({sol.message})")
+    return sol.y_events[0][0], float(sol.t_events[0][0]), sol
 
 
 def pd_controller(q_ref, kp: float = 400.0, kd: float = 40.0):

@@ -7,36 +7,21 @@ the heel-roll flow back to toe strike: P = P_1 o P_3 o P_2.
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from walkbmi.control.params import check_xi
+from walkbmi.hybrid.simulator import MissedGuardError, flow_to_guard
 
 PHASE_ORDER = (2, 3, 1)  # flows after the toe strike, in order
-
-
-class MissedGuardError(RuntimeError):
-    """A closed-loop flow did not reach its guard (the state left the basin of the gait)."""
 
 
 def closed_loop_flow(closed_loop, i, x0, xi, rtol=1e-11, dense=False, max_time=2.0):
     """Integrate phase ``i`` under Gamma_i(., xi) until its guard.
 
-    Returns (end state, duration, solve_ivp solution)."""
+    Returns (end state, duration, solve_ivp solution); raises :class:`MissedGuardError`."""
     f = closed_loop.rhs(i)
-    g = closed_loop.hybrid.guards[i]
-
-    def rhs(_t, x):
-        return f(x, xi)[0]
-
-    def event(_t, x):
-        return g.value(x)
-    event.terminal, event.direction = True, g.direction
-    sol = solve_ivp(rhs, (0.0, max_time), x0, method="DOP853", rtol=rtol, atol=rtol,
-                    events=[event], dense_output=dense)
-    if not len(sol.t_events[0]):
-        raise MissedGuardError(f"phase {i}: {g.name} not reached within {max_time} s "
-                               f"({sol.message})")
-    return sol.y_events[0][0], float(sol.t_events[0][0]), sol
+    return flow_to_guard(lambda _t, x: f(x, xi)[0], x0, closed_loop.hybrid.guards[i],
+                         rtol=rtol, dense=dense, max_time=max_time,
+                         error=lambda msg: MissedGuardError(f"phase {i}: {msg}"))
 
 
 def poincare_map(closed_loop, x, xi, rtol=1e-11, record=False):
