@@ -16,9 +16,8 @@ import numpy as np
 
 from walkbmi.jsonable import jsonable
 
-#: the stages of the full design, in order (the ones implemented so far)
-DESIGN_STAGES = ("model", "gait", "orbit", "poincare")
-
+#: the stages of the full design, in order
+DESIGN_STAGES = ("model", "gait", "orbit", "poincare", "bmi", "simulate", "replay")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -46,13 +45,30 @@ def build_parser() -> argparse.ArgumentParser:
     _common(o)
     pc = sub.add_parser("poincare", help="Poincare Jacobian A(xi) by variational equations")
     _common(pc)
-    pc.add_argument("--xi", type=Path, default=None, help=".npy file of xi (default: xi0)")
+    pc.add_argument("--xi", type=Path, default=None,
+                    help="xi file (.npz from `walkbmi bmi`, or .npy; default: xi0)")
     pc.add_argument("--no-fd", action="store_true", help="skip the finite-difference check")
     b = sub.add_parser("bmi", help="iterative BMI: from xi0 to rho(A(xi)) <= --rho-target")
     _common(b)
     b.add_argument("--rho-target", type=float, default=0.75)
     b.add_argument("--max-iterations", type=int, default=8)
     b.add_argument("--weight", type=float, default=1000.0, help="w of the cost (19), > 0")
+    b.add_argument("--gain-penalty", type=float, default=None,
+                   help="mu of the feedback-gain penalty (default 1e-4; 0 = the paper's cost)")
+    s = sub.add_parser("simulate", help="closed-loop walk from a perturbed start, xi* vs xi0")
+    _common(s)
+    s.add_argument("--xi", type=Path, default=None,
+                   help="xi file (default: OUT/xi_star.npz, else the packaged design)")
+    s.add_argument("--steps", type=int, default=100, help="steps to walk (default 100)")
+    for name, unit in (("yaw", "deg"), ("roll", "deg"), ("pitch", "deg"),
+                       ("torso-rate", "rad/s"), ("joint-rate", "rad/s")):
+        s.add_argument(f"--{name}", type=float, default=None,
+                       help=f"perturbation of the start: {name} ({unit}; default: "
+                            "walkbmi.validation.Perturbation)")
+    s.add_argument("--no-xi0", action="store_true", help="skip the comparison run with xi0")
+    r = sub.add_parser("replay", help="Meshcat replay of the simulated walk -> figures/walk.html")
+    _common(r)
+    r.add_argument("--fps", type=float, default=30.0)
     d = sub.add_parser("design", help="run every stage in order (resumes from --out)")
     _common(d)
     return parser
@@ -76,7 +92,7 @@ def _resumable(stage: str, out: Path, data) -> dict | None:
     """The saved summary of a finished stage whose artifact is valid for this model, or None."""
     from walkbmi.model.numeric import BipedModel
 
-    artifact = {"gait": "gait.npz", "orbit": "orbit.npz"}.get(stage)
+    artifact = {"gait": "gait.npz", "orbit": "orbit.npz", "bmi": "xi_star.npz"}.get(stage)
     summary = out / f"{stage}.json"
     if artifact is None or not (out / artifact).exists() or not summary.exists():
         return None
@@ -86,6 +102,15 @@ def _resumable(stage: str, out: Path, data) -> dict | None:
             from walkbmi.gait.gaitfile import load_gait
 
             load_gait(out / artifact, model)
+        elif stage == "bmi":
+            from walkbmi.control.orbit import default_orbit_path, load_orbit
+            from walkbmi.control.xifile import load_xi
+            from walkbmi.hybrid import HybridModel
+
+            orbit_path = out / "orbit.npz"
+            orbit = load_orbit(orbit_path if orbit_path.exists() else default_orbit_path(),
+                               HybridModel(model))
+            load_xi(out / artifact, orbit)
         else:
             from walkbmi.control.orbit import load_orbit
             from walkbmi.hybrid import HybridModel
@@ -121,10 +146,40 @@ def design(args) -> dict:
                                                 log=lambda m: bar.write(m))
         elif stage == "poincare":
             summary[stage] = stages.poincare_stage(args.out, data=args.data)
+        elif stage == "bmi":
+            summary[stage] = stages.bmi_stage(args.out, data=args.data,
+                                              log=lambda m: bar.write(m))
+        elif stage == "simulate":
+            summary[stage] = stages.simulate_stage(args.out, data=args.data)
+        elif stage == "replay":
+            summary[stage] = stages.replay_stage(args.out, data=args.data)
         seconds[stage] = time.perf_counter() - t
+    total = time.perf_counter() - t0
+    sim = summary["simulate"]
     summary.update(stages=list(DESIGN_STAGES), resumed=resumed, stage_seconds=seconds,
-                   total_seconds=time.perf_counter() - t0)
+                   stage_share={k: v / total for k, v in seconds.items()},
+                   fell_with_xi0=sim.get("fell_with_xi0"),
+                   final_distance_xi_star=sim["final_distance_xi_star"], steps=sim["steps"],
+                   rho_xi0=summary["bmi"]["rho"][0], rho_xi_star=summary["bmi"]["rho"][-1],
+                   replay_file=summary["replay"]["replay_file"], total_seconds=total)
+    bar.write(_design_report(summary))
     return summary
+
+
+def _design_report(s: dict) -> str:
+    """The human-readable final summary of ``walkbmi design``."""
+    b, sim = s["bmi"], s["simulate"]
+    lines = [
+        "walkbmi design: done in {:.0f} s ({})".format(
+            s["total_seconds"], ", ".join(f"{k} {v:.0f} s" for k, v in
+                                          s["stage_seconds"].items())),
+        f"  spectral radius rho(A): {b['rho'][0]:.4f} (xi0) -> {b['rho'][-1]:.4f} (xi*) in "
+        f"{b['iterations']} BMI iterations",
+        f"  {sim['steps']} steps with xi*: {sim['status_xi_star']}, distance to the orbit "
+        f"{sim['final_distance_xi_star']:.2e}; with xi0: {sim.get('status_xi0')}",
+        f"  figures and replay in {Path(s['replay_file']).parent}",
+    ]
+    return "\n".join(lines)
 
 
 def run(args) -> dict:
@@ -144,7 +199,20 @@ def run(args) -> dict:
     if args.stage == "bmi":
         return stages.bmi_stage(args.out, data=args.data, rho_target=args.rho_target,
                                 max_iterations=args.max_iterations, w=args.weight,
-                                log=lambda m: print(m, file=sys.stderr))
+                                log=lambda m: print(m, file=sys.stderr),
+                                **({} if args.gain_penalty is None else
+                                   {"mu": args.gain_penalty}))
+    if args.stage == "simulate":
+        from walkbmi.validation import Perturbation
+
+        given = {"yaw_deg": args.yaw, "roll_deg": args.roll, "pitch_deg": args.pitch,
+                 "torso_rate": args.torso_rate, "joint_rate": args.joint_rate}
+        perturbation = Perturbation(**{k: v for k, v in given.items() if v is not None})
+        return stages.simulate_stage(args.out, data=args.data, xi_file=args.xi,
+                                     n_steps=args.steps, perturbation=perturbation,
+                                     compare_xi0=not args.no_xi0)
+    if args.stage == "replay":
+        return stages.replay_stage(args.out, data=args.data, fps=args.fps)
     if args.stage == "design":
         return design(args)
     raise AssertionError(args.stage)

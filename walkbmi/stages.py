@@ -9,6 +9,9 @@ from pathlib import Path
 
 from walkbmi.coordinates import N_Q, N_U
 
+#: weight mu of the feedback-gain penalty in the BMI step (see walkbmi.bmi.conditioning)
+BMI_GAIN_PENALTY = 1e-4
+
 
 def _write_json(path: Path, obj) -> None:
     tmp = path.with_suffix(".json.tmp")
@@ -226,7 +229,8 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
     import numpy as np
 
     from walkbmi.control.orbit import fd_section_jacobian
-    from walkbmi.control.params import check_xi, xi0
+    from walkbmi.control.params import xi0
+    from walkbmi.control.xifile import load_xi
     from walkbmi.model.numeric import BipedModel
     from walkbmi.poincare.section import DIM
     from walkbmi.poincare.variational import PoincareJacobian
@@ -234,7 +238,7 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
     out = check_writable(out)
     model = BipedModel(data)
     orbit = _load_orbit_for(model, out)
-    xi = xi0() if xi_file is None else check_xi(np.load(xi_file))
+    xi = xi0() if xi_file is None else load_xi(xi_file, orbit)
     t0 = time.perf_counter()
     pj = PoincareJacobian(orbit)
     A = pj.jacobian(xi)
@@ -256,40 +260,143 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
 
 
 def bmi_stage(out: Path, data=None, rho_target: float = 0.75, max_iterations: int = 8,
-              w: float = 1000.0, log=None) -> dict:
+              w: float = 1000.0, mu: float = BMI_GAIN_PENALTY, log=None) -> dict:
     """The iterative BMI from xi0 on the orbit in ``out`` (or the packaged one); resumes from
-    ``out/bmi_checkpoint.npz``. Writes ``xi_star.npy``, ``bmi.json`` and
-    ``figures/bmi_rho.png``.
+    ``out/bmi_checkpoint.npz``. Writes ``xi_star.npz`` (:mod:`walkbmi.control.xifile`),
+    ``bmi.json`` and ``figures/bmi_rho.png``.
 
     Keys: ``iterations``, ``rho`` (one per iterate, xi0 first), ``rho_predicted``,
     ``converged``, ``seconds_per_iteration``, ``sensitivity_seconds``, ``sdp_seconds``,
-    ``theorem1_in_hull``, ``theorem1_distance``, ``rejected_steps``, ``xi_file``.
+    ``theorem1_in_hull``, ``theorem1_distance``, ``rejected_steps``, ``xi_file``,
+    ``gain_deviation_Nm`` (rms feedback-gain change from xi0 along the orbit, per iterate),
+    ``decoupling_conditioning`` (smallest sigma_min/sigma_max of H_i E_i per phase at xi*).
     """
     import numpy as np
 
+    from walkbmi.bmi.conditioning import conditioning, gain_deviation
     from walkbmi.bmi.iteration import run_bmi, theorem1_check
+    from walkbmi.control.xifile import save_xi
     from walkbmi.model.numeric import BipedModel
     from walkbmi.poincare.sensitivity import Sensitivity
     from walkbmi.poincare.variational import PoincareJacobian
 
+    if not w > 0:
+        raise ValueError(f"weight w must be positive, got {w}")
     out = check_writable(out)
     model = BipedModel(data)
     orbit = _load_orbit_for(model, out)
     pj = PoincareJacobian(orbit)
+    t0 = time.perf_counter()
     hist = run_bmi(Sensitivity(pj), rho_target=rho_target, max_iterations=max_iterations, w=w,
-                   checkpoint_dir=out, progress=log)
+                   mu=mu, checkpoint_dir=out, progress=log)
     xi_star = np.asarray(hist.xi[-1])
-    np.save(out / "xi_star.npy", xi_star)
     th = theorem1_check(hist.Ahat, pj.jacobian(xi_star))
+    gains = [float(np.linalg.norm(gain_deviation(pj, x, hist.xi[0])[0])) for x in hist.xi]
     summary = {"iterations": len(hist.xi) - 1, "rho": hist.rho,
                "rho_predicted": hist.rho_predicted, "converged": hist.rho[-1] <= rho_target,
                "rho_target": rho_target, "gamma": hist.gamma, "eta": hist.eta,
                "seconds_per_iteration": hist.seconds,
                "sensitivity_seconds": hist.sensitivity_seconds, "sdp_seconds": hist.sdp_seconds,
-               "theorem1_in_hull": th["in_hull"], "theorem1_distance": th["distance"],
-               "rejected_steps": hist.rejected, "xi_file": str(out / "xi_star.npy")}
+               "bmi_seconds": sum(hist.seconds), "theorem1_in_hull": th["in_hull"],
+               "theorem1_distance": th["distance"],
+               "theorem1_relative_distance": th["relative_distance"],
+               "rejected_steps": hist.rejected, "gain_deviation_Nm": gains,
+               "decoupling_conditioning": conditioning(pj, xi_star),
+               "xi_file": str(out / "xi_star.npz")}
+    save_xi(out / "xi_star.npz", xi_star, orbit, rho=hist.rho[-1], rho_xi0=hist.rho[0],
+            iterations=summary["iterations"], rho_history=hist.rho, weight=w, gain_penalty=mu,
+            made_by="walkbmi bmi", seconds=time.perf_counter() - t0)
     _bmi_figure(hist, out / "figures" / "bmi_rho.png")
     _write_json(out / "bmi.json", summary)
+    return summary
+
+
+def _load_xi_for(orbit, out: Path, xi_file=None):
+    """xi* from ``xi_file``, else ``out/xi_star.npz``, else the packaged default design."""
+    from walkbmi.control.xifile import default_xi_path, load_xi
+
+    if xi_file is None:
+        xi_file = out / "xi_star.npz"
+        if not xi_file.exists():
+            xi_file = default_xi_path()
+    return load_xi(xi_file, orbit), Path(xi_file)
+
+
+def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
+                   perturbation=None, compare_xi0: bool = True, progress: bool = True) -> dict:
+    """The closed-loop validation of :mod:`walkbmi.validation` with xi* (and xi0 for
+    comparison) from the same perturbed start. Writes ``simulate.json``, ``closed_loop.npz``
+    (the xi* walk, for ``walkbmi replay``), ``figures/phase_portraits.png`` (the paper's Fig. 2),
+    ``figures/phase_portraits_xi0.png`` and ``figures/poincare_distance.png``.
+
+    Keys: ``steps``, ``status_xi_star``, ``reason_xi_star``, ``final_distance_xi_star``,
+    ``rate_xi_star``, ``rho_xi_star``, ``admissible_xi_star``, ``violations_xi_star``,
+    ``extremes_xi_star``, ``fell_with_xi0``, ``status_xi0``, ``reason_xi0``, ``steps_xi0``,
+    ``final_distance_xi0``, ``rate_xi0``, ``rho_xi0``, ``perturbation``, ``simulate_seconds``
+    (the xi* run), ``xi_file``.
+    """
+    import numpy as np
+
+    from walkbmi.control.params import xi0
+    from walkbmi.model.numeric import BipedModel
+    from walkbmi.poincare.variational import PoincareJacobian
+    from walkbmi.validation import Perturbation, save_trajectory, validate
+    from walkbmi.viz.portraits import decay_plot, phase_portraits
+
+    out = check_writable(out)
+    perturbation = perturbation or Perturbation()
+    model = BipedModel(data)
+    orbit = _load_orbit_for(model, out)
+    xi_star, xi_path = _load_xi_for(orbit, out, xi_file)
+    pj = PoincareJacobian(orbit)
+    runs = {"xi_star": (xi_star, validate(orbit, xi_star, n_steps, perturbation,
+                                          progress=progress))}
+    if compare_xi0:
+        runs["xi0"] = (xi0(), validate(orbit, xi0(), n_steps, perturbation, progress=progress))
+    summary = {"steps": n_steps, "perturbation": perturbation.__dict__, "xi_file": str(xi_path)}
+    for tag, (xi, res) in runs.items():
+        summary.update(res.summary(suffix=f"_{tag}"))
+        summary[f"rho_{tag}"] = float(np.abs(np.linalg.eigvals(pj.jacobian(xi))).max())
+    res_star = runs["xi_star"][1]
+    summary["simulate_seconds"] = res_star.seconds
+    summary["final_distance_xi_star"] = res_star.final_distance
+    if compare_xi0:
+        summary["fell_with_xi0"] = runs["xi0"][1].status != "completed"
+    save_trajectory(out / "closed_loop.npz", res_star.trajectory)
+    fig_dir = out / "figures"
+    phase_portraits(res_star.trajectory, fig_dir / "phase_portraits.png",
+                    title=f"xi*: {res_star.steps} steps from a perturbed start "
+                          f"(rho(A) = {summary['rho_xi_star']:.3f})")
+    if compare_xi0:
+        r0 = runs["xi0"][1]
+        phase_portraits(r0.trajectory, fig_dir / "phase_portraits_xi0.png",
+                        title=f"xi0: {r0.status} after {r0.steps} steps "
+                              f"(rho(A) = {summary['rho_xi0']:.3f})")
+    decay_plot({f"{tag} (rho {summary[f'rho_{tag}']:.3f})": (r.distances, summary[f"rho_{tag}"])
+                for tag, (_, r) in runs.items()}, fig_dir / "poincare_distance.png")
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
+    _write_json(out / "simulate.json", summary)
+    return summary
+
+
+def replay_stage(out: Path, data=None, fps: float = 30.0) -> dict:
+    """Meshcat replay of the walk in ``out/closed_loop.npz`` (from ``walkbmi simulate``) as the
+    offline page ``figures/walk.html``. Keys: ``replay_file``, ``frames``, ``bytes``."""
+    from walkbmi.model.numeric import BipedModel
+    from walkbmi.validation import load_trajectory
+    from walkbmi.viz.replay import world_configurations, write_html
+
+    out = check_writable(out)
+    path = out / "closed_loop.npz"
+    if not path.exists():
+        raise FileNotFoundError(f"{path} not found: run `walkbmi simulate --out {out}` first")
+    model = BipedModel(data)
+    times, q_world = world_configurations(load_trajectory(path), fps=fps, model=model)
+    html = write_html(out / "figures" / "walk.html", model.params, times, q_world)
+    summary = {"replay_file": str(html), "frames": len(times), "bytes": html.stat().st_size}
+    _write_json(out / "replay.json", summary)
     return summary
 
 

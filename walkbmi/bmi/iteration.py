@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from walkbmi.bmi.conditioning import gain_deviation, relative_gains
 from walkbmi.bmi.step import BMIError, bmi_step
 from walkbmi.control.params import check_xi, xi0
 
@@ -85,8 +86,9 @@ def theorem1_check(Ahats, A_final) -> dict:
 
 
 def run_bmi(sensitivity, xi_start=None, rho_target: float = 0.75, max_iterations: int = 8,
-            w: float = 1000.0, eta_max: float = 4.0, eta_cap: float = 16.0,
-            checkpoint_dir=None, progress=None) -> BMIHistory:
+            w: float = 1000.0, eta_max: float = 16.0, eta_cap: float = 64.0,
+            kappa: float | None = 0.3, mu: float = 0.0, checkpoint_dir=None,
+            progress=None) -> BMIHistory:
     """Iterate BMI steps from ``xi_start`` (xi0) until rho(A) <= rho_target.
 
     Raises
@@ -109,10 +111,13 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = 0.75, max_iterations
         xi = np.asarray(hist.xi[-1])
         A, Abar = sensitivity.compute(xi)
         t_sens = time.perf_counter() - t0
+        decoupling = relative_gains(pj, xi) if kappa else None
+        gains = gain_deviation(pj, xi, hist.xi[0]) if mu > 0 else None
         sdp = 0.0
         while True:
             try:
-                step = bmi_step(A, Abar, w=w, eta_max=hist.eta_max)
+                step = bmi_step(A, Abar, w=w, eta_max=hist.eta_max, decoupling=decoupling,
+                                kappa=kappa, gains=gains, mu=mu)
                 sdp += step.sdp_seconds
             except BMIError:
                 if hist.eta_max < 1e-6:
@@ -124,10 +129,12 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = 0.75, max_iterations
             if rho_new < hist.rho[-1]:
                 break
             hist.rejected.append((it, hist.eta_max, rho_new))
+            # halve the step actually taken (eta_max may not have been the active bound)
+            shrunk = min(hist.eta_max, step.eta) / 2
             if progress:
                 progress(f"iteration {it + 1}: step rejected (rho {rho_new:.4f}), trust region "
-                         f"eta_max {hist.eta_max:.3g} -> {hist.eta_max / 2:.3g}")
-            hist.eta_max /= 2
+                         f"eta_max {hist.eta_max:.3g} -> {shrunk:.3g}")
+            hist.eta_max = shrunk
             if hist.eta_max < 1e-6:
                 raise BMIError("no step within the trust region lowers the spectral radius")
         predicted_gain = hist.rho[-1] - step.rho_predicted

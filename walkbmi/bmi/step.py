@@ -1,9 +1,21 @@
 """One BMI step (19)-(22) by alternating LMIs (cvxpy + Clarabel; PENBMI is not available).
 
-    min  -w gamma + eta
+    min  -w gamma + eta [+ w mu |c + L dxi|^2]
     s.t. [[W, Ahat W], [*, (1 - gamma) W]] >= margin I,   Ahat = A + sum_k Abar_k dxi_k   (20)
          [[I, dxi], [*, eta]] >= 0  (eta >= |dxi|^2),  eta <= eta_max                   (21)
+         |dH_i E_i(s) (H_i E_i(s))^-1|_F <= kappa  at the orbit nodes s     (conditioning)
          W >= I (normalization: the LMI is homogeneous in W)
+
+Two additions to the paper's problem, both convex in dxi, both optional:
+
+* the conditioning cones of :mod:`walkbmi.bmi.conditioning` (a trust region in the metric in
+  which the feedback actually changes; without them the first-order model (18) broke down after
+  six iterations in the first run, as ``H E`` drifted towards singularity);
+* a penalty ``mu |c + L dxi|^2`` on the linearized change of the feedback gains from xi0
+  (:func:`walkbmi.bmi.conditioning.gain_deviation`): rho(A) alone can be bought with large
+  gains, which amplify off-orbit transients.
+
+Strictness of (20) is an explicit margin; (22) is the sign of gamma checked by the caller.
 
 The product Ahat W is bilinear in (dxi, W). We alternate two convex blocks:
 
@@ -17,7 +29,8 @@ the objective worse than the previous block's value, up to the W-block's margin 
 the alternation stops when the objective improves by less than ``tol``: a partial optimum of the
 BMI (no block can improve), the guarantee of alternating methods; unlike the inner convex
 approximation of Tran Dinh et al. it does not certify a KKT point. gamma may be negative at an
-unstable start (rho(A) > 1), and is required positive only for success.
+unstable start (rho(A) > 1), and is required positive only for success. A failed or
+infeasible SDP raises :class:`BMIError` with the solvers' statuses, never a silent zero step.
 """
 from __future__ import annotations
 
@@ -64,8 +77,26 @@ def balance(A, Abar):
             Di[:, None, None] * Abar * scale[None, :, None])
 
 
-def dxi_block(A, Abar, W, w, eta_max, margin=1e-9, solver="CLARABEL"):
-    """The LMI in (dxi, gamma, eta) for fixed W. Returns (dxi, gamma, eta, seconds, status)."""
+def _decoupling_cones(dxi, decoupling, kappa):
+    """``|dH_i C_s|_F <= kappa`` for every node s (see :mod:`walkbmi.bmi.conditioning`), as one
+    column-norm constraint per phase: ``vec(dH C_s) = (C_s^T kron I) vec(dH)``."""
+    import cvxpy as cp
+
+    cons = []
+    for off, rows, C in decoupling:
+        n_s, n_c, _ = C.shape
+        G = np.concatenate([np.kron(Cs.T, np.eye(rows)) for Cs in C])  # (n_s rows^2, rows n_c)
+        X = cp.reshape(G @ dxi[off:off + rows * n_c], (rows * rows, n_s), order="F")
+        cons.append(cp.norm(X, 2, axis=0) <= kappa)
+    return cons
+
+
+def dxi_block(A, Abar, W, w, eta_max, margin=1e-9, solver="CLARABEL", decoupling=None,
+              kappa=0.3, gains=None, mu=0.0):
+    """The LMI in (dxi, gamma, eta) for fixed W. Returns (dxi, gamma, eta, seconds, status).
+
+    ``decoupling``: the per-phase relative gains of :func:`walkbmi.bmi.conditioning.relative_gains`;
+    when given, each step keeps ``|dH E (H E)^-1|_F <= kappa`` along the orbit."""
     import cvxpy as cp
 
     n, _, p = Abar.shape
@@ -81,7 +112,16 @@ def dxi_block(A, Abar, W, w, eta_max, margin=1e-9, solver="CLARABEL"):
     # would say the same at far greater cost)
     cons = [Ms >> margin * np.eye(2 * n), cp.sum_squares(dxi) <= eta, eta <= eta_max,
             gamma <= 1]
-    prob = cp.Problem(cp.Minimize(-gamma + eta / w), cons)  # (19) divided by w: better scaled
+    if decoupling:
+        cons += _decoupling_cones(dxi, decoupling, kappa)
+    objective = -gamma + eta / w  # (19) divided by w: better scaled
+    if gains is not None and mu > 0:
+        # |c + L dxi|^2 = |Q^T c + R dxi|^2 + |(I - Q Q^T) c|^2 with L = QR: a 275-row
+        # least-squares term instead of thousands of rows (the constant does not move dxi)
+        c, L = gains
+        Q, R = np.linalg.qr(L)
+        objective = objective + mu * cp.sum_squares(Q.T @ c + R @ dxi)
+    prob = cp.Problem(cp.Minimize(objective), cons)
     t0 = time.perf_counter()
     errors = []
     for name in (solver, "SCS"):  # SCS (first-order) as a fallback when Clarabel breaks down
@@ -100,7 +140,7 @@ def dxi_block(A, Abar, W, w, eta_max, margin=1e-9, solver="CLARABEL"):
 
 
 def bmi_step(A, Abar, w=1.0, eta_max=1.0, max_alternations=8, tol=1e-4,
-             delta=1e-3) -> StepResult:
+             delta=1e-3, decoupling=None, kappa=0.3, gains=None, mu=0.0) -> StepResult:
     """Solve (19)-(22) locally by alternating the W and dxi blocks (see module docstring)."""
     if not w > 0:
         raise ValueError(f"weight w must be positive, got {w}")
@@ -114,9 +154,12 @@ def bmi_step(A, Abar, w=1.0, eta_max=1.0, max_alternations=8, tol=1e-4,
     for it in range(1, max_alternations + 1):
         Ahat = A + Abar @ dxi
         W, _ = lyapunov_W(Ahat, delta)
-        dxi, gamma, eta, s, status = dxi_block(A, Abar, W, w, eta_max)
+        dxi, gamma, eta, s, status = dxi_block(A, Abar, W, w, eta_max, decoupling=decoupling,
+                                                    kappa=kappa, gains=gains, mu=mu)
         sdp_seconds += s
         obj = -w * gamma + eta
+        if gains is not None and mu > 0:
+            obj += w * mu * float(np.sum((gains[0] + gains[1] @ dxi) ** 2))
         if best is not None and obj > best[0] - tol:
             if obj < best[0]:
                 best = (obj, dxi, gamma, eta, W)

@@ -29,36 +29,45 @@ N_X = 2 * N_Q
 K2_COLUMNS = tuple(NON_TRANSLATIONAL) + tuple(N_Q + j for j in NON_TRANSLATIONAL)
 
 
-def _stage_derivatives(i, pieces, mats):
-    """df_cl/dx (28x28) and its derivatives w.r.t. this phase's parameters (n_p x 28 x 28)."""
+def gain_derivatives(i, pieces, mats):
+    """The feedback's state gain ``Gamma_x`` (8x28) at an orbit node and its derivatives with
+    respect to this phase's parameters (n_p x 8 x 28), in the xi order of
+    :mod:`walkbmi.control.params` (vec of ``H[:, 3:]`` column-major, ``k = c * rows + r``)."""
     F_x, F_u, W, Eu, extra = pieces
     if i != 2:
         H = mats[f"H{i}"]
         Minv = np.linalg.inv(H @ Eu)
         Gx = -Minv @ H @ W
-        R = W + Eu @ Gx
-        U = F_u @ Minv  # 28 x 8
-        # xi order: vec of H[:, 3:], column-major: k = c * 8 + r
-        dA = -np.einsum("ir,cj->crij", U, R[3:]).reshape(N_NT * N_U, N_X, N_X)
-        return F_x + F_u @ Gx, dA
+        R = W + Eu @ Gx  # d Gamma_x = -(H E)^-1 dH R
+        dG = -np.einsum("ar,cb->crab", Minv, R[3:]).reshape(N_NT * N_U, N_U, N_X)
+        return Gx, dG
     H, K2 = mats["H2"], mats["K2"]
     uA_prime, xd_prime = extra
     e_th = np.zeros(N_X)
     e_th[THETA_INDEX] = 1.0
     P = np.eye(N_X) - np.outer(xd_prime, e_th)
-    duA = uA_prime * e_th - (K2 @ P)[0]
+    duA = uA_prime * e_th - (K2 @ P)[0]  # the ankle law's gain (13)
     E_rem, E_A = Eu[:, REM], Eu[:, ANKLE_INPUT]
     Minv = np.linalg.inv(H @ E_rem)
     Grem = -Minv @ H @ (W + np.outer(E_A, duA))
     Gx = np.zeros((N_U, N_X))
     Gx[REM], Gx[ANKLE_INPUT] = Grem, duA
     R = W + np.outer(E_A, duA) + E_rem @ Grem
-    U = F_u[:, REM] @ Minv  # 28 x 7
-    dA_H = -np.einsum("ir,cj->crij", U, R[3:]).reshape(N_NT * (N_U - 1), N_X, N_X)
-    v = F_u[:, ANKLE_INPUT] - U @ (H @ E_A)
+    dG_H = np.zeros((N_NT * (N_U - 1), N_U, N_X))
+    dG_H[:, REM] = -np.einsum("ar,cb->crab", Minv, R[3:]).reshape(N_NT * (N_U - 1), N_U - 1,
+                                                                   N_X)
     d_duA = -P[list(K2_COLUMNS)]  # row k: d(duA)/d(K2 entry k)
-    dA_K = np.einsum("i,kj->kij", v, d_duA)
-    return F_x + F_u @ Gx, np.concatenate([dA_H, dA_K])
+    dG_K = np.zeros((len(K2_COLUMNS), N_U, N_X))
+    dG_K[:, ANKLE_INPUT] = d_duA
+    dG_K[:, REM] = np.einsum("a,kb->kab", -Minv @ H @ E_A, d_duA)
+    return Gx, np.concatenate([dG_H, dG_K])
+
+
+def _stage_derivatives(i, pieces, mats):
+    """df_cl/dx (28x28) and its derivatives w.r.t. this phase's parameters (n_p x 28 x 28)."""
+    F_x, F_u = pieces[0], pieces[1]
+    Gx, dG = gain_derivatives(i, pieces, mats)
+    return F_x + F_u @ Gx, F_u @ dG
 
 
 class Sensitivity:

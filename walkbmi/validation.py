@@ -1,0 +1,186 @@
+"""Closed-loop validation (paper Section V, Fig. 2): walk many steps from a perturbed start and
+watch the distance to the orbit on the Poincare section.
+
+The run starts at the beginning of a right stance (phase 1, just after the swing-heel strike)
+off the orbit, with the perturbation of :class:`Perturbation`:
+
+* a rigid rotation of the whole robot about the stance heel by ``yaw_deg`` (about the vertical),
+  ``roll_deg`` and ``pitch_deg`` (about the walking and lateral axes). Phase 1 pins only the heel
+  point, so every such rotation satisfies its contact constraints; the signs of roll and pitch are
+  chosen so that the swing foot (just lifting off at this instant) goes up, not into the ground;
+* ``torso_rate`` rad/s added to the yaw, roll and pitch rates (signs +, -, +) and ``joint_rate``
+  rad/s to the eight joint rates (+ on the stance leg, - on the swing leg), then projected onto
+  the admissible velocities ``J_1 qdot = 0``.
+
+On every crossing of S_{1->2} the distance ``|sigma(x_k) - sigma(x*)|`` in the 21 section
+coordinates is recorded. For an exponentially stable orbit it decays like ``rho(A)^k`` until it
+meets the integration error of the rollout (about 1e-8 for the default step).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from walkbmi.coordinates import IDX, N_Q
+from walkbmi.hybrid.simulator import project_velocity
+from walkbmi.model.kinematics import _rotation
+from walkbmi.poincare import section
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """The documented off-orbit start (see the module docstring)."""
+
+    yaw_deg: float = 3.0
+    roll_deg: float = 1.0
+    pitch_deg: float = 1.0
+    torso_rate: float = 0.2
+    joint_rate: float = 0.2
+
+
+def euler_zyx(R) -> tuple[float, float, float]:
+    """(yaw, roll, pitch) with ``R = Rz(yaw) Ry(roll) Rx(pitch)`` (the torso convention)."""
+    return (float(np.arctan2(R[1, 0], R[0, 0])), float(np.arcsin(-R[2, 0])),
+            float(np.arctan2(R[2, 1], R[2, 2])))
+
+
+def rotate_about_stance_heel(model, q, R_delta) -> np.ndarray:
+    """The configuration with the whole robot rotated by ``R_delta`` about the stance heel."""
+    q = np.array(q, dtype=float)
+    heel = model.point("st_h", q)
+    o, R = model.torso_frame(q)
+    o_new = heel + R_delta @ (np.asarray(o) - heel)
+    q[[IDX["x"], IDX["y"], IDX["z"]]] = o_new
+    q[[IDX["yaw"], IDX["roll"], IDX["pitch"]]] = euler_zyx(R_delta @ R)
+    return q
+
+
+def _swing_height(model, q) -> float:
+    return min(model.point(f"sw_{k}", q)[2] for k in ("h", "rt", "lt"))
+
+
+def perturbed_start(hybrid, x_start, perturbation: Perturbation = Perturbation()) -> np.ndarray:
+    """The perturbed phase-1 state from the orbit's phase-1 start ``x_start``."""
+    model = hybrid.model
+    p = perturbation
+    q0, qd0 = np.asarray(x_start[:N_Q]), np.asarray(x_start[N_Q:])
+    best = None
+    for s_roll in (1, -1):
+        for s_pitch in (1, -1):
+            R = (_rotation("z", np.radians(p.yaw_deg)) @ _rotation("y", s_roll *
+                 np.radians(p.roll_deg)) @ _rotation("x", s_pitch * np.radians(p.pitch_deg)))
+            q = rotate_about_stance_heel(model, q0, R)
+            if best is None or _swing_height(model, q) > _swing_height(model, best):
+                best = q
+    qd = qd0.copy()
+    qd[[IDX["yaw"], IDX["roll"], IDX["pitch"]]] += p.torso_rate * np.array([1.0, -1.0, 1.0])
+    for name in ("hip_roll", "hip_pitch", "knee", "ankle"):
+        qd[IDX[f"st_{name}"]] += p.joint_rate
+        qd[IDX[f"sw_{name}"]] -= p.joint_rate
+    qd = project_velocity(hybrid.domains[1], best, qd)
+    return np.concatenate([best, qd])
+
+
+@dataclass
+class ValidationResult:
+    """A closed-loop run: status, section distances per step, and the admissibility report."""
+
+    status: str
+    reason: str
+    steps: int
+    distances: list
+    rate: float | None
+    final_distance: float | None
+    admissible: bool
+    violations: list
+    extremes: dict
+    seconds: float
+    perturbation: dict
+    trajectory: object = field(repr=False, default=None)
+
+    def summary(self, suffix: str = "") -> dict:
+        """The figures as a flat dict, each key with ``suffix`` appended."""
+        keys = ("status", "reason", "steps", "rate", "final_distance", "admissible", "extremes",
+                "seconds", "distances")
+        out = {k + suffix: getattr(self, k) for k in keys}
+        out["violations" + suffix] = [str(v) for v in self.violations[:10]]
+        out["violating_steps" + suffix] = sorted({v.step for v in self.violations})
+        return out
+
+
+def decay_rate(distances, floor: float = 1e-7) -> float | None:
+    """Geometric decay rate per step: least-squares slope of ``log d_k`` over the steps before
+    the distance reaches ``floor`` (the integration error), skipping the first 3 (transient)."""
+    d = np.asarray(distances, dtype=float)
+    k = np.arange(len(d))
+    keep = (k >= 3) & (d > floor) & np.isfinite(d)
+    if keep.sum() < 3:
+        return None
+    slope = np.polyfit(k[keep], np.log(d[keep]), 1)[0]
+    return float(np.exp(slope))
+
+
+def validate(orbit, xi, n_steps: int = 100, perturbation: Perturbation = Perturbation(),
+             h: float = 1e-3, progress: bool = False, rollout=None) -> ValidationResult:
+    """Walk ``n_steps`` steps under ``Gamma(., xi)`` from :func:`perturbed_start`.
+
+    A fall is a result (``status == "fell"`` with the reason and step), not an exception.
+    """
+    from walkbmi.control.rollout import Rollout
+    from walkbmi.poincare.map import poincare_map
+
+    cl = orbit.closed_loop
+    rollout = rollout or Rollout(cl, h=h)
+    _, rec = poincare_map(cl, orbit.x_star, xi, record=True)
+    x0 = perturbed_start(cl.hybrid, rec["start"][1], perturbation)
+    z_star = section.to_coordinates(orbit.x_star)
+    distances = []
+    t0 = time.perf_counter()
+    traj = rollout.simulate(x0, xi, n_steps, start_phase=1, progress=progress,
+                            on_section=lambda _k, x: distances.append(
+                                float(np.linalg.norm(section.to_coordinates(x) - z_star))))
+    seconds = time.perf_counter() - t0
+    return ValidationResult(
+        status=traj.status, reason=traj.reason, steps=traj.steps_completed,
+        distances=distances, rate=decay_rate(distances),
+        final_distance=distances[-1] if distances else None, admissible=traj.admissible,
+        violations=traj.violations, extremes=traj.extremes, seconds=seconds,
+        perturbation=asdict(perturbation), trajectory=traj)
+
+
+def save_trajectory(path, trajectory) -> None:
+    """The segments (phase, step, t, x) and events of a walk, for the replay."""
+    from pathlib import Path
+
+    arrays = {}
+    for k, seg in enumerate(trajectory.segments):
+        arrays[f"t{k}"], arrays[f"x{k}"] = seg.t, seg.x
+    meta = np.array([[seg.phase, seg.step] for seg in trajectory.segments], dtype=int)
+    ev = trajectory.events
+    path = Path(path)
+    tmp = path.with_name(path.name + ".partial")
+    with open(tmp, "wb") as f:
+        np.savez_compressed(
+            f, segments=meta.reshape(-1, 2), status=np.array(trajectory.status),
+            reason=np.array(trajectory.reason), steps=trajectory.steps_completed,
+            events=np.array([[e.source, e.target, e.step, e.t] for e in ev]).reshape(-1, 4),
+            x_minus=np.array([e.x_minus for e in ev]).reshape(-1, 2 * N_Q),
+            x_plus=np.array([e.x_plus for e in ev]).reshape(-1, 2 * N_Q), **arrays)
+    tmp.replace(path)
+
+
+def load_trajectory(path):
+    """Inverse of :func:`save_trajectory` (inputs and forces are not kept)."""
+    from walkbmi.hybrid.simulator import Event, Segment, Trajectory
+
+    with np.load(path, allow_pickle=False) as z:
+        traj = Trajectory(status=str(z["status"]), reason=str(z["reason"]),
+                          steps_completed=int(z["steps"]))
+        for k, (phase, step) in enumerate(z["segments"]):
+            traj.segments.append(Segment(int(phase), int(step), z[f"t{k}"], z[f"x{k}"],
+                                         None, None))
+        for (src, tgt, step, t), xm, xp in zip(z["events"], z["x_minus"], z["x_plus"]):
+            traj.events.append(Event("", int(src), int(tgt), float(t), int(step), xm, xp))
+    return traj

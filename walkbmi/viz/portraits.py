@@ -1,0 +1,89 @@
+"""The paper's Fig. 2 (phase portraits of the torso Euler angles over many steps) and the decay
+of the distance to the orbit on the Poincare section.
+
+Coordinates are the simulator's: each step in the stance-leg frame (after every step the state
+is mirrored and the legs relabeled), so the periodic orbit is one closed curve. The discrete
+phases ("DP", the impacts with the relabeling) are drawn as straight jumps from the pre- to the
+post-impact state, as in the paper's figure.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from walkbmi.coordinates import IDX, N_Q
+
+PHASE_COLORS = {1: "tab:blue", 2: "tab:green", 3: "tab:orange", "DP": "tab:red"}
+PHASE_LABELS = {1: "P1 heel-roll", 2: "P2 flat-foot", 3: "P3 toe-roll", "DP": "DP impact"}
+ANGLES = ("yaw", "roll", "pitch")
+
+
+def _plt():
+    import matplotlib
+
+    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
+        matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def phase_portraits(trajectory, path=None, title: str = "", axes=None):
+    """Angle (deg) against rate (deg/s) of torso yaw, roll and pitch for every segment of a
+    :class:`walkbmi.hybrid.simulator.Trajectory`, coloured by phase. Returns the figure; writes
+    a PNG when ``path`` is given."""
+    plt = _plt()
+    if axes is None:
+        fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    else:
+        fig = axes[0].figure
+    seen = set()
+    for ax, name in zip(axes, ANGLES):
+        j = IDX[name]
+        for seg in trajectory.segments:
+            lab = PHASE_LABELS[seg.phase] if (name, seg.phase) not in seen else None
+            seen.add((name, seg.phase))
+            ax.plot(np.degrees(seg.x[:, j]), np.degrees(seg.x[:, N_Q + j]), lw=0.7,
+                    color=PHASE_COLORS[seg.phase], label=lab)
+        for k, ev in enumerate(e for e in trajectory.events if e.source != 2):
+            ax.plot(np.degrees([ev.x_minus[j], ev.x_plus[j]]),
+                    np.degrees([ev.x_minus[N_Q + j], ev.x_plus[N_Q + j]]), lw=0.5,
+                    color=PHASE_COLORS["DP"], label=PHASE_LABELS["DP"] if k == 0 else None)
+        ax.set_xlabel(f"torso {name} (deg)")
+        ax.set_ylabel(f"torso {name} rate (deg/s)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, loc="best")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=110)
+    return fig
+
+
+def decay_plot(runs: dict, path=None, ax=None):
+    """Distance to the fixed point on the section per step (log scale) for each labelled run:
+    ``runs = {label: (distances, rho)}``; ``rho`` (or None) draws the slope ``rho^k``."""
+    plt = _plt()
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(6, 4))
+    else:
+        fig = ax.figure
+    for label, (d, rho) in runs.items():
+        d = np.asarray(d, dtype=float)
+        line, = ax.semilogy(np.arange(len(d)), d, "o-", ms=2, lw=1, label=label)
+        if rho is not None and len(d):
+            k = np.arange(len(d))
+            ax.semilogy(k, d[0] * rho ** k, "--", lw=0.8, color=line.get_color(),
+                        label=f"{d[0]:.2g} x {rho:.3f}^k")
+    ax.set_xlabel("step k")
+    ax.set_ylabel("|sigma(x_k) - sigma(x*)|  (section coordinates)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=110)
+    return fig
