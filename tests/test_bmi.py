@@ -56,13 +56,14 @@ def test_bad_inputs_are_refused():
 def test_iteration_stabilizes_an_unstable_linear_family_and_resumes(tmp_path):
     rng = np.random.default_rng(2)
     fam = _family(rng, rho=1.2)
-    hist = run_bmi(fam, rho_target=0.6, max_iterations=1, w=100.0, eta_max=0.5,
+    # an abstract family has no orbit, so no decoupling matrices to guard (kappa=None)
+    hist = run_bmi(fam, rho_target=0.6, max_iterations=1, w=100.0, eta_max=0.5, kappa=None,
                    checkpoint_dir=tmp_path)
     assert len(hist.xi) == 2 and hist.rho[1] < hist.rho[0]
     saved = BMIHistory.load(tmp_path / "bmi_checkpoint.npz")
     np.testing.assert_array_equal(saved.xi[-1], hist.xi[-1])
     resumed = run_bmi(fam, rho_target=0.6, max_iterations=12, w=100.0, eta_max=0.5,
-                      checkpoint_dir=tmp_path)
+                      kappa=None, checkpoint_dir=tmp_path)
     np.testing.assert_array_equal(resumed.xi[1], hist.xi[1])  # finished iterations kept
     assert resumed.rho[-1] <= 0.6 and len(resumed.xi) > 2
     assert all(b < a for a, b in zip(resumed.rho, resumed.rho[1:]))
@@ -80,3 +81,60 @@ def test_theorem1_hull_check():
     assert inside["alpha"][0] == pytest.approx(0.3, abs=1e-6)
     outside = theorem1_check([M1, M2], M3)
     assert not outside["in_hull"] and outside["distance"] > 1
+
+
+@pytest.fixture(scope="module")
+def orbit_pj():
+    from walkbmi.control.orbit import default_orbit_path, load_orbit
+    from walkbmi.hybrid import HybridModel
+    from walkbmi.model import BipedModel
+    from walkbmi.poincare.variational import PoincareJacobian
+
+    return PoincareJacobian(load_orbit(default_orbit_path(), HybridModel(BipedModel())))
+
+
+def test_gain_deviation_is_the_linearization_of_the_feedback_gains(orbit_pj):
+    """c + L dxi against the gains recomputed at xi + dxi (error second order in dxi)."""
+    from walkbmi.bmi.conditioning import gain_deviation
+    from walkbmi.control.params import N_XI, xi0
+
+    rng = np.random.default_rng(5)
+    xi = xi0() + 0.05 * rng.normal(size=N_XI)
+    c, L = gain_deviation(orbit_pj, xi, xi0())
+    direction = rng.normal(size=N_XI)
+    errs = []
+    for t in (4e-3, 2e-3, 1e-3):
+        d = t * direction
+        exact, _ = gain_deviation(orbit_pj, xi + d, xi0())
+        errs.append(np.linalg.norm(exact - (c + L @ d)) / np.linalg.norm(L @ d))
+    # a correct linearization leaves a relative error proportional to |dxi|: halving the step
+    # halves it (a wrong L would leave an O(1) error that does not shrink)
+    assert errs[2] < 1e-2
+    for e_big, e_small in zip(errs, errs[1:]):
+        assert 0.4 < e_small / e_big < 0.6
+
+
+def test_step_on_the_orbit_keeps_the_decoupling_matrices_well_conditioned(orbit_pj):
+    """The conditioning cones hold after the step, so sigma_min(H E) falls by at most 1-kappa,
+    and the predicted rho decreases."""
+    from walkbmi.bmi.conditioning import decoupling_matrices, relative_gains
+    from walkbmi.control.params import unpack, xi0
+    from walkbmi.poincare.sensitivity import Sensitivity
+
+    xi = xi0()
+    A, Abar = Sensitivity(orbit_pj).compute(xi)
+    kappa = 0.3
+    step = bmi_step(A, Abar, w=1000.0, eta_max=16.0, decoupling=relative_gains(orbit_pj, xi),
+                    kappa=kappa)
+    assert step.rho_predicted < np.abs(np.linalg.eigvals(A)).max()
+    new = xi + step.dxi
+    for i in (1, 2, 3):
+        H, Es = decoupling_matrices(orbit_pj, i, xi, every=3)
+        H1, _ = decoupling_matrices(orbit_pj, i, new, every=3)
+        for E in Es:
+            X = (H1 - H) @ E @ np.linalg.inv(H @ E)
+            assert np.linalg.norm(X) <= kappa * (1 + 1e-5)
+            s0 = np.linalg.svd(H @ E, compute_uv=False)[-1]
+            s1 = np.linalg.svd(H1 @ E, compute_uv=False)[-1]
+            assert s1 >= (1 - kappa) * s0 * (1 - 1e-6)
+    assert unpack(new)["H1"].shape == (8, 14)

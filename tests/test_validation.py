@@ -41,7 +41,7 @@ def test_rollout_reproduces_the_orbit(orbit, rollout):
     cl = orbit.closed_loop
     x_plus, _ = cl.hybrid.reset(1, orbit.x_star)
     hits = []
-    traj = rollout.simulate(x_plus, xi, 2, start_phase=2, on_section=lambda k, x: hits.append(x))
+    traj = rollout.simulate(x_plus, xi, 3, start_phase=2, on_section=lambda k, x: hits.append(x))
     assert traj.status == "completed" and len(hits) == 2
     for x in hits:
         assert np.abs(x - orbit.x_star).max() < 1e-7

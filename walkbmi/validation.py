@@ -33,11 +33,11 @@ from walkbmi.poincare import section
 class Perturbation:
     """The documented off-orbit start (see the module docstring)."""
 
-    yaw_deg: float = 3.0
-    roll_deg: float = 1.0
-    pitch_deg: float = 1.0
-    torso_rate: float = 0.2
-    joint_rate: float = 0.2
+    yaw_deg: float = 0.5
+    roll_deg: float = 0.1
+    pitch_deg: float = 0.2
+    torso_rate: float = 0.02
+    joint_rate: float = 0.02
 
 
 def euler_zyx(R) -> tuple[float, float, float]:

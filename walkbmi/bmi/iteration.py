@@ -111,7 +111,7 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = 0.75, max_iterations
         xi = np.asarray(hist.xi[-1])
         A, Abar = sensitivity.compute(xi)
         t_sens = time.perf_counter() - t0
-        decoupling = relative_gains(pj, xi) if kappa else None
+        decoupling = relative_gains(pj, xi, every=6) if kappa else None
         gains = gain_deviation(pj, xi, hist.xi[0]) if mu > 0 else None
         sdp = 0.0
         while True:

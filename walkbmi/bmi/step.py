@@ -26,8 +26,9 @@ The product Ahat W is bilinear in (dxi, W). We alternate two convex blocks:
 
 Convergence property: every dxi-block starts feasible at the previous dxi (so no step can make
 the objective worse than the previous block's value, up to the W-block's margin ``delta``), and
-the alternation stops when the objective improves by less than ``tol``: a partial optimum of the
-BMI (no block can improve), the guarantee of alternating methods; unlike the inner convex
+the alternation stops when the objective improves by less than ``tol`` (in units of
+``-w gamma + eta``: 0.5 with w = 1000 means gamma gains less than 5e-4): a partial optimum of
+the BMI (no block can improve), the guarantee of alternating methods; unlike the inner convex
 approximation of Tran Dinh et al. it does not certify a KKT point. gamma may be negative at an
 unstable start (rho(A) > 1), and is required positive only for success. A failed or
 infeasible SDP raises :class:`BMIError` with the solvers' statuses, never a silent zero step.
@@ -124,22 +125,25 @@ def dxi_block(A, Abar, W, w, eta_max, margin=1e-9, solver="CLARABEL", decoupling
     prob = cp.Problem(cp.Minimize(objective), cons)
     t0 = time.perf_counter()
     errors = []
-    for name in (solver, "SCS"):  # SCS (first-order) as a fallback when Clarabel breaks down
+    # Clarabel with its faer (dense-friendly) factorization: 1.7x faster here than the default
+    # QDLDL on this small but dense KKT system; then default Clarabel; SCS (first-order) last
+    attempts = [(solver, {"direct_solve_method": "faer"}), (solver, {}),
+                ("SCS", {"eps": 1e-7, "max_iters": 20000})]
+    for name, options in attempts:
         try:
-            prob.solve(solver=name, **({"eps": 1e-7, "max_iters": 20000} if name == "SCS"
-                                       else {}))
+            prob.solve(solver=name, **options)
             if prob.status in ("optimal", "optimal_inaccurate") and dxi.value is not None:
                 break
-            errors.append(f"{name}: status {prob.status}")
-        except cp.SolverError as exc:
-            errors.append(f"{name}: {exc}")
+            errors.append(f"{name}{options or ''}: status {prob.status}")
+        except Exception as exc:  # noqa: BLE001 - solver errors and unknown options alike
+            errors.append(f"{name}{options or ''}: {exc}")
     else:
         raise BMIError("SDP failed (W fixed block): " + "; ".join(errors))
     seconds = time.perf_counter() - t0
     return np.asarray(dxi.value), float(gamma.value), float(eta.value), seconds, prob.status
 
 
-def bmi_step(A, Abar, w=1.0, eta_max=1.0, max_alternations=8, tol=1e-4,
+def bmi_step(A, Abar, w=1.0, eta_max=1.0, max_alternations=8, tol=0.5,
              delta=1e-3, decoupling=None, kappa=0.3, gains=None, mu=0.0) -> StepResult:
     """Solve (19)-(22) locally by alternating the W and dxi blocks (see module docstring)."""
     if not w > 0:

@@ -77,3 +77,9 @@ def xi_metadata(path) -> dict:
 
 def default_xi_path() -> Path:
     return Path(str(resources.files("walkbmi.control") / "data" / "xi_star_default.npz"))
+
+
+def default_bmi_history_path() -> Path:
+    """The packaged checkpoint of the BMI run that made the default xi* (a
+    :class:`walkbmi.bmi.iteration.BMIHistory`: every iterate, rho, predicted rho, Ahat, W)."""
+    return Path(str(resources.files("walkbmi.control") / "data" / "bmi_history_default.npz"))

@@ -9,6 +9,21 @@ matrix is propagated through the same Gauss-Legendre steps that give A (the deri
 discretization, exact for the computed A). Each parameter acts in one phase only; a phase's
 derivatives are chained through the other phases' (fixed) maps.
 
+:meth:`Sensitivity.compute` evaluates that same derivative in reverse (outer-product) form.
+One Gauss step is ``Phi_{n+1} = S_n Phi_n`` with ``S_n = I + h sum_j b_j A_j Z_j``,
+``Z = G^-1 [I; I; I]`` and ``G_jl = delta_jl I - h a_jl A_l``. Every parameter perturbs a
+stage matrix by a rank-1 term ``dA_l = u w^T`` (``u`` a column of ``-F_u (H E)^-1`` or, for K2,
+the ankle direction ``v``; ``w`` a row of ``R[3:]`` or of ``d(duA)/dK2``), and then
+
+    dS_n = (Q_l u) (w^T Z_l),   Q_l u = h b_l u + h^2 sum_j b_j A_j [G^-1 (a_{.l} (x) u)]_j,
+
+so ``dPhi = sum_n L_n dS_n R_n`` (``L_n = S_{N-1}..S_{n+1}``, ``R_n = S_{n-1}..S_0``). Folding the
+monodromy's other factors, the saltation projection, the section rows and ``T`` into ``L_n``
+(21 rows, a backward pass) and ``R_n`` (21 columns, a forward pass), each phase's block of
+A-bar is one GEMM over (step, stage) of 21-row left vectors and 21-column right vectors.
+:meth:`Sensitivity.compute_forward` keeps the direct propagation of ``dPhi`` (n_p x 28 x 28)
+through every step (slow; a check).
+
 Returns ``Abar`` with shape (21, 21, 275): ``A(xi + dxi) ~ A(xi) + sum_k Abar[:, :, k] dxi_k``,
 the matrix of equation (18).
 """
@@ -70,6 +85,38 @@ def _stage_derivatives(i, pieces, mats):
     return F_x + F_u @ Gx, F_u @ dG
 
 
+def _gain_factors(i, st, mats):
+    """Batched over orbit nodes (leading axis m): the closed-loop ``df_cl/dx`` (m x 28 x 28) and
+    the rank-1 factors of its parameter derivatives, ``U`` (m x 28 x n_u) and ``Wr``
+    (m x n_r x 28): ``dA / dxi_k = U[:, :, r] (x) Wr[c, :]`` for the pairs (r, c) of
+    :func:`gain_derivatives` (phases 1, 3: all r < 8, c < 11, k = c * 8 + r; phase 2: r < 7,
+    c < 11 for H2, k = c * 7 + r, and r = 7 with c = 11 + k' for K2 entry k')."""
+    F_x, F_u, W, Eu = st["F_x"], st["F_u"], st["W"], st["Eu"]
+    if i != 2:
+        H = mats[f"H{i}"]
+        Minv = np.linalg.inv(H @ Eu)
+        Gx = -Minv @ (H @ W)
+        R = W + Eu @ Gx
+        return F_x + F_u @ Gx, -F_u @ Minv, R[:, 3:]
+    H, K2 = mats["H2"], mats["K2"]
+    e_th = np.zeros(N_X)
+    e_th[THETA_INDEX] = 1.0
+    P = np.eye(N_X) - st["xd_prime"][:, :, None] * e_th
+    duA = st["uA_prime"][:, None] * e_th - np.einsum("b,mbc->mc", K2[0], P)
+    E_rem, E_A = Eu[:, :, REM], Eu[:, :, ANKLE_INPUT]
+    Minv = np.linalg.inv(H @ E_rem)
+    Wt = W + E_A[:, :, None] * duA[:, None, :]
+    Grem = -Minv @ (H @ Wt)
+    Gx = np.zeros((F_x.shape[0], N_U, N_X))
+    Gx[:, REM], Gx[:, ANKLE_INPUT] = Grem, duA
+    R = Wt + E_rem @ Grem
+    U_H = -F_u[:, :, REM] @ Minv
+    v = F_u[:, :, ANKLE_INPUT] + np.einsum("mar,mr->ma", U_H, E_A @ H.T)
+    U = np.concatenate([U_H, v[:, :, None]], axis=2)
+    Wr = np.concatenate([R[:, 3:], -P[:, list(K2_COLUMNS)]], axis=1)
+    return F_x + F_u @ Gx, U, Wr
+
+
 class Sensitivity:
     """A(xi) and A-bar(xi) on an orbit (reusing a :class:`PoincareJacobian`'s grid)."""
 
@@ -77,6 +124,111 @@ class Sensitivity:
         if jacobian.method != "gauss":
             raise ValueError("the sensitivity needs the Gauss-Legendre PoincareJacobian")
         self.pj = jacobian
+        self.seconds = None  # of the last compute() / compute_forward() call
+        self._stacked = {}
+
+    def _stack(self, i):
+        """The xi-independent node pieces of phase i stacked over (step, stage)."""
+        if i not in self._stacked:
+            nodes = [p for step in self.pj.nodes[i] for p in step]
+            st = {name: np.array([p[k] for p in nodes])
+                  for k, name in enumerate(("F_x", "F_u", "W", "Eu"))}
+            if i == 2:
+                st["uA_prime"] = np.array([float(p[4][0]) for p in nodes])
+                st["xd_prime"] = np.array([p[4][1] for p in nodes])
+            st["h"] = np.asarray(self.pj.steps[i], dtype=float)
+            self._stacked[i] = st
+        return self._stacked[i]
+
+    def _phase_steps(self, i, mats):
+        """All Gauss steps of phase i at once: the step matrices S (N x 28 x 28) and, per step
+        and stage, ``Q_l U_l`` (N x 3 x 28 x n_u) and ``Wr_l Z_l`` (N x 3 x n_r x 28)."""
+        st = self._stack(i)
+        h = st["h"]
+        n = h.size
+        A, U, Wr = _gain_factors(i, st, mats)
+        A = A.reshape(n, 3, N_X, N_X)
+        n_u = U.shape[2]
+        U = U.reshape(n, 3, N_X, n_u)
+        Wr = Wr.reshape(n, 3, Wr.shape[1], N_X)
+        # G (N x 84 x 84), block (j, l) = delta_jl I - h a_jl A_l
+        G = (-h[:, None, None, None, None] * GAUSS_A[None, :, :, None, None]
+             * A[:, None]).transpose(0, 1, 3, 2, 4).reshape(n, 3 * N_X, 3 * N_X)
+        G += np.eye(3 * N_X)
+        # right-hand sides: [I; I; I] for Z, and block j = a_jl U_l for each stage l
+        X = (GAUSS_A[None, :, None, :, None]
+             * U.transpose(0, 2, 1, 3)[:, None]).reshape(n, 3 * N_X, 3 * n_u)
+        rhs = np.concatenate([np.broadcast_to(np.tile(np.eye(N_X), (3, 1)),
+                                              (n, 3 * N_X, N_X)), X], axis=2)
+        sol = np.linalg.solve(G, rhs)
+        Z = sol[:, :, :N_X]
+        hbA = ((h[:, None] * GAUSS_B)[:, :, None, None] * A).transpose(0, 2, 1, 3).reshape(
+            n, N_X, 3 * N_X)  # [h b_1 A_1, h b_2 A_2, h b_3 A_3]
+        S = hbA @ Z
+        S += np.eye(N_X)
+        QU = (h[:, None, None] * hbA) @ sol[:, :, N_X:]  # h^2 sum_j b_j A_j [G^-1 X_l]_j
+        QU = QU.reshape(n, N_X, 3, n_u).transpose(0, 2, 1, 3)
+        QU += (h[:, None] * GAUSS_B)[:, :, None, None] * U
+        WZ = Wr @ Z.reshape(n, 3, N_X, N_X)
+        return S, QU, WZ
+
+    def compute(self, xi):
+        """(A (21x21), A-bar (21x21x275)) at xi (reverse accumulation; see the module doc)."""
+        t0 = time.perf_counter()
+        xi = check_xi(xi)
+        mats = unpack(xi)
+        pj = self.pj
+        Pi, M, steps = {}, {}, {}
+        for i in (1, 2, 3):
+            x_end, g = pj.guard[i]
+            f = pj.cl.rhs(i)(x_end, xi)[0]
+            Pi[i] = np.eye(N_X) - np.outer(f, g) / (g @ f)
+            steps[i] = self._phase_steps(i, mats)
+            Phi = np.eye(N_X)
+            for S in steps[i][0]:
+                Phi = S @ Phi
+            M[i] = Pi[i] @ Phi
+        D12, D31 = pj.D12, pj.D31
+        E = list(section.COORDS)
+        T = pj.T
+        mono = M[1] @ D31 @ M[3] @ M[2] @ D12
+        A = mono[E] @ T
+        Abar = np.zeros((section.DIM, section.DIM, N_XI))
+        left = {2: M[1] @ D31 @ M[3], 3: M[1] @ D31, 1: np.eye(N_X)}
+        right = {2: D12, 3: M[2] @ D12, 1: D31 @ M[3] @ M[2] @ D12}
+        nd = section.DIM
+        for i, sl in phase_slices().items():
+            S, QU, WZ = steps[i]
+            n = S.shape[0]
+            lam = np.empty((n, nd, N_X))  # rows E of left Pi S_{N-1}..S_{n+1}
+            rho = np.empty((n, N_X, nd))  # S_{n-1}..S_0 right T
+            lam[-1] = (left[i] @ Pi[i])[E]
+            for k in range(n - 1, 0, -1):
+                lam[k - 1] = lam[k] @ S[k]
+            rho[0] = right[i] @ T
+            for k in range(n - 1):
+                rho[k + 1] = S[k] @ rho[k]
+            Lv = (lam[:, None] @ QU).reshape(3 * n, nd, -1)  # (step, stage) x 21 x n_u
+            Rv = (WZ @ rho[:, None]).reshape(3 * n, -1, nd)  # (step, stage) x n_r x 21
+            # contract over (step, stage) as one small GEMM per output row a (a batched matmul:
+            # each product stays below OpenBLAS's threading threshold, which matters on a
+            # loaded 2-core machine where one threaded GEMM of this size can stall for ~16 ms)
+            Lt = np.ascontiguousarray(Lv.transpose(1, 2, 0))  # 21 x n_u x (step, stage)
+            if i != 2:
+                n_u, n_r = Lv.shape[2], Rv.shape[1]
+                X = (Lt @ Rv.reshape(3 * n, -1)).reshape(nd, n_u, n_r, nd)
+                Abar[:, :, sl] = X.transpose(0, 3, 2, 1).reshape(nd, nd, n_u * n_r)
+            else:
+                n_h = N_U - 1
+                RH = np.ascontiguousarray(Rv[:, :N_NT]).reshape(3 * n, -1)
+                X = (Lt[:, :n_h] @ RH).reshape(nd, n_h, N_NT, nd)
+                a = sl.start
+                Abar[:, :, a:a + n_h * N_NT] = X.transpose(0, 3, 2, 1).reshape(nd, nd, -1)
+                RK = np.ascontiguousarray(Rv[:, N_NT:]).reshape(3 * n, -1)
+                XK = (Lt[:, n_h:n_h + 1] @ RK).reshape(nd, len(K2_COLUMNS), nd)
+                Abar[:, :, a + n_h * N_NT:sl.stop] = XK.transpose(0, 2, 1)
+        self.seconds = time.perf_counter() - t0
+        return A, Abar
 
     def _phase(self, i, mats):
         pj = self.pj
@@ -106,8 +258,9 @@ class Sensitivity:
                                   for j in range(3))
         return Phi, dPhi
 
-    def compute(self, xi):
-        """(A (21x21), A-bar (21x21x275)) at xi."""
+    def compute_forward(self, xi):
+        """(A, A-bar) at xi by propagating the full dPhi (n_p x 28 x 28) through every Gauss
+        step: the reference for :meth:`compute` (same result; several times slower)."""
         t0 = time.perf_counter()
         xi = check_xi(xi)
         mats = unpack(xi)
