@@ -26,7 +26,8 @@ def design_run(tmp_path_factory):
 @pytest.mark.slow
 def test_design_summary(design_run):
     out, s, _ = design_run
-    assert s["stages"] == ["model", "gait", "orbit", "poincare"] and s["resumed"] == []
+    assert s["stages"] == ["model", "gait", "orbit", "poincare", "bmi", "simulate", "replay"]
+    assert s["resumed"] == []
     assert s["model"]["crosscheck"]["D_max_err"] < 1e-9
     g = s["gait"]
     for key in ("status", "speed_mps", "step_length_m", "durations_s", "ipopt_iterations",
@@ -40,6 +41,34 @@ def test_design_summary(design_run):
     p = s["poincare"]
     assert p["section_dim"] == 21 and p["fd_relative_error"] <= 1e-5
     assert len(p["eigenvalues"]) == 21
+    b = s["bmi"]
+    for key in ("iterations", "rho", "rho_predicted", "converged", "seconds_per_iteration",
+                "sensitivity_seconds", "sdp_seconds", "theorem1_in_hull", "xi_file"):
+        assert key in b
+    assert b["converged"] and b["rho"][-1] <= 0.75 and b["iterations"] <= 8
+    assert len(b["rho"]) == b["iterations"] + 1 and b["rho"][0] == pytest.approx(
+        p["spectral_radius"], rel=1e-9)
+    # the xi* file of this run gives the recorded spectral radius on this run's orbit
+    from walkbmi.control.orbit import load_orbit
+    from walkbmi.control.xifile import load_xi
+    from walkbmi.hybrid import HybridModel
+    from walkbmi.model import BipedModel
+    from walkbmi.poincare.variational import PoincareJacobian
+
+    orbit = load_orbit(out / "orbit.npz", HybridModel(BipedModel()))
+    A = PoincareJacobian(orbit).jacobian(load_xi(b["xi_file"], orbit))
+    assert np.abs(np.linalg.eigvals(A)).max() == pytest.approx(b["rho"][-1], abs=1e-8)
+    v = s["simulate"]
+    assert v["status_xi_star"] == "completed" and v["steps_xi_star"] == 100
+    assert v["final_distance_xi_star"] <= 1e-6
+    assert v["rate_xi_star"] == pytest.approx(b["rho"][-1], abs=0.05)
+    assert s["final_distance_xi_star"] == v["final_distance_xi_star"] and s["steps"] == 100
+    assert s["fell_with_xi0"] == (v["status_xi0"] != "completed")
+    for name in ("phase_portraits.png", "phase_portraits_xi0.png", "poincare_distance.png",
+                 "bmi_rho.png", "walk.html"):
+        assert (out / "figures" / name).stat().st_size > 10_000, name
+    assert Path(s["replay_file"]) == out / "figures" / "walk.html"
+    assert s["total_seconds"] >= sum(s["stage_seconds"].values()) * 0.99
 
 
 @pytest.mark.slow
@@ -59,6 +88,12 @@ def test_design_reproduces_committed_artifacts(design_run, model):
         __import__("walkbmi.poincare.variational", fromlist=["x"]).PoincareJacobian(o_old)
         .jacobian(__import__("walkbmi.control.params", fromlist=["x"]).xi0()))).max()
     assert s["poincare"]["spectral_radius"] == pytest.approx(committed_rho, rel=1e-4)
+    # the BMI on the fresh orbit retraces the committed run (same decisions, same radii)
+    from walkbmi.control.xifile import default_xi_path, xi_metadata
+
+    committed_bmi = xi_metadata(default_xi_path())["rho_history"]
+    assert len(s["bmi"]["rho"]) == len(committed_bmi)
+    np.testing.assert_allclose(s["bmi"]["rho"], committed_bmi, atol=1e-3)
 
 
 @pytest.mark.slow
@@ -68,4 +103,4 @@ def test_design_resumes(design_run):
                           text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     s = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert s["resumed"] == ["gait", "orbit"]
+    assert s["resumed"] == ["gait", "orbit", "poincare", "bmi", "simulate", "replay"]

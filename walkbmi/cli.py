@@ -88,11 +88,16 @@ def _print_summary(stage: str, summary: dict, as_json: bool) -> None:
             print(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")
 
 
+#: the artifact whose presence (with the stage's JSON summary) marks a stage as finished
+ARTIFACTS = {"gait": "gait.npz", "orbit": "orbit.npz", "poincare": "A.npy",
+             "bmi": "xi_star.npz", "simulate": "closed_loop.npz", "replay": "figures/walk.html"}
+
+
 def _resumable(stage: str, out: Path, data) -> dict | None:
     """The saved summary of a finished stage whose artifact is valid for this model, or None."""
     from walkbmi.model.numeric import BipedModel
 
-    artifact = {"gait": "gait.npz", "orbit": "orbit.npz", "bmi": "xi_star.npz"}.get(stage)
+    artifact = ARTIFACTS.get(stage)
     summary = out / f"{stage}.json"
     if artifact is None or not (out / artifact).exists() or not summary.exists():
         return None
@@ -102,20 +107,14 @@ def _resumable(stage: str, out: Path, data) -> dict | None:
             from walkbmi.gait.gaitfile import load_gait
 
             load_gait(out / artifact, model)
-        elif stage == "bmi":
-            from walkbmi.control.orbit import default_orbit_path, load_orbit
+        elif stage in ("orbit", "bmi"):
+            from walkbmi.control.orbit import load_orbit
             from walkbmi.control.xifile import load_xi
             from walkbmi.hybrid import HybridModel
 
-            orbit_path = out / "orbit.npz"
-            orbit = load_orbit(orbit_path if orbit_path.exists() else default_orbit_path(),
-                               HybridModel(model))
-            load_xi(out / artifact, orbit)
-        else:
-            from walkbmi.control.orbit import load_orbit
-            from walkbmi.hybrid import HybridModel
-
-            load_orbit(out / artifact, HybridModel(model))
+            orbit = load_orbit(out / "orbit.npz", HybridModel(model))
+            if stage == "bmi":
+                load_xi(out / artifact, orbit)
     except Exception:  # noqa: BLE001 - anything unusable is simply recomputed
         return None
     return json.loads(summary.read_text())
@@ -129,11 +128,13 @@ def design(args) -> dict:
 
     t0 = time.perf_counter()
     summary, seconds, resumed = {}, {}, []
+    stale = False  # once a stage is recomputed, every later stage is recomputed too
     bar = tqdm(DESIGN_STAGES, desc="walkbmi design", file=sys.stderr)
     for stage in bar:
         bar.set_postfix(stage=stage)
         t = time.perf_counter()
-        previous = _resumable(stage, args.out, args.data)
+        previous = None if stale else _resumable(stage, args.out, args.data)
+        stale = stale or (previous is None and stage != "model")  # the model is only checked
         if previous is not None:
             summary[stage] = previous
             resumed.append(stage)

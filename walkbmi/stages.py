@@ -275,7 +275,7 @@ def bmi_stage(out: Path, data=None, rho_target: float = 0.75, max_iterations: in
 
     from walkbmi.bmi.conditioning import conditioning, gain_deviation
     from walkbmi.bmi.iteration import run_bmi, theorem1_check
-    from walkbmi.control.xifile import save_xi
+    from walkbmi.control.xifile import orbit_fingerprint, save_xi
     from walkbmi.model.numeric import BipedModel
     from walkbmi.poincare.sensitivity import Sensitivity
     from walkbmi.poincare.variational import PoincareJacobian
@@ -288,7 +288,7 @@ def bmi_stage(out: Path, data=None, rho_target: float = 0.75, max_iterations: in
     pj = PoincareJacobian(orbit)
     t0 = time.perf_counter()
     hist = run_bmi(Sensitivity(pj), rho_target=rho_target, max_iterations=max_iterations, w=w,
-                   mu=mu, checkpoint_dir=out, progress=log)
+                   mu=mu, checkpoint_dir=out, progress=log, fingerprint=orbit_fingerprint(orbit))
     xi_star = np.asarray(hist.xi[-1])
     th = theorem1_check(hist.Ahat, pj.jacobian(xi_star))
     gains = [float(np.linalg.norm(gain_deviation(pj, x, hist.xi[0])[0])) for x in hist.xi]

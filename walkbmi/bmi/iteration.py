@@ -39,13 +39,14 @@ class BMIHistory:
     W: list = field(default_factory=list)
     rejected: list = field(default_factory=list)  # (iteration, eta_max, rho_true)
     eta_max: float = 1.0
+    orbit: str = ""  # fingerprint of the orbit the run belongs to (walkbmi.control.xifile)
 
     def save(self, path: Path) -> None:
         arrays = {"xi": np.array(self.xi), "Ahat": np.array(self.Ahat).reshape(-1, 21, 21),
                   "W": np.array(self.W).reshape(-1, 21, 21)}
         meta = {k: getattr(self, k) for k in ("rho", "rho_predicted", "gamma", "eta", "seconds",
                                               "sensitivity_seconds", "sdp_seconds", "rejected",
-                                              "eta_max")}
+                                              "eta_max", "orbit")}
         tmp = path.with_name(path.name + ".partial")
         with open(tmp, "wb") as f:
             np.savez(f, meta=np.array(json.dumps(meta)), **arrays)
@@ -88,7 +89,7 @@ def theorem1_check(Ahats, A_final) -> dict:
 def run_bmi(sensitivity, xi_start=None, rho_target: float = 0.75, max_iterations: int = 8,
             w: float = 1000.0, eta_max: float = 16.0, eta_cap: float = 64.0,
             kappa: float | None = 0.3, mu: float = 0.0, checkpoint_dir=None,
-            progress=None) -> BMIHistory:
+            progress=None, fingerprint: str = "") -> BMIHistory:
     """Iterate BMI steps from ``xi_start`` (xi0) until rho(A) <= rho_target.
 
     Raises
@@ -98,13 +99,20 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = 0.75, max_iterations
     """
     pj = sensitivity.pj
     path = Path(checkpoint_dir) / "bmi_checkpoint.npz" if checkpoint_dir else None
+    hist = None
     if path is not None and path.exists():
         hist = BMIHistory.load(path)
-    else:
+        if hist.orbit != fingerprint:  # a run on another orbit: its iterates mean nothing here
+            if progress:
+                progress(f"{path} belongs to another orbit ({hist.orbit or '?'}); starting over")
+            hist = None
+        elif progress:
+            progress(f"resuming from {path}: {len(hist.xi) - 1} iterations done")
+    if hist is None:
         xi = check_xi(xi0() if xi_start is None else xi_start)
         A = pj.jacobian(xi)
         hist = BMIHistory(xi=[xi], rho=[float(np.abs(np.linalg.eigvals(A)).max())],
-                          eta_max=eta_max)
+                          eta_max=eta_max, orbit=fingerprint)
     it = len(hist.xi) - 1
     while hist.rho[-1] > rho_target and it < max_iterations:
         t0 = time.perf_counter()

@@ -117,11 +117,8 @@ def dxi_block(A, Abar, W, w, eta_max, margin=1e-9, solver="CLARABEL", decoupling
         cons += _decoupling_cones(dxi, decoupling, kappa)
     objective = -gamma + eta / w  # (19) divided by w: better scaled
     if gains is not None and mu > 0:
-        # |c + L dxi|^2 = |Q^T c + R dxi|^2 + |(I - Q Q^T) c|^2 with L = QR: a 275-row
-        # least-squares term instead of thousands of rows (the constant does not move dxi)
-        c, L = gains
-        Q, R = np.linalg.qr(L)
-        objective = objective + mu * cp.sum_squares(Q.T @ c + R @ dxi)
+        c, R = gains  # compressed by compress_least_squares
+        objective = objective + mu * cp.sum_squares(c + R @ dxi)
     prob = cp.Problem(cp.Minimize(objective), cons)
     t0 = time.perf_counter()
     errors = []
@@ -143,6 +140,16 @@ def dxi_block(A, Abar, W, w, eta_max, margin=1e-9, solver="CLARABEL", decoupling
     return np.asarray(dxi.value), float(gamma.value), float(eta.value), seconds, prob.status
 
 
+def compress_least_squares(c, L):
+    """``(c', R)`` with ``|c + L x|^2 = |c' + R x|^2 + const`` and R square (p x p): the
+    thousands of rows of the gain penalty become p = 275 (Cholesky of the Gram matrix, with a
+    relative ridge of 1e-12 for rank deficiency)."""
+    G = L.T @ L
+    G[np.diag_indices_from(G)] += 1e-12 * np.trace(G) / len(G)
+    U = np.linalg.cholesky(G).T  # G = U^T U
+    return np.linalg.solve(U.T, L.T @ c), U
+
+
 def bmi_step(A, Abar, w=1.0, eta_max=1.0, max_alternations=8, tol=0.5,
              delta=1e-3, decoupling=None, kappa=0.3, gains=None, mu=0.0) -> StepResult:
     """Solve (19)-(22) locally by alternating the W and dxi blocks (see module docstring)."""
@@ -151,6 +158,9 @@ def bmi_step(A, Abar, w=1.0, eta_max=1.0, max_alternations=8, tol=0.5,
     if not np.all(np.isfinite(Abar)):
         raise ValueError("sensitivity A-bar has non-finite entries")
     A, Abar = balance(A, Abar)
+    penalized = gains is not None and mu > 0
+    if penalized:
+        gains = compress_least_squares(*gains)  # (objective values shift by a constant)
     dxi = np.zeros(Abar.shape[2])
     best = None
     sdp_seconds = 0.0
@@ -162,7 +172,7 @@ def bmi_step(A, Abar, w=1.0, eta_max=1.0, max_alternations=8, tol=0.5,
                                                     kappa=kappa, gains=gains, mu=mu)
         sdp_seconds += s
         obj = -w * gamma + eta
-        if gains is not None and mu > 0:
+        if penalized:
             obj += w * mu * float(np.sum((gains[0] + gains[1] @ dxi) ** 2))
         if best is not None and obj > best[0] - tol:
             if obj < best[0]:
