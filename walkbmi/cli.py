@@ -167,6 +167,10 @@ def design(args) -> dict:
     return summary
 
 
+def _fmt(value) -> str:
+    return "n/a" if value is None else f"{value:.2e}"
+
+
 def _design_report(s: dict) -> str:
     """The human-readable final summary of ``walkbmi design``."""
     b, sim = s["bmi"], s["simulate"]
@@ -176,8 +180,10 @@ def _design_report(s: dict) -> str:
                                           s["stage_seconds"].items())),
         f"  spectral radius rho(A): {b['rho'][0]:.4f} (xi0) -> {b['rho'][-1]:.4f} (xi*) in "
         f"{b['iterations']} BMI iterations",
-        f"  {sim['steps']} steps with xi*: {sim['status_xi_star']}, distance to the orbit "
-        f"{sim['final_distance_xi_star']:.2e}; with xi0: {sim.get('status_xi0')}",
+        f"  {sim['steps']} steps with xi*: {sim['status_xi_star']} ({sim['reason_xi_star'] or 'ok'})"
+        f", distance to the orbit {_fmt(sim['final_distance_xi_star'])}; with xi0: "
+        f"{sim.get('status_xi0')} ({sim.get('reason_xi0') or 'ok'}), distance "
+        f"{_fmt(sim.get('final_distance_xi0'))}",
         f"  figures and replay in {Path(s['replay_file']).parent}",
     ]
     return "\n".join(lines)

@@ -269,12 +269,15 @@ def bmi_stage(out: Path, data=None, rho_target: float = 0.75, max_iterations: in
     ``converged``, ``seconds_per_iteration``, ``sensitivity_seconds``, ``sdp_seconds``,
     ``theorem1_in_hull``, ``theorem1_distance``, ``rejected_steps``, ``xi_file``,
     ``gain_deviation_Nm`` (rms feedback-gain change from xi0 along the orbit, per iterate),
-    ``decoupling_conditioning`` (smallest sigma_min/sigma_max of H_i E_i per phase at xi*).
+    ``decoupling_conditioning`` (smallest sigma_min/sigma_max of H_i E_i per phase at xi*),
+    ``orbit_drift`` (max |P(x*, xi*) - x*|: the orbit's invariance, Assumption 3) and
+    ``orbit_control_error_Nm`` (largest |Gamma(x, xi*) - Gamma(x, xi0)| along the orbit).
     """
     import numpy as np
 
     from walkbmi.bmi.conditioning import conditioning, gain_deviation
     from walkbmi.bmi.iteration import run_bmi, theorem1_check
+    from walkbmi.control.orbit import invariance_error
     from walkbmi.control.xifile import orbit_fingerprint, save_xi
     from walkbmi.model.numeric import BipedModel
     from walkbmi.poincare.sensitivity import Sensitivity
@@ -292,6 +295,9 @@ def bmi_stage(out: Path, data=None, rho_target: float = 0.75, max_iterations: in
     xi_star = np.asarray(hist.xi[-1])
     th = theorem1_check(hist.Ahat, pj.jacobian(xi_star))
     gains = [float(np.linalg.norm(gain_deviation(pj, x, hist.xi[0])[0])) for x in hist.xi]
+    # Assumption 3 says the orbit does not move with xi; measure it at xi* (no re-polish is
+    # needed while this stays at the fixed point's own accuracy)
+    drift = invariance_error(orbit, xi_star)
     summary = {"iterations": len(hist.xi) - 1, "rho": hist.rho,
                "rho_predicted": hist.rho_predicted, "converged": hist.rho[-1] <= rho_target,
                "rho_target": rho_target, "gamma": hist.gamma, "eta": hist.eta,
@@ -302,6 +308,8 @@ def bmi_stage(out: Path, data=None, rho_target: float = 0.75, max_iterations: in
                "theorem1_relative_distance": th["relative_distance"],
                "rejected_steps": hist.rejected, "gain_deviation_Nm": gains,
                "decoupling_conditioning": conditioning(pj, xi_star),
+               "orbit_drift": drift["fixed_point_error"],
+               "orbit_control_error_Nm": drift["control_error"],
                "xi_file": str(out / "xi_star.npz")}
     save_xi(out / "xi_star.npz", xi_star, orbit, rho=hist.rho[-1], rho_xi0=hist.rho[0],
             iterations=summary["iterations"], rho_history=hist.rho, weight=w, gain_penalty=mu,
