@@ -172,6 +172,13 @@ class Sensitivity:
         WZ = Wr @ Z.reshape(n, 3, N_X, N_X)
         return S, QU, WZ
 
+    def _saltation(self, i, xi):
+        """The saltation projection at phase i's guard (xi-independent on the invariant orbit,
+        where f_cl equals the nominal vector field)."""
+        x_end, g = self.pj.guard[i]
+        f = self.pj.cl.rhs(i)(x_end, xi)[0]
+        return np.eye(N_X) - np.outer(f, g) / (g @ f)
+
     def compute(self, xi):
         """(A (21x21), A-bar (21x21x275)) at xi (reverse accumulation; see the module doc)."""
         t0 = time.perf_counter()
@@ -180,9 +187,7 @@ class Sensitivity:
         pj = self.pj
         Pi, M, steps = {}, {}, {}
         for i in (1, 2, 3):
-            x_end, g = pj.guard[i]
-            f = pj.cl.rhs(i)(x_end, xi)[0]
-            Pi[i] = np.eye(N_X) - np.outer(f, g) / (g @ f)
+            Pi[i] = self._saltation(i, xi)
             steps[i] = self._phase_steps(i, mats)
             Phi = np.eye(N_X)
             for S in steps[i][0]:
@@ -267,9 +272,7 @@ class Sensitivity:
         pj = self.pj
         Pi, M, dM = {}, {}, {}
         for i in (1, 2, 3):
-            x_end, g = pj.guard[i]
-            f = pj.cl.rhs(i)(x_end, xi)[0]
-            Pi[i] = np.eye(N_X) - np.outer(f, g) / (g @ f)
+            Pi[i] = self._saltation(i, xi)
             Phi, dPhi = self._phase(i, mats)
             M[i] = Pi[i] @ Phi
             dM[i] = np.einsum("ab,kbc->kac", Pi[i], dPhi)
