@@ -33,11 +33,11 @@ from walkbmi.poincare import section
 class Perturbation:
     """The documented off-orbit start (see the module docstring)."""
 
-    yaw_deg: float = 0.5
-    roll_deg: float = 0.1
-    pitch_deg: float = 0.2
-    torso_rate: float = 0.02
-    joint_rate: float = 0.02
+    yaw_deg: float = 0.3
+    roll_deg: float = 0.05
+    pitch_deg: float = 0.1
+    torso_rate: float = 0.01
+    joint_rate: float = 0.01
 
 
 def euler_zyx(R) -> tuple[float, float, float]:

@@ -9,7 +9,9 @@ rejected and eta_max halved (the paper's algorithm stops instead; rejected steps
 a step that does at least half as well as predicted doubles it (up to ``eta_cap``).
 
 Each accepted iteration is checkpointed to ``<dir>/bmi_checkpoint.npz`` (xi, rho, predicted rho,
-gamma, eta, seconds, the Ahat^l and W^l for Theorem 1); :func:`run_bmi` resumes from it.
+gamma, eta, seconds, the Ahat^l in section coordinates for Theorem 1, and the Lyapunov W^l in
+the balanced coordinates of that step, see :func:`walkbmi.bmi.step.balance`); :func:`run_bmi`
+resumes from it.
 """
 from __future__ import annotations
 

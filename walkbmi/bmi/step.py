@@ -4,7 +4,7 @@
     s.t. [[W, Ahat W], [*, (1 - gamma) W]] >= margin I,   Ahat = A + sum_k Abar_k dxi_k   (20)
          [[I, dxi], [*, eta]] >= 0  (eta >= |dxi|^2),  eta <= eta_max                   (21)
          |dH_i E_i(s) (H_i E_i(s))^-1|_F <= kappa  at the orbit nodes s     (conditioning)
-         W >= I (normalization: the LMI is homogeneous in W)
+         lambda_max(W) = 1 (normalization: the LMI is homogeneous in W)
 
 Two additions to the paper's problem, both convex in dxi, both optional:
 
@@ -59,7 +59,8 @@ class StepResult:
 
 
 def lyapunov_W(A, delta=1e-3):
-    """W >= I with ``A W A^T <= (rho(A) + delta)^2 W`` (discrete Lyapunov, scaled)."""
+    """W > 0, scaled to ``lambda_max(W) = 1``, with ``A W A^T <= (rho(A) + delta)^2 W``
+    (discrete Lyapunov)."""
     rho = float(np.max(np.abs(np.linalg.eigvals(A))))
     As = A / (rho + delta)
     W = sla.solve_discrete_lyapunov(As, np.eye(A.shape[0]))

@@ -146,6 +146,10 @@ class Rollout:
         t, n = 0.0, 0
         g_prev = float(np.asarray(self.hybrid.guards[i].value(x)).item())
         status, reason = "guard", ""
+        if np.min(step(x, xi, 0.0)[2]) < 0:  # a phase that starts below a fall margin (the
+            # zero crossing alone would miss it), as in HybridModel.simulate
+            seg = Segment(i, step_index, t0 + np.array(ts), np.array(xs), None, None)
+            return seg, x.copy(), "fell", self._fall_reason(i, x) + " (at the phase start)"
         while True:
             out = step(x, xi, self.h)
             xn, g, falls = out
