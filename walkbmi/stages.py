@@ -19,6 +19,17 @@ def _write_json(path: Path, obj) -> None:
     tmp.replace(path)
 
 
+def _file_pyplot():
+    """pyplot for stages that only write figure files (Agg, unless a backend is already set
+    up, e.g. inside a notebook)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def check_writable(out: Path) -> Path:
     """Create the output folder and make sure it is writable, with a clear error if not."""
     out = Path(out)
@@ -75,10 +86,7 @@ def model_stage(out: Path, data=None, regenerate: bool = False, urdf=None,
 
 
 def _model_figure(params, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    plt = _file_pyplot()
 
     from walkbmi.coordinates import IDX
     from walkbmi.viz.stick import draw, standing_configuration
@@ -367,10 +375,10 @@ def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
         summary[f"rho_{tag}"] = float(np.abs(np.linalg.eigvals(pj.jacobian(xi))).max())
     res_star = runs["xi_star"][1]
     summary["simulate_seconds"] = res_star.seconds
-    summary["final_distance_xi_star"] = res_star.final_distance
     if compare_xi0:
         summary["fell_with_xi0"] = runs["xi0"][1].status != "completed"
     save_trajectory(out / "closed_loop.npz", res_star.trajectory)
+    plt = _file_pyplot()
     fig_dir = out / "figures"
     phase_portraits(res_star.trajectory, fig_dir / "phase_portraits.png",
                     title=f"xi*: {res_star.steps} steps from a perturbed start "
@@ -382,8 +390,6 @@ def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
                               f"(rho(A) = {summary['rho_xi0']:.3f})")
     decay_plot({f"{tag} (rho {summary[f'rho_{tag}']:.3f})": (r.distances, summary[f"rho_{tag}"])
                 for tag, (_, r) in runs.items()}, fig_dir / "poincare_distance.png")
-    import matplotlib.pyplot as plt
-
     plt.close("all")
     _write_json(out / "simulate.json", summary)
     return summary
@@ -409,10 +415,7 @@ def replay_stage(out: Path, data=None, fps: float = 30.0) -> dict:
 
 
 def _bmi_figure(hist, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    plt = _file_pyplot()
 
     path.parent.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(5, 3.5))

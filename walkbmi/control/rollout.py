@@ -29,7 +29,7 @@ from walkbmi.control.phasing import THETA_INDEX
 from walkbmi.coordinates import IDX, N_Q
 from walkbmi.hybrid import guards as G
 from walkbmi.hybrid.admissibility import check_segment, merge_extremes
-from walkbmi.hybrid.simulator import Event, Segment, Trajectory
+from walkbmi.hybrid.simulator import Segment, Trajectory
 
 
 def heel_lift_threshold(hybrid) -> float:
@@ -244,12 +244,7 @@ class Rollout:
                 break
             if phase == 1 and on_section is not None:
                 on_section(step, x_minus)
-            x_plus, res = self.hybrid.reset(phase, x_minus)
-            ev = Event(self.hybrid.guards[phase].name, phase, self.hybrid.next_phase(phase),
-                       float(seg.t[-1]), step, x_minus, x_plus)
-            if res is not None:
-                ev.impulse, ev.kinetic_energy_loss, ev.residual = \
-                    res.impulse, res.kinetic_energy_loss, res.residual
+            ev, _ = self.hybrid.transition(phase, step, float(seg.t[-1]), x_minus)
             traj.events.append(ev)
             t0 = float(seg.t[-1])
             if phase == 3:
@@ -258,7 +253,7 @@ class Rollout:
                 if bar is not None:
                     bar.update(1)
             phase = self.hybrid.next_phase(phase)
-            x = x_plus
+            x = ev.x_plus
         else:
             traj.status = "completed"
         if bar is not None:

@@ -120,6 +120,17 @@ class HybridModel:
         res = impact(self.model, q, qd, J)
         return relabel(self.model, np.concatenate([q, res.qd_plus])), res
 
+    def transition(self, phase: int, step: int, t: float, x_minus):
+        """The reset at the end of ``phase`` as an :class:`Event` (with the impact's impulse and
+        energy loss), and the :class:`ImpactResult` (None for the identity reset)."""
+        x_plus, res = self.reset(phase, x_minus)
+        ev = Event(self.guards[phase].name, phase, self.next_phase(phase), t, step, x_minus,
+                   x_plus)
+        if res is not None:
+            ev.impulse, ev.kinetic_energy_loss, ev.residual = \
+                res.impulse, res.kinetic_energy_loss, res.residual
+        return ev, res
+
     def _impact_violations(self, phase, step, ev, res) -> list:
         """An impact must push (normal impulse >= 0); at the swing-heel strike the old stance
         toes must leave the ground (upward velocity), else double support was skipped."""
@@ -180,13 +191,8 @@ class HybridModel:
                                (f"no {self.guards[phase].name} within {max_phase_time} s"
                                 if hit == "timeout" else hit) + f" at t = {seg.t[-1]:.4f} s")
                 break
-            x_minus = seg.x[-1]
-            x_plus, res = self.reset(phase, x_minus)
-            ev = Event(self.guards[phase].name, phase, self.next_phase(phase), float(seg.t[-1]),
-                       step, x_minus, x_plus)
-            if res is not None:
-                ev.impulse, ev.kinetic_energy_loss, ev.residual = \
-                    res.impulse, res.kinetic_energy_loss, res.residual
+            ev, res = self.transition(phase, step, float(seg.t[-1]), seg.x[-1])
+            x_plus = ev.x_plus
             traj.events.append(ev)
             if check_admissibility and res is not None:
                 traj.violations += self._impact_violations(phase, step, ev, res)

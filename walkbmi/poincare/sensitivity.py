@@ -179,6 +179,15 @@ class Sensitivity:
         f = self.pj.cl.rhs(i)(x_end, xi)[0]
         return np.eye(N_X) - np.outer(f, g) / (g @ f)
 
+    def _chain(self, M):
+        """A from the phase maps ``M[i]`` (saltation included) and, per phase, the factors left
+        and right of it in the monodromy ``M1 D31 M3 M2 D12``."""
+        D12, D31 = self.pj.D12, self.pj.D31
+        mono = M[1] @ D31 @ M[3] @ M[2] @ D12
+        left = {2: M[1] @ D31 @ M[3], 3: M[1] @ D31, 1: np.eye(N_X)}
+        right = {2: D12, 3: M[2] @ D12, 1: D31 @ M[3] @ M[2] @ D12}
+        return mono[list(section.COORDS)] @ self.pj.T, left, right
+
     def compute(self, xi):
         """(A (21x21), A-bar (21x21x275)) at xi (reverse accumulation; see the module doc)."""
         t0 = time.perf_counter()
@@ -193,14 +202,9 @@ class Sensitivity:
             for S in steps[i][0]:
                 Phi = S @ Phi
             M[i] = Pi[i] @ Phi
-        D12, D31 = pj.D12, pj.D31
-        E = list(section.COORDS)
-        T = pj.T
-        mono = M[1] @ D31 @ M[3] @ M[2] @ D12
-        A = mono[E] @ T
+        A, left, right = self._chain(M)
+        E, T = list(section.COORDS), pj.T
         Abar = np.zeros((section.DIM, section.DIM, N_XI))
-        left = {2: M[1] @ D31 @ M[3], 3: M[1] @ D31, 1: np.eye(N_X)}
-        right = {2: D12, 3: M[2] @ D12, 1: D31 @ M[3] @ M[2] @ D12}
         nd = section.DIM
         for i, sl in phase_slices().items():
             S, QU, WZ = steps[i]
@@ -276,14 +280,9 @@ class Sensitivity:
             Phi, dPhi = self._phase(i, mats)
             M[i] = Pi[i] @ Phi
             dM[i] = np.einsum("ab,kbc->kac", Pi[i], dPhi)
-        D12, D31 = pj.D12, pj.D31
-        E = list(section.COORDS)
-        T = pj.T
-        mono = M[1] @ D31 @ M[3] @ M[2] @ D12
-        A = mono[E] @ T
+        A, left, right = self._chain(M)
+        E, T = list(section.COORDS), pj.T
         Abar = np.zeros((section.DIM, section.DIM, N_XI))
-        left = {2: M[1] @ D31 @ M[3], 3: M[1] @ D31, 1: np.eye(N_X)}
-        right = {2: D12, 3: M[2] @ D12, 1: D31 @ M[3] @ M[2] @ D12}
         for i, sl in phase_slices().items():
             dmono = np.einsum("ab,kbc,cd->kad", left[i], dM[i], right[i])
             Abar[:, :, sl] = np.einsum("kab,bc->akc", dmono[:, E, :], T).transpose(0, 2, 1)

@@ -19,21 +19,12 @@ PHASE_LABELS = {1: "P1 heel-roll", 2: "P2 flat-foot", 3: "P3 toe-roll", "DP": "D
 ANGLES = ("yaw", "roll", "pitch")
 
 
-def _plt():
-    import matplotlib
-
-    if matplotlib.get_backend().lower() not in ("agg", "module://matplotlib_inline.backend_inline"):
-        matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def phase_portraits(trajectory, path=None, title: str = "", axes=None):
     """Angle (deg) against rate (deg/s) of torso yaw, roll and pitch for every segment of a
     :class:`walkbmi.hybrid.simulator.Trajectory`, coloured by phase. Returns the figure; writes
     a PNG when ``path`` is given."""
-    plt = _plt()
+    import matplotlib.pyplot as plt  # the caller's backend is left alone
+
     if axes is None:
         fig, axes = plt.subplots(1, 3, figsize=(13, 4))
     else:
@@ -66,7 +57,8 @@ def phase_portraits(trajectory, path=None, title: str = "", axes=None):
 def decay_plot(runs: dict, path=None, ax=None):
     """Distance to the fixed point on the section per step (log scale) for each labelled run:
     ``runs = {label: (distances, rho)}``; ``rho`` (or None) draws the slope ``rho^k``."""
-    plt = _plt()
+    import matplotlib.pyplot as plt  # the caller's backend is left alone
+
     if ax is None:
         fig, ax = plt.subplots(figsize=(6, 4))
     else:
