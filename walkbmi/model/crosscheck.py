@@ -85,12 +85,36 @@ class PinocchioReference:
 def crosscheck(model, n_states: int = 20, seed=None) -> dict:
     """Compare the generated model with Pinocchio at ``n_states`` random states.
 
+    Pinocchio loads walkbmi's own URDF (:func:`walkbmi.model.write_urdf`); errors are scaled
+    by the size of the entries compared, ``max|a - b| / max(1, max|b|)``.
+
+    Parameters
+    ----------
+    model : BipedModel
+        The model to check.
+    n_states : int
+        Number of random states (:meth:`BipedModel.random_state`).
+    seed : int, optional
+        Seed of the random states; fresh ones when omitted.
+
     Returns
     -------
     dict
         ``D_max_err``, ``bias_max_err``, ``points_max_err``, ``jacobian_max_err`` (point and
         rotation-rate Jacobians and their dJ/dt qd terms), ``rotation_max_err``, ``n_states``:
         each the largest scaled error over the states.
+
+    Raises
+    ------
+    ImportError
+        If Pinocchio (``pip install pin``, in the ``check`` extra) is not installed.
+
+    Examples
+    --------
+    >>> from walkbmi.model import crosscheck
+    >>> errs = crosscheck(model, n_states=2, seed=0)
+    >>> errs["n_states"], max(v for k, v in errs.items() if k.endswith("_err")) < 1e-12
+    (2, True)
     """
     ref = PinocchioReference(model)
     rng = np.random.default_rng(seed)

@@ -26,7 +26,28 @@ def _rot(axis, a):
 
 
 def inverse_dynamics(params, q, qd, qdd):
-    """Generalized forces ``D qdd + C qd + G`` as CasADi expressions (SX or MX inputs)."""
+    """Generalized forces ``D qdd + C qd + G`` as CasADi expressions (SX or MX inputs).
+
+    Parameters
+    ----------
+    params : BipedParameters or mapping
+        Model parameters (name -> value, as :attr:`BipedParameters.values`).
+    q, qd, qdd : casadi.SX or casadi.MX
+        Configuration, velocity and acceleration 14-vectors.
+
+    Returns
+    -------
+    casadi.SX or casadi.MX
+        The 14 generalized forces.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> from walkbmi.model.rnea import inverse_dynamics
+    >>> q, qd, qdd = (ca.SX.sym(s, 14) for s in ("q", "qd", "qdd"))
+    >>> inverse_dynamics(model.params, q, qd, qdd).shape
+    (14, 1)
+    """
     p = params.values if hasattr(params, "values") else params
     gvec = ca.DM([0, 0, -p["g"]])
     kin = {}
@@ -76,7 +97,34 @@ def inverse_dynamics(params, q, qd, qdd):
 
 
 def inverse_dynamics_function(params, name: str = "inverse_dynamics") -> ca.Function:
-    """``ID(q, qd, qdd)`` as an SX CasADi Function."""
+    """``ID(q, qd, qdd) = D(q) qdd + C(q, qd) qd + G(q)`` as an SX CasADi Function.
+
+    Recursive Newton-Euler over the same kinematic tree as the Lagrangian derivation, in about
+    a tenth of its operations: the residual of the gait NLP.
+
+    Parameters
+    ----------
+    params : BipedParameters or mapping
+        Model parameters (name -> value).
+    name : str
+        Name of the CasADi function.
+
+    Returns
+    -------
+    casadi.Function
+        Inputs ``q``, ``qd``, ``qdd`` (14 each), output ``tau`` (14).
+
+    Examples
+    --------
+    >>> from walkbmi.model import inverse_dynamics_function
+    >>> ID = inverse_dynamics_function(model.params)
+    >>> rng = np.random.default_rng(1)
+    >>> q, qd, qdd = rng.normal(size=(3, 14))
+    >>> D, bias = model.dynamics(q, qd)
+    >>> tau = np.array(ID(q, qd, qdd)).ravel()
+    >>> bool(np.allclose(tau, D @ qdd + bias, atol=1e-9))
+    True
+    """
     q, qd, qdd = (ca.SX.sym(s, N_Q) for s in ("q", "qd", "qdd"))
     return ca.Function(name, [q, qd, qdd], [inverse_dynamics(params, q, qd, qdd)],
                        ["q", "qd", "qdd"], ["tau"])

@@ -32,7 +32,25 @@ def _link(name, mass=0.0, com=(0, 0, 0), inertia=(0, 0, 0)) -> str:
 
 
 def urdf_string(params: BipedParameters) -> str:
-    """The URDF document for ``params`` (SI units, z up, y forward)."""
+    """The URDF document for ``params`` (SI units, z up, y forward).
+
+    Parameters
+    ----------
+    params : BipedParameters
+        Model parameters.
+
+    Returns
+    -------
+    str
+        The XML text.
+
+    Examples
+    --------
+    >>> from walkbmi.model.urdf import urdf_string
+    >>> text = urdf_string(model.params)
+    >>> text.count("<joint "), text.count('type="fixed"')  # 14 coordinates, 6 foot points
+    (20, 6)
+    """
     p = params.values
     parts = ['<?xml version="1.0"?>', '<robot name="walkbmi_biped">', _link("world")]
     for b in kinematics.bodies(p):
@@ -56,7 +74,30 @@ def urdf_string(params: BipedParameters) -> str:
 
 
 def write_urdf(params: BipedParameters, path: str | Path) -> Path:
-    """Write the URDF to ``path`` and return the path."""
+    """Write the URDF of the biped, whose joints are exactly walkbmi's coordinates.
+
+    Parameters
+    ----------
+    params : BipedParameters
+        Model parameters.
+    path : str or Path
+        File to write (parent folders are created).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from walkbmi.model import write_urdf
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = write_urdf(model.params, Path(tmp) / "biped.urdf")
+    ...     path.read_text().startswith('<?xml version="1.0"?>')
+    True
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(urdf_string(params))
