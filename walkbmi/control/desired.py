@@ -22,13 +22,36 @@ DEGREE = 11
 
 @dataclass
 class PiecewiseChebyshev:
-    """Piecewise Chebyshev series f(theta) (vector-valued) on breakpoints ``breaks``."""
+    """Piecewise Chebyshev series f(theta) (vector-valued) on breakpoints ``breaks``.
+
+    Piece ``k`` covers ``[breaks[k], breaks[k + 1]]``, mapped to ``[-1, 1]``; outside the
+    breakpoints the end pieces extrapolate. Call it with a number (numpy result) or a CasADi
+    scalar (an exact SX/MX expression, pieces chosen by ``if_else``).
+
+    Parameters
+    ----------
+    breaks : ndarray, shape (P + 1,)
+        Increasing breakpoints.
+    coefs : ndarray, shape (P, degree + 1, dim)
+        Chebyshev coefficients of each piece and component.
+
+    Examples
+    --------
+    >>> from walkbmi.control import fit_piecewise
+    >>> th = np.linspace(0.0, 2.0, 101)
+    >>> f = fit_piecewise(th, np.sin(th)[:, None], [0.0, 1.0, 2.0])
+    >>> f.dim, f.coefs.shape
+    (1, (2, 12, 1))
+    >>> f(0.5), f(0.5, 1)  # sin and its derivative cos
+    (array([0.479426]), array([0.877583]))
+    """
 
     breaks: np.ndarray  # (P + 1,)
     coefs: np.ndarray  # (P, degree + 1, dim)
 
     @property
     def dim(self):
+        """Number of components of f."""
         return self.coefs.shape[2]
 
     def _piece_eval(self, k, th, order):
@@ -43,7 +66,20 @@ class PiecewiseChebyshev:
         return out
 
     def __call__(self, th, order: int = 0):
-        """Value (or theta-derivative of ``order``) at ``th``: numpy array or CasADi column."""
+        """Value (or theta-derivative of ``order``) at ``th``.
+
+        Parameters
+        ----------
+        th : float or casadi.SX or casadi.MX
+            Where to evaluate.
+        order : int
+            Order of the theta-derivative (0: the value).
+
+        Returns
+        -------
+        ndarray, shape (dim,), or casadi column (dim x 1)
+            ``d^order f / dtheta^order`` at ``th``.
+        """
         symbolic = isinstance(th, (ca.SX, ca.MX))
         if not symbolic:
             k = int(np.clip(np.searchsorted(self.breaks, th) - 1, 0, len(self.breaks) - 2))
@@ -69,7 +105,32 @@ def _clenshaw(c, s):
 
 
 def fit_piecewise(theta_samples, values, breaks, degree: int = DEGREE) -> PiecewiseChebyshev:
-    """Least-squares Chebyshev fit of ``values`` (N, dim) sampled at ``theta_samples`` per piece."""
+    """Least-squares Chebyshev fit of sampled values, piece by piece.
+
+    Parameters
+    ----------
+    theta_samples : array_like, shape (N,)
+        Sample locations; each piece uses those inside it (at least ``degree + 1`` each).
+    values : array_like, shape (N, dim)
+        Samples.
+    breaks : sequence of float
+        Increasing breakpoints of the pieces.
+    degree : int
+        Degree of the series on each piece.
+
+    Returns
+    -------
+    PiecewiseChebyshev
+        The fit.
+
+    Examples
+    --------
+    >>> from walkbmi.control import fit_piecewise
+    >>> th = np.linspace(0.0, 2.0, 101)
+    >>> f = fit_piecewise(th, np.sin(th)[:, None], [0.0, 1.0, 2.0])
+    >>> bool(abs(f(1.5)[0] - np.sin(1.5)) < 1e-12)
+    True
+    """
     theta_samples = np.asarray(theta_samples)
     values = np.asarray(values)
     coefs = []
@@ -85,15 +146,59 @@ def fit_piecewise(theta_samples, values, breaks, degree: int = DEGREE) -> Piecew
 
 @dataclass
 class DesiredEvolution:
-    """Per phase: ``q_d`` (14-vector of theta), ``theta_rate`` (theta-dot on the orbit as a
-    function of theta) and, for phase 2, ``u_ankle`` = u_A*(theta_2)."""
+    """The desired evolution of the virtual constraints, fitted to the closed-loop orbit.
+
+    Parameters
+    ----------
+    q_d : dict
+        Phase (1, 2, 3) -> :class:`PiecewiseChebyshev` of dim 14: ``q_d,i(theta)``.
+    theta_rate : dict
+        Phase -> :class:`PiecewiseChebyshev` of dim 1: theta-dot on the orbit as a function of
+        theta.
+    u_ankle : PiecewiseChebyshev
+        Dim 1, the nominal stance ankle torque ``u_A*(theta_2)`` of phase 2.
+
+    Examples
+    --------
+    >>> from importlib import resources
+    >>> from walkbmi.control import DesiredEvolution
+    >>> arrays = np.load(resources.files("walkbmi.control") / "data" / "orbit_default.npz")
+    >>> desired = DesiredEvolution.from_arrays(arrays)  # the packaged orbit's fit
+    >>> desired.q_d[1].dim, len(desired.q_d[2].breaks) - 1  # 14 coordinates, 10 pieces
+    (14, 10)
+    >>> [round(desired.q_d[2](th)[1], 12) for th in (0.0, 0.1)]  # theta = q_y: q_d,y = theta
+    [0.0, 0.1]
+    """
 
     q_d: dict  # phase -> PiecewiseChebyshev (dim 14)
     theta_rate: dict  # phase -> PiecewiseChebyshev (dim 1)
     u_ankle: PiecewiseChebyshev  # phase 2 stance ankle torque (dim 1)
 
     def x_d(self, phase, th):
-        """Desired state ``(q_d(theta), q_d'(theta) theta_dot*(theta))`` on the orbit."""
+        """Desired state ``(q_d(theta), q_d'(theta) theta_dot*(theta))`` on the orbit.
+
+        Parameters
+        ----------
+        phase : {1, 2, 3}
+            The phase.
+        th : float or casadi.SX or casadi.MX
+            Value of the phasing variable.
+
+        Returns
+        -------
+        ndarray, shape (28,), or casadi column
+            ``x_d,i(theta)``.
+
+        Examples
+        --------
+        >>> from importlib import resources
+        >>> from walkbmi.control import DesiredEvolution
+        >>> arrays = np.load(resources.files("walkbmi.control") / "data" / "orbit_default.npz")
+        >>> desired = DesiredEvolution.from_arrays(arrays)  # the packaged orbit's fit
+        >>> x = desired.x_d(2, 0.0)
+        >>> x.shape, bool(np.isclose(x[15], desired.theta_rate[2](0.0)[0]))  # qd_y = theta-dot
+        ((28,), True)
+        """
         qd = self.q_d[phase](th, 1)
         rate = self.theta_rate[phase](th)
         if isinstance(th, (ca.SX, ca.MX)):
@@ -101,6 +206,24 @@ class DesiredEvolution:
         return np.concatenate([self.q_d[phase](th), qd * rate[0]])
 
     def to_arrays(self) -> dict:
+        """The coefficients as named arrays, for an ``.npz`` file (see :meth:`from_arrays`).
+
+        Returns
+        -------
+        dict
+            ``qd_breaks_i``, ``qd_coefs_i``, ``rate_coefs_i`` for i = 1, 2, 3 and ``uA_coefs``
+            (phase 2's breakpoints serve ``u_ankle``).
+
+        Examples
+        --------
+        >>> from importlib import resources
+        >>> from walkbmi.control import DesiredEvolution
+        >>> arrays = np.load(resources.files("walkbmi.control") / "data" / "orbit_default.npz")
+        >>> desired = DesiredEvolution.from_arrays(arrays)  # the packaged orbit's fit
+        >>> again = DesiredEvolution.from_arrays(desired.to_arrays())
+        >>> bool(np.array_equal(again.q_d[3].coefs, desired.q_d[3].coefs))
+        True
+        """
         out = {}
         for i in (1, 2, 3):
             out[f"qd_breaks_{i}"], out[f"qd_coefs_{i}"] = self.q_d[i].breaks, self.q_d[i].coefs
@@ -110,6 +233,27 @@ class DesiredEvolution:
 
     @classmethod
     def from_arrays(cls, arr) -> "DesiredEvolution":
+        """Rebuild from the arrays of :meth:`to_arrays` (a dict or an opened ``.npz``).
+
+        Parameters
+        ----------
+        arr : mapping
+            Name -> array, with the keys :meth:`to_arrays` writes.
+
+        Returns
+        -------
+        DesiredEvolution
+            The fit.
+
+        Examples
+        --------
+        >>> from importlib import resources
+        >>> from walkbmi.control import DesiredEvolution
+        >>> arrays = np.load(resources.files("walkbmi.control") / "data" / "orbit_default.npz")
+        >>> desired = DesiredEvolution.from_arrays(arrays)  # the packaged orbit's fit
+        >>> [desired.q_d[i].breaks[0].round(4) for i in (1, 2, 3)]  # theta at each phase start
+        [-0.1353, -0.0739, 0.1584]
+        """
         q_d, rate = {}, {}
         for i in (1, 2, 3):
             b = np.asarray(arr[f"qd_breaks_{i}"])
@@ -120,7 +264,44 @@ class DesiredEvolution:
 
 
 def fit_desired(samples: dict, breaks: dict, ankle_index: int) -> DesiredEvolution:
-    """Fit from orbit samples: phase -> dict(theta, q (N,14), theta_rate (N,), u (N,8))."""
+    """Fit the desired evolution to samples of the closed-loop orbit.
+
+    Parameters
+    ----------
+    samples : dict
+        Phase -> dict of ``theta`` (N,), ``q`` (N, 14), ``theta_rate`` (N,) and ``u`` (N, 8),
+        samples along the orbit.
+    breaks : dict
+        Phase -> breakpoints of the pieces (the collocation's interval boundaries in theta,
+        where the nominal inputs have kinks).
+    ankle_index : int
+        Row of ``u`` that is the stance ankle torque (:data:`walkbmi.control.params.ANKLE_INPUT`).
+
+    Returns
+    -------
+    DesiredEvolution
+        ``q_d`` and ``theta_rate`` of each phase, ``u_ankle`` of phase 2.
+
+    Examples
+    --------
+    Refit the packaged orbit's fit from its own values:
+
+    >>> from importlib import resources
+    >>> from walkbmi.control import DesiredEvolution
+    >>> arrays = np.load(resources.files("walkbmi.control") / "data" / "orbit_default.npz")
+    >>> desired = DesiredEvolution.from_arrays(arrays)  # the packaged orbit's fit
+    >>> from walkbmi.control import fit_desired
+    >>> th = {i: np.linspace(desired.q_d[i].breaks[0], desired.q_d[i].breaks[-1], 300)
+    ...       for i in (1, 2, 3)}
+    >>> samples = {i: {"theta": th[i], "q": np.array([desired.q_d[i](t) for t in th[i]]),
+    ...                "theta_rate": np.array([desired.theta_rate[i](t)[0] for t in th[i]]),
+    ...                "u": np.zeros((300, 8))} for i in (1, 2, 3)}
+    >>> samples[2]["u"][:, 3] = [desired.u_ankle(t)[0] for t in th[2]]
+    >>> again = fit_desired(samples, {i: desired.q_d[i].breaks for i in (1, 2, 3)}, 3)
+    >>> bool(max(np.abs(again.q_d[i](t) - desired.q_d[i](t)).max()
+    ...          for i in (1, 2, 3) for t in th[i]) < 1e-12)
+    True
+    """
     q_d, rate = {}, {}
     for i in (1, 2, 3):
         s = samples[i]

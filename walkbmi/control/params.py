@@ -28,7 +28,17 @@ H2_JOINTS = tuple(j for j in range(N_Q - N_U, N_Q) if j != IDX["st_ankle"])
 
 
 class XiError(ValueError):
-    """A parameter vector of the wrong shape or with non-finite entries."""
+    """A parameter vector of the wrong shape or with non-finite entries.
+
+    Examples
+    --------
+    >>> from walkbmi.control import XiError, check_xi
+    >>> try:
+    ...     check_xi(np.zeros(3))
+    ... except XiError as exc:
+    ...     print(exc)
+    xi must have shape (275,), got (3,)
+    """
 
 
 def _offsets():
@@ -43,7 +53,35 @@ OFFSETS = _offsets()
 
 
 def check_xi(xi) -> np.ndarray:
-    """Return xi as a float array, or raise :class:`XiError` naming the problem."""
+    """Return xi as a float array, or raise :class:`XiError` naming the problem.
+
+    Parameters
+    ----------
+    xi : array_like
+        Candidate controller parameters.
+
+    Returns
+    -------
+    ndarray, shape (275,)
+        ``xi`` as floats.
+
+    Raises
+    ------
+    XiError
+        If the shape is not (275,) or an entry is not finite (the message lists them).
+
+    Examples
+    --------
+    >>> from walkbmi.control import check_xi, xi0
+    >>> check_xi(list(xi0())).dtype
+    dtype('float64')
+    >>> xi = xi0()
+    >>> xi[[4, 7]] = np.nan
+    >>> check_xi(xi)
+    Traceback (most recent call last):
+    ...
+    walkbmi.control.params.XiError: xi has non-finite entries at [4, 7]
+    """
     xi = np.asarray(xi, dtype=float)
     if xi.shape != (N_XI,):
         raise XiError(f"xi must have shape ({N_XI},), got {xi.shape}")
@@ -53,9 +91,40 @@ def check_xi(xi) -> np.ndarray:
 
 
 def unpack(xi) -> dict:
-    """xi -> dict of full matrices ``H1`` (8x14), ``H2`` (7x14), ``K2`` (1x28), ``H3``.
+    """Unpack xi into the full output and feedback matrices of the three phases.
 
-    Works on numpy arrays and on CasADi symbols (then the matrices are CasADi expressions)."""
+    Parameters
+    ----------
+    xi : array_like or casadi.SX or casadi.MX
+        The 275 parameters; a CasADi vector gives CasADi matrices (for AD in xi).
+
+    Returns
+    -------
+    dict
+        ``H1`` (8x14), ``H2`` (7x14), ``K2`` (1x28), ``H3`` (8x14), with zero translational
+        columns (x, y, z positions; for ``K2`` also their velocities).
+
+    Raises
+    ------
+    XiError
+        If a numeric ``xi`` has the wrong shape or non-finite entries.
+
+    Examples
+    --------
+    >>> from walkbmi.control import unpack, xi0
+    >>> M = unpack(xi0())
+    >>> {k: v.shape for k, v in M.items()}
+    {'H1': (8, 14), 'H2': (7, 14), 'H3': (8, 14), 'K2': (1, 28)}
+    >>> M["H1"][:, 6:]  # xi0: the outputs are the actuated joints
+    array([[1., 0., 0., 0., 0., 0., 0., 0.],
+           [0., 1., 0., 0., 0., 0., 0., 0.],
+           [0., 0., 1., 0., 0., 0., 0., 0.],
+           [0., 0., 0., 1., 0., 0., 0., 0.],
+           [0., 0., 0., 0., 1., 0., 0., 0.],
+           [0., 0., 0., 0., 0., 1., 0., 0.],
+           [0., 0., 0., 0., 0., 0., 1., 0.],
+           [0., 0., 0., 0., 0., 0., 0., 1.]])
+    """
     import casadi as ca
 
     symbolic = isinstance(xi, (ca.SX, ca.MX))
@@ -81,7 +150,41 @@ def unpack(xi) -> dict:
 
 
 def pack(H1, H2, K2, H3) -> np.ndarray:
-    """Inverse of :func:`unpack`; the translational columns must be zero."""
+    """Inverse of :func:`unpack`; the translational columns must be zero.
+
+    Parameters
+    ----------
+    H1, H3 : array_like, shape (8, 14)
+        Output matrices of phases 1 and 3.
+    H2 : array_like, shape (7, 14)
+        Output matrix of phase 2.
+    K2 : array_like, shape (1, 28) or (28,)
+        State feedback of the stance ankle torque in phase 2.
+
+    Returns
+    -------
+    ndarray, shape (275,)
+        ``xi = (vec H1, vec H2, K2, vec H3)`` over the non-translational columns,
+        column-major.
+
+    Raises
+    ------
+    XiError
+        If a translational column (x, y, z, or their velocities in ``K2``) is not zero.
+
+    Examples
+    --------
+    >>> from walkbmi.control import pack, unpack, xi0
+    >>> xi = xi0()
+    >>> bool(np.array_equal(pack(**unpack(xi)), xi))
+    True
+    >>> H1 = unpack(xi)["H1"]
+    >>> H1[0, 0] = 1.0
+    >>> pack(H1, unpack(xi)["H2"], np.zeros(28), H1)
+    Traceback (most recent call last):
+    ...
+    walkbmi.control.params.XiError: H1: translational columns must be zero
+    """
     H1, H2, H3 = (np.asarray(M, dtype=float) for M in (H1, H2, H3))
     K2 = np.asarray(K2, dtype=float).reshape(1, 2 * N_Q)
     for name, M in (("H1", H1), ("H2", H2), ("H3", H3)):
@@ -95,7 +198,23 @@ def pack(H1, H2, K2, H3) -> np.ndarray:
 
 
 def xi0() -> np.ndarray:
-    """Shape-only outputs (actuated joints; H2 without the stance ankle), K2 = 0."""
+    """The shape-only parameters xi0: outputs are the actuated joints, no ankle feedback.
+
+    ``H1 = H3`` select the 8 actuated joints, ``H2`` the 7 of them other than the stance ankle
+    (whose torque is the nominal ``u_A*`` in phase 2), and ``K2 = 0``.
+
+    Returns
+    -------
+    ndarray, shape (275,)
+        The parameter vector.
+
+    Examples
+    --------
+    >>> from walkbmi.control import N_XI, xi0
+    >>> xi = xi0()
+    >>> xi.shape == (N_XI,), int(xi.sum())  # 8 + 7 + 8 ones
+    (True, 23)
+    """
     H = np.zeros((N_U, N_Q))
     H[:, N_Q - N_U:] = np.eye(N_U)
     H2 = np.zeros((N_U - 1, N_Q))
@@ -105,6 +224,18 @@ def xi0() -> np.ndarray:
 
 
 def phase_slices() -> dict:
-    """phase -> slice of xi holding xi_i (xi_2 = (vec H2, K2))."""
+    """Where each phase's parameters xi_i sit in xi.
+
+    Returns
+    -------
+    dict
+        Phase (1, 2, 3) -> slice of xi; ``xi_2 = (vec H2, K2)``.
+
+    Examples
+    --------
+    >>> from walkbmi.control import phase_slices
+    >>> {i: (s.start, s.stop) for i, s in phase_slices().items()}
+    {1: (0, 88), 2: (88, 187), 3: (187, 275)}
+    """
     return {1: slice(*OFFSETS["H1"]), 2: slice(OFFSETS["H2"][0], OFFSETS["K2"][1]),
             3: slice(*OFFSETS["H3"])}

@@ -14,10 +14,44 @@ THETA_INDEX = IDX["y"]
 
 
 def theta(x):
-    """Phasing variable of a state (numpy, CasADi SX/MX alike) or configuration."""
+    """Phasing variable of a state or configuration: the torso's forward position ``q_y``.
+
+    Parameters
+    ----------
+    x : array_like or casadi.SX or casadi.MX
+        A 28-state ``(q, qd)`` or a 14-configuration ``q``.
+
+    Returns
+    -------
+    float or casadi expression
+        ``theta(x)`` in m, measured from the stance heel's touchdown point.
+
+    Examples
+    --------
+    >>> from walkbmi.control import theta
+    >>> round(float(theta(gait.x_start)), 4)  # hips behind the heel at the start of a step
+    -0.1353
+    """
     return x[THETA_INDEX]
 
 
 def theta_rate(x):
-    """d theta / dt of a 28-state."""
+    """The rate ``d theta / dt`` of a 28-state: the torso's forward velocity.
+
+    Parameters
+    ----------
+    x : array_like or casadi.SX or casadi.MX
+        A 28-state ``(q, qd)``.
+
+    Returns
+    -------
+    float or casadi expression
+        ``theta_dot`` in m/s (positive along a gait).
+
+    Examples
+    --------
+    >>> from walkbmi.control import theta_rate
+    >>> bool(theta_rate(gait.x_start) > 0)
+    True
+    """
     return x[N_Q + THETA_INDEX]
