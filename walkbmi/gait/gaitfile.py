@@ -4,9 +4,12 @@ File format (``gait.npz``, numpy's zip of arrays):
 
 * ``metadata``: a JSON string: ``format`` ("walkbmi-gait/1"), ``model_hash`` (the
   :attr:`BipedModel.hash` it was made for), ``speed_mps``, ``step_length_m``, ``durations_s``
-  ([T1, T2, T3] of the exact orbit), ``heel_lift_theta`` (threshold of the guard S_{2->3}),
-  ``solver`` (IPOPT status, iterations, seconds, time split), ``verification`` (figures of
-  :func:`walkbmi.gait.verify`), ``options``;
+  ([T1, T2, T3] of the exact orbit), ``achieved_speed_mps``, ``heel_lift_theta`` (threshold
+  of the guard S_{2->3}), ``solver`` (IPOPT status, iterations, seconds, time split),
+  ``collocation_durations_s``, ``polish`` (residual, iterations, history, seconds),
+  ``collocation_resimulation`` (figures of :func:`walkbmi.gait.verify_gait` for the raw
+  collocation solution), ``verification`` (figures of :func:`walkbmi.gait.verify_exact` for
+  the exact orbit), ``options`` (the :class:`GaitOptions`), ``total_seconds``;
 * per phase ``i`` in 1, 2, 3: ``input_t_i``, ``input_u_i`` (the collocation's inputs on its
   node/midpoint grid of phase time: they define ``u_i(t)`` exactly, see
   :func:`walkbmi.gait.verify.input_interpolant`), and samples of the exact orbit ``t_i`` (phase
@@ -31,12 +34,48 @@ FORMAT = "walkbmi-gait/1"
 
 
 class GaitFileError(ValueError):
-    """A gait file is missing, malformed, or was made for another model."""
+    """A gait file is missing, malformed, or was made for another model.
+
+    Examples
+    --------
+    >>> from walkbmi.gait import GaitFileError, load_gait
+    >>> try:
+    ...     load_gait("no-such-gait.npz")
+    ... except GaitFileError as exc:
+    ...     print(exc)
+    gait file not found: no-such-gait.npz (make one with `walkbmi gait`)
+    """
 
 
 @dataclass
 class Gait:
-    """A periodic gait: exact orbit samples per phase, inputs, and metadata."""
+    """A periodic gait: exact orbit samples per phase, inputs, and metadata.
+
+    Times are phase times (each phase starts at 0). Phases are 1 (heel roll), 2 (flat foot)
+    and 3 (toe roll); ``x_start`` is the state at the start of phase 1, after the relabeling.
+
+    Parameters
+    ----------
+    phases : dict
+        Phase -> dict of samples of the exact orbit: ``t`` (N,), ``q``, ``qd`` (N, 14),
+        ``u`` (N, 8), ``lam`` (N, k_i) contact forces.
+    inputs : dict
+        Phase -> dict ``t``, ``u``: the collocation's inputs on its node/midpoint grid, which
+        define ``u_i(t)`` (:func:`input_interpolant`).
+    x_start : ndarray, shape (28,)
+        The orbit's state at the start of phase 1.
+    metadata : dict
+        The file's metadata (see :mod:`walkbmi.gait.gaitfile`).
+
+    Examples
+    --------
+    >>> from walkbmi.gait import default_gait_path, load_gait
+    >>> gait = load_gait(default_gait_path(), model)
+    >>> gait.durations.round(3), round(gait.metadata["step_length_m"], 3)
+    (array([0.06, 0.34, 0.1 ]), 0.4)
+    >>> gait.phases[2]["q"].shape, gait.phases[2]["lam"].shape  # flat foot: force and moment
+    ((61, 14), (61, 6))
+    """
 
     phases: dict  # i -> dict(t, q, qd, u, lam) samples of the exact orbit (phase time)
     inputs: dict  # i -> dict(t, u) collocation input grid (phase time)
@@ -45,24 +84,74 @@ class Gait:
 
     @property
     def durations(self) -> np.ndarray:
+        """Durations ``[T1, T2, T3]`` of the exact orbit's phases, in s."""
         return np.array(self.metadata["durations_s"])
 
     @property
     def heel_lift_theta(self) -> float:
+        """Threshold of the heel-lift guard S_{2->3} (phasing variable theta, in m)."""
         return float(self.metadata["heel_lift_theta"])
 
     def input_functions(self) -> dict:
-        """phase -> ``u(t)`` of phase time (the gait's open-loop inputs)."""
+        """The gait's open-loop inputs as functions of phase time.
+
+        Returns
+        -------
+        dict
+            Phase -> ``u(t)``, returning an (8,) array of joint torques (N m).
+
+        Examples
+        --------
+        >>> u = gait.input_functions()
+        >>> u[2](0.1).shape, bool(np.allclose(u[1](0.0), gait.inputs[1]["u"][0]))
+        ((8,), True)
+        """
         return {i: input_interpolant(self.inputs[i]["t"], self.inputs[i]["u"]) for i in (1, 2, 3)}
 
     def open_loop_controller(self):
-        """``controller(phase, t, x)`` replaying the inputs, for :meth:`HybridModel.simulate`."""
+        """A controller replaying the inputs, for :meth:`HybridModel.simulate`.
+
+        Returns
+        -------
+        callable
+            ``controller(phase, t, x) -> u``, with ``t`` the phase time; ``x`` is ignored.
+
+        Examples
+        --------
+        >>> controller = gait.open_loop_controller()
+        >>> bool(np.allclose(controller(1, 0.0, gait.x_start), gait.inputs[1]["u"][0]))
+        True
+        """
         fns = self.input_functions()
         return lambda phase, t, x: fns[phase](t)
 
 
 def save_gait(gait: Gait, path) -> Path:
-    """Write atomically (a partial write never replaces a good file)."""
+    """Write a gait file atomically (a partial write never replaces a good file).
+
+    Parameters
+    ----------
+    gait : Gait
+        The gait.
+    path : str or Path
+        File to write (``.npz``; parent folders are created).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from walkbmi.gait import load_gait, save_gait
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = save_gait(gait, Path(tmp) / "gait.npz")
+    ...     again = load_gait(path, model)
+    >>> bool(np.array_equal(again.x_start, gait.x_start)), again.metadata == gait.metadata
+    (True, True)
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     arrays = {"metadata": np.array(json.dumps(gait.metadata)), "x_start": gait.x_start}
@@ -82,9 +171,29 @@ def save_gait(gait: Gait, path) -> Path:
 def load_gait(path, model=None) -> Gait:
     """Read a gait file; with ``model``, refuse a gait made for another model.
 
+    Parameters
+    ----------
+    path : str or Path
+        The ``.npz`` file (:func:`default_gait_path` for the packaged one).
+    model : BipedModel, optional
+        When given, the file's ``model_hash`` must equal ``model.hash``.
+
+    Returns
+    -------
+    Gait
+        The gait.
+
     Raises
     ------
     GaitFileError
+        If the file is missing, unreadable, of another format, or made for another model.
+
+    Examples
+    --------
+    >>> from walkbmi.gait import default_gait_path, load_gait
+    >>> gait = load_gait(default_gait_path(), model)
+    >>> gait.metadata["format"], gait.metadata["speed_mps"], gait.x_start.shape
+    ('walkbmi-gait/1', 0.8, (28,))
     """
     path = Path(path)
     if not path.exists():
@@ -107,5 +216,17 @@ def load_gait(path, model=None) -> Gait:
 
 
 def default_gait_path() -> Path:
-    """The packaged default gait (0.8 m/s, default model)."""
+    """Path of the packaged default gait (0.8 m/s, default model).
+
+    Returns
+    -------
+    Path
+        ``walkbmi/gait/data/gait_default.npz``.
+
+    Examples
+    --------
+    >>> from walkbmi.gait import default_gait_path
+    >>> default_gait_path().name, default_gait_path().exists()
+    ('gait_default.npz', True)
+    """
     return Path(str(resources.files("walkbmi.gait") / "data" / "gait_default.npz"))

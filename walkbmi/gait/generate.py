@@ -19,11 +19,44 @@ SAMPLES_PER_PHASE = 61
 
 
 class GaitVerificationError(RuntimeError):
-    """The optimized gait failed its independent re-simulation check."""
+    """The optimized gait failed its independent re-simulation check.
+
+    Raised by :func:`make_gait` when the hybrid simulator, started from the polished orbit
+    under its inputs, does not complete a step or does not return to the start within 1e-4.
+
+    Examples
+    --------
+    >>> from walkbmi.gait import GaitVerificationError
+    >>> issubclass(GaitVerificationError, RuntimeError)
+    True
+    """
 
 
 def exact_samples(hybrid, starts, inputs, T2, n=SAMPLES_PER_PHASE):
-    """Dense samples of the exact orbit per phase, the durations and the heel-lift threshold."""
+    """Dense samples of the exact orbit per phase, the durations and the heel-lift threshold.
+
+    Parameters
+    ----------
+    hybrid : HybridModel
+        The hybrid model.
+    starts : dict
+        Phase -> 28-state at the start of the phase on the exact orbit.
+    inputs : dict
+        Phase -> ``u(t)`` of phase time.
+    T2 : float
+        Duration of phase 2 (it ends at a fixed time; its end fixes the heel-lift threshold).
+    n : int
+        Samples per phase.
+
+    Returns
+    -------
+    phases : dict
+        Phase -> dict ``t``, ``q``, ``qd``, ``u``, ``lam`` as in :class:`Gait`.
+    durations : ndarray, shape (3,)
+        Phase durations (s).
+    theta : float
+        Heel-lift threshold (theta at the end of phase 2).
+    """
     phases, durations = {}, []
     theta = None
     for i in (1, 2, 3):
@@ -45,12 +78,48 @@ def exact_samples(hybrid, starts, inputs, T2, n=SAMPLES_PER_PHASE):
 def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print) -> Gait:
     """Optimize, polish and verify a gait; returns it (does not write it).
 
+    Collocation (:func:`solve_gait`), Newton polish of the collocation's start states to an
+    exact periodic orbit of the hybrid model under the collocation's inputs, dense samples of
+    that orbit, and its re-simulation by :func:`verify_exact`.
+
+    Parameters
+    ----------
+    model : BipedModel
+        The biped.
+    opts : GaitOptions, optional
+        NLP parameters; the defaults (0.8 m/s) when omitted.
+    progress : callable, optional
+        Called with (iteration, objective) at every IPOPT iteration.
+    log : callable
+        Receives one line of text per step (IPOPT summary, polish residuals).
+
+    Returns
+    -------
+    Gait
+        The gait with its metadata (see :mod:`walkbmi.gait.gaitfile`); write it with
+        :func:`save_gait`.
+
     Raises
     ------
     GaitSolveError
-        IPOPT failed (status and worst constraint group in the message).
+        The request is infeasible, or IPOPT failed (status and worst constraint group in the
+        message).
     GaitVerificationError
-        The re-simulated step is not periodic to 1e-4 or the guards are not crossed.
+        The re-simulated step does not complete or is not periodic to 1e-4.
+
+    Examples
+    --------
+    >>> from walkbmi.gait import GaitOptions, make_gait
+    >>> gait = make_gait(model, GaitOptions(speed=0.8))  # doctest: +SKIP
+    >>> gait.metadata["verification"]["periodicity_error"] < 1e-4  # doctest: +SKIP
+    True
+
+    (skipped: the whole stage takes 1-2 minutes.) Infeasible requests fail before IPOPT:
+
+    >>> make_gait(model, GaitOptions(speed=0.1), log=lambda line: None)
+    Traceback (most recent call last):
+    ...
+    walkbmi.gait.nlp.GaitSolveError: infeasible request: 0.1 m/s needs a step of ...
     """
     opts = opts or GaitOptions()
     t0 = time.perf_counter()
@@ -95,9 +164,38 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print) 
 
 
 def verify_exact(model, gait: Gait, rtol: float = 1e-11) -> dict:
-    """Re-simulate one step with the hybrid simulator (its own guards and resets) from the
-    gait's start under its inputs; compare the relabeled end of the step with the start, and
-    report admissibility from forces recomputed by the dynamics."""
+    """Re-simulate one step of a gait with the hybrid simulator's own guards and resets.
+
+    From the gait's start under its inputs; the relabeled end of the step is compared with the
+    start, and admissibility is checked on forces recomputed by the dynamics.
+
+    Parameters
+    ----------
+    model : BipedModel
+        The biped.
+    gait : Gait
+        The gait (its heel-lift threshold sets the guard S_{2->3}).
+    rtol : float
+        Relative and absolute tolerance of the integration.
+
+    Returns
+    -------
+    dict
+        ``status`` and ``reason`` of the simulation, ``violations``, ``min_normal_force_N``,
+        ``max_friction_ratio``, ``min_cop_margin_m``, ``min_swing_clearance_m``,
+        ``periodicity_error`` (inf unless the step completed); for a completed step also
+        ``periodicity_error_per_coordinate``, ``durations_s``, ``impact_residuals`` and
+        ``impact_energy_loss_J``.
+
+    Examples
+    --------
+    >>> from walkbmi.gait import verify_exact
+    >>> report = verify_exact(model, gait)
+    >>> report["status"], bool(report["periodicity_error"] < 1e-4)
+    ('completed', True)
+    >>> np.round(report["durations_s"], 3)
+    array([0.06, 0.34, 0.1 ])
+    """
     hybrid = HybridModel(model, heel_lift_theta=gait.heel_lift_theta)
     traj = hybrid.simulate(gait.x_start, gait.open_loop_controller(), n_steps=1, rtol=rtol,
                            atol=rtol, samples_per_phase=SAMPLES_PER_PHASE)

@@ -24,7 +24,30 @@ def _foot_pitch_target(s, s1, s2, heel_strike, toe_off):
 
 def guess_configuration(model, s, durations, hip_amplitude=0.25, heel_strike=0.25,
                         toe_off=-0.35, knee=-0.1, swing_knee=-1.0):
-    """Configuration at normalized step time ``s`` for phase durations ``(T1, T2, T3)``."""
+    """Configuration of the kinematic walking pattern at normalized step time ``s``.
+
+    Parameters
+    ----------
+    model : BipedModel
+        Places the base so that the stance contact is on the ground.
+    s : float
+        Normalized step time in [0, 1].
+    durations : sequence of 3 float
+        Phase durations ``(T1, T2, T3)`` (only their ratios matter).
+    hip_amplitude : float
+        The stance hip pitch sweeps from ``+hip_amplitude`` to ``-hip_amplitude`` (rad).
+    heel_strike, toe_off : float
+        Stance foot pitch at heel strike and at the end of the step (rad).
+    knee : float
+        Stance knee angle (rad; flexion is negative).
+    swing_knee : float
+        Swing knee angle mid-swing (rad).
+
+    Returns
+    -------
+    ndarray, shape (14,)
+        The configuration.
+    """
     T = np.sum(durations)
     s1, s2 = durations[0] / T, (durations[0] + durations[1]) / T
     q = np.zeros(N_Q)
@@ -58,16 +81,22 @@ def initial_guess(model, domains, nodes, durations, inverse_dynamics):
 
     Parameters
     ----------
+    model : BipedModel
+        The biped.
+    domains : dict
+        Phase -> :class:`walkbmi.hybrid.Domain` (for the contact Jacobians).
     nodes : dict
         phase -> number of collocation points (2 N_i + 1).
     durations : sequence of 3 floats
+        Phase durations (s).
     inverse_dynamics : casadi.Function
         ``ID(q, qd, qdd)``.
 
     Returns
     -------
     dict
-        phase -> dict of arrays ``q, qd, qdd`` (P x 14), ``u`` (P x 8), ``lam`` (P x k).
+        phase -> dict of arrays ``t`` (P,), ``q, qd, qdd`` (P x 14), ``u`` (P x 8), ``lam``
+        (P x k); inputs and contact forces are the least-squares solution of the dynamics.
     """
     T = float(np.sum(durations))
     starts = np.concatenate([[0.0], np.cumsum(durations)])

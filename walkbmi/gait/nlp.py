@@ -38,12 +38,70 @@ U_SCALE = 100.0  # N m per unit of the scaled input variable
 
 
 class GaitSolveError(RuntimeError):
-    """IPOPT did not find a gait; the message carries its status and the worst constraint."""
+    """IPOPT did not find a gait; the message carries its status and the worst constraint.
+
+    Requests that the bounds make infeasible are refused with this error before IPOPT runs.
+
+    Examples
+    --------
+    >>> from walkbmi.gait import GaitOptions, GaitSolveError, solve_gait
+    >>> try:
+    ...     solve_gait(model, GaitOptions(speed=-1.0))
+    ... except GaitSolveError as exc:
+    ...     print(exc)
+    speed must be positive, got -1.0
+    """
 
 
 @dataclass
 class GaitOptions:
-    """Parameters of the gait NLP (SI units, radians)."""
+    """Parameters of the gait NLP (SI units, radians).
+
+    Parameters
+    ----------
+    speed : float
+        Average forward speed of the step, step length / step duration (m/s).
+    intervals : tuple of 3 int
+        Collocation intervals ``N_i`` of phases 1, 2, 3.
+    durations_guess : tuple of 3 float
+        Phase durations of the built-in initial guess (s).
+    duration_bounds : tuple of 3 (float, float)
+        Bounds on each phase duration (s).
+    step_length_bounds : (float, float)
+        Bounds on the step length (m).
+    mu : float
+        Friction coefficient of the friction cone.
+    normal_margin : float
+        Smallest normal contact force (N); half of it per toe in phase 3.
+    clearance : float
+        Height of the swing foot's points above the ground mid-swing (m).
+    transversal_speed : float
+        The guards are crossed at least this fast (m/s).
+    cop_margin : float
+        Centre of pressure this far inside the foot triangle in phase 2 (m).
+    toe_lift_speed : float
+        The old stance toes leave the ground at least this fast after heel strike (m/s).
+    torque_limits : dict
+        Joint name (``hip_roll``, ``hip_pitch``, ``knee``, ``ankle``) -> torque bound (N m),
+        both legs.
+    joint_limits : dict
+        Coordinate (``yaw``, ``roll``, ``pitch``) or joint name -> (lower, upper) (rad).
+    max_iter : int
+        IPOPT iteration limit.
+    tol : float
+        IPOPT tolerance.
+    print_level : int
+        IPOPT print level (0: silent).
+    regularization : float
+        Weight of the squared accelerations added to the integrated squared torques.
+
+    Examples
+    --------
+    >>> from walkbmi.gait import GaitOptions
+    >>> opts = GaitOptions(speed=0.9)
+    >>> opts.speed, opts.intervals, opts.torque_limits["knee"]
+    (0.9, (4, 10, 6), 200.0)
+    """
 
     speed: float = 0.8
     intervals: tuple = (4, 10, 6)
@@ -70,7 +128,32 @@ class GaitOptions:
 
 @dataclass
 class GaitSolution:
-    """Raw NLP solution: per phase ``t, q, qd, qdd, u, lam`` (points x dim) and impacts."""
+    """Raw NLP solution: per phase ``t, q, qd, qdd, u, lam`` (points x dim) and impacts.
+
+    Parameters
+    ----------
+    phases : dict
+        Phase -> dict of arrays over the ``2 N_i + 1`` collocation points: ``t`` (step time,
+        from 0 at the start of phase 1), ``q``, ``qd``, ``qdd`` (P x 14), ``u`` (P x 8),
+        ``lam`` (P x k_i).
+    durations : ndarray, shape (3,)
+        Phase durations (s).
+    impulses : dict
+        ``"1->2"`` (6,) and ``"3->1"`` (3,) impact impulses (N s).
+    qd_plus_heel_strike : ndarray, shape (14,)
+        Velocity right after the swing-heel impact, before the relabeling.
+    stats : dict
+        IPOPT status, iteration count, timings, histories, largest constraint violation.
+    options : GaitOptions
+        The options solved for.
+
+    Examples
+    --------
+    >>> import dataclasses
+    >>> from walkbmi.gait import GaitSolution
+    >>> [f.name for f in dataclasses.fields(GaitSolution)]
+    ['phases', 'durations', 'impulses', 'qd_plus_heel_strike', 'stats', 'options']
+    """
 
     phases: dict
     durations: np.ndarray
@@ -150,16 +233,39 @@ def solve_gait(model, opts: GaitOptions | None = None, progress=None, guess=None
     Parameters
     ----------
     model : BipedModel
-    opts : GaitOptions
+        The biped.
+    opts : GaitOptions, optional
+        NLP parameters; the defaults (0.8 m/s) when omitted.
     progress : callable, optional
         Called with (iteration, objective) at every IPOPT iteration.
     guess : GaitSolution, optional
         Warm start (e.g. a gait at a nearby speed); the built-in kinematic guess otherwise.
 
+    Returns
+    -------
+    GaitSolution
+        The collocation solution (periodic up to the discretization error; see
+        :func:`walkbmi.gait.make_gait` for the exact orbit).
+
     Raises
     ------
     GaitSolveError
-        If IPOPT does not converge, naming its status and the most violated constraint group.
+        If the request is infeasible by its bounds, or IPOPT does not converge (naming its
+        status and the most violated constraint group).
+
+    Examples
+    --------
+    >>> from walkbmi.gait import GaitOptions, solve_gait
+    >>> sol = solve_gait(model)  # doctest: +SKIP
+    >>> sol.stats["return_status"], sol.durations.round(3)  # doctest: +SKIP
+    ('Solve_Succeeded', array([0.06 , 0.34 , 0.1  ]))
+
+    (skipped: IPOPT takes 30-50 s). A request the bounds cannot meet fails at once:
+
+    >>> solve_gait(model, GaitOptions(speed=3.0))
+    Traceback (most recent call last):
+    ...
+    walkbmi.gait.nlp.GaitSolveError: infeasible request: 3.0 m/s needs a step of 0.93-3.00 m ...
     """
     opts = opts or GaitOptions()
     _check_request(opts)

@@ -18,7 +18,30 @@ from walkbmi.hybrid.admissibility import check_segment, merge_extremes
 
 
 def input_interpolant(t_points, u_points):
-    """``u(t)``: piecewise quadratic through node, midpoint, node of each collocation interval."""
+    """``u(t)``: piecewise quadratic through node, midpoint, node of each collocation interval.
+
+    This is the input that Hermite-Simpson collocation assumes between its points.
+
+    Parameters
+    ----------
+    t_points : array_like, shape (2 N + 1,)
+        Equally spaced node, midpoint, node, ... times of ``N`` intervals.
+    u_points : array_like, shape (2 N + 1, m)
+        Inputs at those times.
+
+    Returns
+    -------
+    callable
+        ``u(t)``, an (m,) array; outside ``[t_points[0], t_points[-1]]`` the end intervals'
+        quadratics extrapolate.
+
+    Examples
+    --------
+    >>> from walkbmi.gait import input_interpolant
+    >>> u = input_interpolant([0.0, 0.5, 1.0], [[0.0], [1.0], [4.0]])  # u = 4 t^2
+    >>> u(0.25), u(0.75)
+    (array([0.25]), array([2.25]))
+    """
     t_points = np.asarray(t_points)
     u_points = np.asarray(u_points)
     n_int = (len(t_points) - 1) // 2
@@ -37,13 +60,41 @@ def input_interpolant(t_points, u_points):
 def verify_gait(hybrid, gait, rtol: float = 1e-10) -> dict:
     """Re-simulate each phase of ``gait`` and check periodicity and admissibility.
 
+    Each phase runs for the gait's own duration (no guards): this checks a collocation
+    solution as well as an exact orbit. :func:`verify_exact` instead lets the hybrid
+    simulator's guards end the phases.
+
+    Parameters
+    ----------
+    hybrid : HybridModel
+        Supplies the domains' dynamics, the resets, the guards and the friction coefficient.
+    gait : GaitSolution or Gait
+        Anything whose ``phases[i]`` hold ``t``, ``q``, ``qd``, ``u``: ``u(t)`` is interpolated
+        quadratically through them (:func:`input_interpolant`), exactly the collocation's
+        inputs for a :class:`GaitSolution`, a close approximation for a Gait's dense samples.
+    rtol : float
+        Relative and absolute tolerance of the DOP853 integration.
+
     Returns
     -------
     dict
         ``phase_end_errors`` (max abs per phase), ``periodicity_error`` (max abs over the 28
-        coordinates of reset(resimulated end of step) - start of step), ``reset_1_2_error``,
-        ``guard_values`` at the re-simulated phase ends, ``min_normal_force_N``,
-        ``max_friction_ratio``, ``min_cop_margin_m``, ``min_swing_clearance_m``, ``violations``.
+        coordinates of reset(resimulated end of step) - start of step) and
+        ``periodicity_error_per_coordinate``, ``reset_1_2_error``, ``guard_values`` at the
+        re-simulated ends of phases 1 and 3, ``min_normal_force_N``, ``max_friction_ratio``,
+        ``min_cop_margin_m``, ``min_swing_clearance_m``, ``violations``.
+
+    Raises
+    ------
+    RuntimeError
+        If the integration of a phase fails.
+
+    Examples
+    --------
+    >>> from walkbmi.gait import verify_gait
+    >>> report = verify_gait(hybrid, gait)
+    >>> bool(report["periodicity_error"] < 1e-4), report["violations"]
+    (True, [])
     """
     model = hybrid.model
     ends, errors, violations, extremes = {}, {}, [], {}
