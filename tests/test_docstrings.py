@@ -31,6 +31,8 @@ from numpydoc import docscrape  # the dev extra installs numpydoc
 #: subpackages whose exports are checked; TODO(issue 11): add "hybrid", "poincare", "bmi" and
 #: "viz" once the branches that change them are merged and they are documented
 SUBPACKAGES = ["model", "gait", "control"]
+#: modules at the bottom of the layers: all their public functions and classes are checked
+TOP_LEVEL = ["coordinates", "compiled", "jsonable"]
 
 #: exports whose docstrings live in the derivation sources (``DERIVATION_SOURCES`` of
 #: walkbmi/model/codegen.py). Those files' text is hashed into the generated model's
@@ -41,6 +43,7 @@ HASHED_SOURCE_EXEMPT = {
     "walkbmi.model.BipedParameters",
     "walkbmi.model.ModelDataError",
     "walkbmi.model.load_parameters",
+    "walkbmi.coordinates.input_matrix",
 }
 
 #: files that still cite the DESIGN.md that is not in the repository; TODO(issue 11): empty
@@ -57,6 +60,11 @@ def exported():
         module = importlib.import_module(f"walkbmi.{sub}")
         for name in module.__all__:
             out.append((f"walkbmi.{sub}.{name}", getattr(module, name)))
+    for mod in TOP_LEVEL:
+        module = importlib.import_module(f"walkbmi.{mod}")
+        for name, obj in vars(module).items():
+            if not name.startswith("_") and getattr(obj, "__module__", None) == module.__name__:
+                out.append((f"walkbmi.{mod}.{name}", obj))
     return out
 
 
@@ -71,6 +79,15 @@ def test_every_subpackage_exports_something():
         assert module.__all__, sub
         assert sorted(module.__all__) == sorted(set(module.__all__)), sub
         assert all(hasattr(module, n) for n in module.__all__), sub
+
+
+def test_checked_modules_have_docstrings():
+    files = [ROOT / "walkbmi" / f"{m}.py" for m in TOP_LEVEL]
+    for sub in SUBPACKAGES:
+        files += [p for p in (ROOT / "walkbmi" / sub).glob("*.py")]
+    for path in files:
+        doc = ast.get_docstring(ast.parse(path.read_text()))
+        assert doc and doc.strip(), f"{path.relative_to(ROOT)}: no module docstring"
 
 
 def test_exemptions_are_current():

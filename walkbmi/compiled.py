@@ -27,7 +27,19 @@ _CASADI_INT = ctypes.c_longlong
 
 
 def cache_dir() -> Path:
-    """Folder for compiled functions (created on demand)."""
+    """Folder for compiled functions (created on demand).
+
+    Returns
+    -------
+    Path
+        ``$WALKBMI_CACHE`` if set, else ``~/.cache/walkbmi``.
+
+    Examples
+    --------
+    >>> from walkbmi.compiled import cache_dir
+    >>> cache_dir().is_dir()
+    True
+    """
     d = Path(os.environ.get("WALKBMI_CACHE", Path.home() / ".cache" / "walkbmi"))
     d.mkdir(parents=True, exist_ok=True)
     return d
@@ -38,7 +50,33 @@ def _compiler() -> str | None:
 
 
 def compile_library(fn: ca.Function, flags=("-O1",)) -> Path | None:
-    """Generate C for ``fn`` and compile it to a cached shared library; None without a compiler."""
+    """Generate C for ``fn`` and compile it to a cached shared library.
+
+    The library's name holds a hash of the C source, the flags and the compiler, so each
+    distinct function compiles once per machine; concurrent processes never load a half-written
+    library.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        The function to compile.
+    flags : sequence of str
+        Compiler flags (besides ``-shared -fPIC``).
+
+    Returns
+    -------
+    Path or None
+        The shared library; None without a C compiler or when compiling fails (with a warning).
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> from walkbmi.compiled import compile_library
+    >>> x = ca.SX.sym("x", 2)
+    >>> lib = compile_library(ca.Function("doctest_norm2", [x], [ca.sumsqr(x)]))
+    >>> lib is None or lib.name.startswith("doctest_norm2_")
+    True
+    """
     cc = _compiler()
     if cc is None:
         return None
@@ -69,6 +107,9 @@ def compile_library(fn: ca.Function, flags=("-O1",)) -> Path | None:
 class CompiledFunction:
     """A CasADi function with dense inputs and outputs, evaluated through compiled C.
 
+    Calling it with numpy arrays returns a tuple of numpy arrays shaped like the outputs
+    (vectors as 1-D arrays). The returned arrays are fresh copies.
+
     Parameters
     ----------
     fn : casadi.Function
@@ -76,8 +117,27 @@ class CompiledFunction:
     compile : bool
         If False, or no C compiler is found, evaluate with CasADi's VM instead.
 
-    Calling it with numpy arrays returns a tuple of numpy arrays shaped like the outputs
-    (vectors as 1-D arrays). The returned arrays are fresh copies.
+    Attributes
+    ----------
+    compiled : bool
+        Whether calls go through compiled C (False: CasADi's VM).
+
+    Raises
+    ------
+    ValueError
+        If an input of ``fn`` is sparse.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> import numpy as np
+    >>> from walkbmi.compiled import CompiledFunction
+    >>> x = ca.SX.sym("x", 2)
+    >>> f = CompiledFunction(ca.Function("doctest_outer", [x], [x @ x.T, ca.sumsqr(x)]))
+    >>> outer, norm2 = f(np.array([1.0, 2.0]))
+    >>> outer, norm2
+    (array([[1., 2.],
+           [2., 4.]]), array([5.]))
     """
 
     def __init__(self, fn: ca.Function, compile: bool = True):
@@ -117,6 +177,27 @@ class CompiledFunction:
         return flat.reshape((c, r)).T.copy()  # CasADi is column-major
 
     def __call__(self, *inputs):
+        """Evaluate on numpy arrays.
+
+        Parameters
+        ----------
+        *inputs : array_like
+            One array per input of the function, of the input's size (any shape).
+
+        Returns
+        -------
+        tuple of ndarray
+            One fresh array per output, 1-D for column vectors.
+
+        Raises
+        ------
+        TypeError
+            If the number of inputs is wrong.
+        ValueError
+            If an input has the wrong size.
+        RuntimeError
+            If the compiled code reports a failure.
+        """
         if len(inputs) != len(self._in_shapes):
             raise TypeError(f"{self.name} takes {len(self._in_shapes)} inputs, got {len(inputs)}")
         if not self.compiled:
