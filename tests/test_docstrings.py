@@ -214,13 +214,7 @@ def namespace(model):
             "gait": load_gait(default_gait_path(), model)}
 
 
-@pytest.mark.parametrize("obj", CHECKED)
-def test_examples_run(obj, namespace):
-    finder = doctest.DocTestFinder(exclude_empty=True)
-    module = inspect.getmodule(obj)
-    tests = finder.find(obj, obj.__qualname__, module=module, globs=dict(namespace))
-    tests = [t for t in tests if t.examples]
-    assert tests, f"{obj.__qualname__}: no examples found"
+def _run(tests) -> tuple:
     out = io.StringIO()
     runner = doctest.DocTestRunner(optionflags=FLAGS)
     saved = np.get_printoptions()
@@ -231,8 +225,35 @@ def test_examples_run(obj, namespace):
             runner.run(t, out=out.write)
     finally:
         np.set_printoptions(**saved)
-    result = runner.summarize(verbose=False)
-    assert result.attempted and result.failed == 0, out.getvalue()
+    return runner.summarize(verbose=False), out.getvalue()
+
+
+@pytest.mark.parametrize("obj", CHECKED)
+def test_examples_run(obj, namespace):
+    finder = doctest.DocTestFinder(exclude_empty=True)
+    module = inspect.getmodule(obj)
+    tests = finder.find(obj, obj.__qualname__, module=module, globs=dict(namespace))
+    tests = [t for t in tests if t.examples]
+    assert tests, f"{obj.__qualname__}: no examples found"
+    result, report = _run(tests)
+    assert result.attempted and result.failed == 0, report
+
+
+def _checked_modules():
+    names = [f"walkbmi.{m}" for m in TOP_LEVEL]
+    for sub in SUBPACKAGES:
+        names += [f"walkbmi.{sub}.{p.stem}" for p in sorted((ROOT / "walkbmi" / sub).glob("*.py"))
+                  if p.stem != "__init__"] + [f"walkbmi.{sub}"]
+    return names
+
+
+@pytest.mark.parametrize("name", _checked_modules())
+def test_module_examples_run(name, namespace):
+    """Examples in a module's own docstring (its objects' examples run above)."""
+    module = importlib.import_module(name)
+    tests = doctest.DocTestFinder(recurse=False).find(module, name, globs=dict(namespace))
+    result, report = _run([t for t in tests if t.examples])
+    assert result.failed == 0, report
 
 
 def test_no_module_cites_the_missing_design_md():
