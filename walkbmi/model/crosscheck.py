@@ -25,6 +25,11 @@ def _scaled_err(a, b) -> float:
 class PinocchioReference:
     """Pinocchio model of the exported URDF with walkbmi's coordinate order.
 
+    Parameters
+    ----------
+    model : BipedModel
+        The model whose URDF Pinocchio loads.
+
     Raises
     ------
     ImportError
@@ -49,6 +54,7 @@ class PinocchioReference:
         self.feet = {leg: self.model.getFrameId(f"{leg}_foot") for leg in ("st", "sw")}
 
     def to_pin(self, v):
+        """Reorder a 14-vector from walkbmi's coordinate order to Pinocchio's."""
         out = np.empty(N_Q)
         out[self.perm] = v
         return out

@@ -47,7 +47,21 @@ def _is_default(data_path) -> bool:
 
 
 def generated_module_path(params: BipedParameters, data_path=None) -> Path:
-    """Where the generated module for these parameters lives (package for the default data)."""
+    """Where the generated module for these parameters lives.
+
+    Parameters
+    ----------
+    params : BipedParameters
+        Model parameters.
+    data_path : str or Path, optional
+        Their data file; None (or the packaged file) for the default data.
+
+    Returns
+    -------
+    Path
+        The committed package module for the default data, else
+        ``<cache>/biped_<input hash>.py``.
+    """
     if _is_default(data_path):
         return DEFAULT_MODULE
     return cache_dir() / f"biped_{input_hash(params)}.py"
@@ -58,6 +72,20 @@ def load_generated(params: BipedParameters, data_path=None, derive_if_missing: b
 
     For the packaged data the committed module is used and a stale one is an error; for another
     data file the module is derived into the cache folder on first use (seconds).
+
+    Parameters
+    ----------
+    params : BipedParameters
+        Model parameters.
+    data_path : str or Path, optional
+        Their data file; None (or the packaged file) for the default data.
+    derive_if_missing : bool
+        Derive a missing module for a non-default data file (else importing it fails).
+
+    Returns
+    -------
+    module
+        The generated module (``INPUT_HASH``, ``OUTPUTS``, ``evaluate``, parameter values).
 
     Raises
     ------
