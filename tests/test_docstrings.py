@@ -1,15 +1,18 @@
 """The public API is documented the numpydoc way, and its examples run.
 
 In the style of python-control's docstring test: for every name a subpackage exports in its
-``__all__``, the object (and, for a class, each public method) must have a numpydoc docstring
-with a summary line, a ``Parameters`` section that lists exactly the parameters of the
-signature, ``Returns`` (or ``Yields``) unless the function is annotated to return None, a
-``Raises`` entry for every exception the function raises itself, and an ``Examples`` section;
-the examples are then run as doctests.
+``__all__`` (and every public function and class of the bottom-layer modules), the object and,
+for a class, each public method must have a numpydoc docstring with a summary line, a
+``Parameters`` section that lists exactly the parameters of the signature, ``Returns`` (or
+``Yields``) unless the function is annotated to return None, a ``Raises`` entry for every
+exception the function raises by name itself, and an ``Examples`` section; the examples (and
+those in the checked modules' own docstrings) then run as doctests, with ELLIPSIS,
+NORMALIZE_WHITESPACE and numpy's legacy scalar printing. ``# doctest: +SKIP`` is kept for calls
+that take minutes (the gait NLP), each saying so.
 
-Examples may use ``np`` and, to keep each under a second, three objects this test builds once
-(as a reader would with the line in brackets): ``model`` (``BipedModel()``), ``hybrid``
-(``HybridModel(model)``) and ``gait`` (``load_gait(default_gait_path(), model)``).
+Examples may use ``np`` and, to stay under a second each, three objects this test builds once,
+as a reader would with ``model = BipedModel()``, ``hybrid = HybridModel(model)`` and
+``gait = load_gait(default_gait_path(), model)``.
 """
 from __future__ import annotations
 
@@ -35,10 +38,11 @@ SUBPACKAGES = ["model", "gait", "control"]
 TOP_LEVEL = ["coordinates", "compiled", "jsonable"]
 
 #: exports whose docstrings live in the derivation sources (``DERIVATION_SOURCES`` of
-#: walkbmi/model/codegen.py). Those files' text is hashed into the generated model's
-#: ``INPUT_HASH``, which the committed gait, orbit and xi* files record, so editing a docstring
-#: there makes every committed artifact stale. TODO(issue 11): document them together with the
-#: next regeneration of the model (or once the hash ignores docstrings).
+#: walkbmi/model/codegen.py). Their text, docstrings included, is hashed into the generated
+#: model's ``INPUT_HASH``: editing one makes the default model refuse to load until it is
+#: regenerated, and regenerating changes the hash that the committed gait, orbit and xi* files
+#: record. TODO(issue 11): document them with the next regeneration of the model (or once the
+#: hash ignores docstrings).
 HASHED_SOURCE_EXEMPT = {
     "walkbmi.model.BipedParameters",
     "walkbmi.model.ModelDataError",
