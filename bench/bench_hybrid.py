@@ -1,7 +1,7 @@
 """Benchmark of the hybrid simulator: one phase and one step of the 28-state closed loop.
 
 Run with ``python bench/bench_hybrid.py`` (about 15 s on 2 cores). Everything uses the demo walker
-of :func:`walkbmi.hybrid.demo.demo_walk_start` (a SIMBICON-like joint PD feedback, Python) and
+of ``examples/demo_walker.py`` (``demo_walk_start``, a SIMBICON-like joint PD feedback, Python) and
 ``rtol = atol = 1e-10`` (the simulator's default). Measured side by side in one run:
 
 1. microseconds per call of the pieces of the right-hand side at states of the demo trajectory:
@@ -31,8 +31,10 @@ from scipy.integrate import solve_ivp
 
 from walkbmi.coordinates import N_Q
 from walkbmi.hybrid import guards as G
-from walkbmi.hybrid.demo import demo_walk_start
 from walkbmi.model import BipedModel
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "examples"))
+from demo_walker import demo_walk_start  # noqa: E402  (an example, not part of the library)
 
 RTOL = ATOL = 1e-10
 REPEATS = 3

@@ -219,9 +219,12 @@ def test_fall_is_a_reported_result(model, domains, rng):
     assert len(traj.events) == len(traj.segments) - 1
 
 
-def test_demo_step_goes_through_all_phases(model):
+def test_demo_step_goes_through_all_phases(model, monkeypatch):
     """A full step 1 -> 2 -> 3 -> 1 with exact event location, impacts and relabeling."""
-    from walkbmi.hybrid.demo import demo_walk_start
+    from pathlib import Path
+
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "examples"))
+    from demo_walker import demo_walk_start
 
     hybrid, x0, controller = demo_walk_start(model)
     traj = hybrid.simulate(x0, controller, n_steps=1)

@@ -2,11 +2,12 @@
 
 This is *not* the paper's controller (that is the virtual-constraint family of Section III,
 tuned by the BMI of Section IV). It exists so the hybrid model can be exercised end to end
-before a gait is optimized: the notebooks, tests and benchmarks need a closed loop that goes
-through all three domains and both impacts.
+before a gait is optimized: notebook 02, ``tests/test_hybrid.py`` and ``bench/bench_hybrid.py``
+need a closed loop that goes through all three domains and both impacts. It is an example, not
+part of the library: put this folder on ``sys.path`` to import it (see ``examples/README.md``).
 
 >>> from walkbmi.model import BipedModel
->>> from walkbmi.hybrid.demo import demo_walk_start
+>>> from demo_walker import demo_walk_start
 >>> hybrid, x0, controller = demo_walk_start(BipedModel())
 >>> traj = hybrid.simulate(x0, controller, n_steps=1)
 >>> traj.status, [e.kind for e in traj.events]
