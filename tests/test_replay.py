@@ -1,4 +1,5 @@
-"""Meshcat replay: relabeled simulation -> physical world, scene tree, offline HTML, Chromium."""
+"""Meshcat replay: relabeled simulation -> physical world (walkbmi.hybrid.worldframe), scene tree
+(walkbmi.viz.scene), offline HTML (walkbmi.viz.page, walkbmi.viz.replay), headless Chromium."""
 import base64
 import os
 import re
@@ -14,8 +15,9 @@ import pytest
 pytest.importorskip("meshcat")
 
 from walkbmi.coordinates import IDX, LEGS, POINT_NAMES  # noqa: E402
+from walkbmi.hybrid import worldframe  # noqa: E402
 from walkbmi.model import kinematics  # noqa: E402
-from walkbmi.viz import replay  # noqa: E402
+from walkbmi.viz import page, replay, scene  # noqa: E402
 
 N_STEPS = 3
 
@@ -37,7 +39,7 @@ def walk():
 @pytest.fixture(scope="module")
 def frames(walk):
     traj, model = walk
-    return replay.world_configurations(traj, fps=30.0, model=model)
+    return worldframe.world_configurations(traj, fps=30.0, model=model)
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +49,7 @@ def html_file(walk, tmp_path_factory):
 
 
 def _points(model, q):
-    """Foot points by the generated code (independent of the numpy tree walk in replay)."""
+    """Foot points by the generated code (independent of the numpy tree walk of kinematics)."""
     return {n: model.point(n, q) for n in POINT_NAMES}
 
 
@@ -82,7 +84,7 @@ def _meshcat_servers_of_this_process():
 
 def test_world_segments_feet_continuous_and_stance_fixed(walk):
     traj, model = walk
-    segs = replay.world_segments(traj, model)
+    segs = worldframe.world_segments(traj, model)
     assert [s[:2] for s in segs] == [(s.phase, s.step) for s in traj.segments]
     for (ph, step, t, q), nxt in zip(segs, segs[1:] + [None]):
         st = _stance(step)
@@ -107,6 +109,22 @@ def test_world_segments_feet_continuous_and_stance_fixed(walk):
             np.testing.assert_allclose(model.point(f"{sw}_h", q_next), last[f"{sw}_h"],
                                        atol=1e-6)
             assert abs(last[f"{sw}_h"][2]) < 1e-6
+
+
+def test_world_frame_takes_a_trajectory_or_its_segments(walk, frames):
+    traj, model = walk
+    times, q = worldframe.world_configurations(traj.segments, fps=30.0, model=model)
+    np.testing.assert_array_equal(times, frames[0])
+    np.testing.assert_array_equal(q, frames[1])
+
+
+def test_replay_is_the_public_entry_of_the_pieces():
+    assert replay.world_configurations is worldframe.world_configurations
+    assert replay.world_segments is worldframe.world_segments
+    assert replay.StaticWindow is page.StaticWindow
+    for name in ("build_scene", "animation", "body_paths", "joint_transforms", "set_camera",
+                 "ROOT", "COLORS"):
+        assert getattr(replay, name) is getattr(scene, name)
 
 
 def test_world_configurations_walk_forward(walk, frames):
@@ -136,7 +154,7 @@ def test_world_configurations_walk_forward(walk, frames):
 def test_world_configurations_interpolates_segments(walk, frames):
     traj, model = walk
     times, q = frames
-    segs = [s for s in replay.world_segments(traj, model) if s[2][-1] > s[2][0]]
+    segs = [s for s in worldframe.world_segments(traj, model) if s.t[-1] > s.t[0]]
     ph, step, t, qs = segs[1]
     inside = (times > t[0]) & (times < t[-1])
     assert inside.sum() >= 3
@@ -144,21 +162,21 @@ def test_world_configurations_interpolates_segments(walk, frames):
         np.testing.assert_allclose(q[inside, j], np.interp(times[inside], t, qs[:, j]),
                                    atol=1e-12)
     with pytest.raises(ValueError):
-        replay.world_configurations(traj, fps=0.0)
+        worldframe.world_configurations(traj, fps=0.0)
 
 
 def test_joint_transforms_compose_to_forward_kinematics(model, rng):
     p = model.params.values
-    paths = replay.body_paths(p)
+    paths = scene.body_paths(p)
     for _ in range(3):
         q = rng.uniform(-0.6, 0.6, 14)
-        local = replay.joint_transforms(p, q)
+        local = scene.joint_transforms(p, q)
         fk = kinematics.forward_kinematics(p, q)
         world = {}
         for b in kinematics.bodies(p):
             world[b.name] = (world[b.parent] if b.parent else np.eye(4)) @ local[b.name]
             # the node path nests exactly like the tree
-            assert paths[b.name] == (paths[b.parent] if b.parent else replay.ROOT) + "/" + b.name
+            assert paths[b.name] == (paths[b.parent] if b.parent else scene.ROOT) + "/" + b.name
             np.testing.assert_allclose(world[b.name][:3, 3], fk[b.name][0], atol=1e-12)
             np.testing.assert_allclose(world[b.name][:3, :3], fk[b.name][1], atol=1e-12)
         # the foot drawing's sole is the contact triangle of the model
@@ -188,13 +206,13 @@ def test_html_self_contained_with_one_animation(html_file, frames, model):
     cmds = _commands(html)
     kinds = [c["type"] for c in cmds]
     assert kinds.count("set_animation") == 1
-    paths = replay.body_paths(model.params.values)
+    paths = scene.body_paths(model.params.values)
     objects = {c["path"] for c in cmds if c["type"] == "set_object"}
     for leg in LEGS:
         for seg in ("thigh", "shank", "foot"):
             assert f"/meshcat/{paths[f'{leg}_{seg}']}/visual" in objects
     assert f"/meshcat/{paths['torso']}/visual" in objects
-    assert f"/meshcat/{replay.ROOT}/ground" in objects
+    assert f"/meshcat/{scene.ROOT}/ground" in objects
     # one keyframe per frame for every body node, position and orientation
     times, q = frames
     anim = next(c for c in cmds if c["type"] == "set_animation")["animations"]
@@ -224,8 +242,8 @@ def test_write_html_starts_no_server_and_is_reproducible(frames, model, tmp_path
 
 
 def test_static_window_matches_meshcat_server(frames, model):
-    """The server-free HTML is byte for byte what meshcat's own server makes of the same
-    commands (this catches a change of the template or of the tree rules upstream)."""
+    """The server-free HTML is byte for byte what meshcat's own server process makes of the
+    same commands (this catches a change upstream in how the in-process bridge is driven)."""
     import meshcat
     from meshcat.visualizer import ViewerWindow
 
@@ -238,7 +256,7 @@ def test_static_window_matches_meshcat_server(frames, model):
                 w.send(command)
 
     times, q = frames
-    static = replay.StaticWindow()
+    static = page.StaticWindow()
     server = ViewerWindow(zmq_url=None, start_server=True, server_args=[])
     try:
         # the process check below can see a live server

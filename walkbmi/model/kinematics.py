@@ -95,7 +95,55 @@ def points(p) -> list[Point]:
     return out
 
 
-def _rotation(axis: str, a: float):
+def parameter_values(params=None) -> dict:
+    """Numeric parameter values of a model, whatever form the caller has.
+
+    Parameters
+    ----------
+    params : BipedModel or BipedParameters or dict, optional
+        ``None`` gives the packaged default parameters.
+
+    Returns
+    -------
+    dict
+        Parameter name -> value (SI units).
+
+    Examples
+    --------
+    >>> p = parameter_values()
+    >>> p["l_thigh"] > 0
+    True
+    """
+    if params is None:
+        from walkbmi.model.anthropometry import load_parameters
+
+        return dict(load_parameters().values)
+    if isinstance(params, dict):
+        return params
+    if hasattr(params, "params"):  # BipedModel
+        params = params.params
+    return dict(params.values)
+
+
+def rotation(axis: str, a: float):
+    """Rotation matrix (3, 3) by angle ``a`` (rad) about the ``"x"``, ``"y"`` or ``"z"`` axis.
+
+    Parameters
+    ----------
+    axis : {"x", "y", "z"}
+    a : float
+
+    Returns
+    -------
+    ndarray (3, 3)
+        Right-handed: ``rotation("z", pi / 2) @ (1, 0, 0) == (0, 1, 0)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> np.round(rotation("z", np.pi / 2) @ [1.0, 0.0, 0.0], 12)
+    array([0., 1., 0.])
+    """
     import numpy as np
 
     c, s = np.cos(a), np.sin(a)
@@ -106,22 +154,111 @@ def _rotation(axis: str, a: float):
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
+#: Old private name, kept until walkbmi.validation imports :func:`rotation`.
+_rotation = rotation
+
+
+def joint_transform(body: Body, q):
+    """Pose of ``body``'s frame in its parent's frame for configuration ``q``.
+
+    Parameters
+    ----------
+    body : Body
+        A body of :func:`bodies` (numeric parameters).
+    q : array_like (14,)
+
+    Returns
+    -------
+    offset : ndarray (3,)
+        ``body.offset``, plus ``q_i`` along the axis for a prismatic joint.
+    R : ndarray (3, 3)
+        ``rotation(axis, q_i)`` for a revolute joint, the identity otherwise.
+
+    Examples
+    --------
+    >>> from walkbmi.model.anthropometry import load_parameters
+    >>> knee = next(b for b in bodies(load_parameters().values) if b.name == "st_shank")
+    >>> o, R = joint_transform(knee, [0.0] * 14)
+    >>> float(o[2]) < 0                    # the knee sits a thigh length below the hip
+    True
+    """
+    import numpy as np
+
+    o = np.asarray(body.offset, dtype=float)
+    a = q[body.joint.index]
+    if body.joint.kind == "prismatic":
+        return o + np.asarray(AXES[body.joint.axis], dtype=float) * a, np.eye(3)
+    return o, rotation(body.joint.axis, a)
+
+
 def forward_kinematics(p, q) -> dict:
     """Numeric world pose of every body frame: name -> (origin (3,), rotation (3, 3)).
 
-    A plain numpy walk down the tree, for drawing (stick figures, Meshcat); the generated code
-    is the reference for dynamics.
+    A plain numpy walk down the tree (:func:`joint_transform` composed from the root), for
+    drawing (stick figures, Meshcat) and for chaining replayed steps; the generated code is the
+    reference for dynamics.
+
+    Parameters
+    ----------
+    p : mapping
+        Numeric parameter values (``BipedParameters`` or its ``values``).
+    q : array_like (14,)
+
+    Returns
+    -------
+    dict
+        Body name -> (origin (3,), rotation (3, 3)) in the world frame.
+
+    Examples
+    --------
+    >>> from walkbmi.model.anthropometry import load_parameters
+    >>> poses = forward_kinematics(load_parameters().values, [0.0] * 14)
+    >>> poses["torso"][0].tolist()
+    [0.0, 0.0, 0.0]
     """
     import numpy as np
 
     poses = {}
     for b in bodies(p):
         o0, R0 = poses[b.parent] if b.parent else (np.zeros(3), np.eye(3))
-        o = o0 + R0 @ np.asarray(b.offset, dtype=float)
-        R = R0
-        if b.joint.kind == "prismatic":
-            o = o + R0 @ np.asarray(AXES[b.joint.axis], dtype=float) * q[b.joint.index]
-        else:
-            R = R0 @ _rotation(b.joint.axis, q[b.joint.index])
-        poses[b.name] = (o, R)
+        o, R = joint_transform(b, q)
+        poses[b.name] = (o0 + R0 @ o, R0 @ R)
     return poses
+
+
+def point_position(p, name: str, q, poses: dict | None = None):
+    """World position of contact point ``name`` (e.g. ``"sw_h"``) for configuration ``q``.
+
+    Parameters
+    ----------
+    p : mapping
+        Numeric parameter values.
+    name : str
+        One of the :func:`points` (``st_h``, ``st_rt``, ..., ``sw_lt``).
+    q : array_like (14,)
+    poses : dict, optional
+        :func:`forward_kinematics` of ``q``, if already computed.
+
+    Returns
+    -------
+    ndarray (3,)
+
+    Raises
+    ------
+    KeyError
+        If ``name`` is not a contact point.
+
+    Examples
+    --------
+    >>> from walkbmi.model.anthropometry import load_parameters
+    >>> p = load_parameters().values
+    >>> float(point_position(p, "st_h", [0.0] * 14)[2]) < 0   # below the hips
+    True
+    """
+    import numpy as np
+
+    pt = next((pt for pt in points(p) if pt.name == name), None)
+    if pt is None:
+        raise KeyError(f"no contact point {name!r}; have {[pt.name for pt in points(p)]}")
+    o, R = (poses if poses is not None else forward_kinematics(p, q))[pt.body]
+    return o + R @ np.asarray(pt.position, dtype=float)
