@@ -218,17 +218,30 @@ def test_html_self_contained_with_one_animation(html_file, frames, model):
     anim = next(c for c in cmds if c["type"] == "set_animation")["animations"]
     clips = {a["path"]: a["clip"] for a in anim}
     assert set(clips) == {f"/meshcat/{v}" for v in paths.values()}
-    for clip in clips.values():
+    kinds = {b.name: b.joint.kind for b in kinematics.bodies(model.params.values)}
+    for name, clip in ((n, clips[f"/meshcat/{v}"]) for n, v in paths.items()):
         assert clip["fps"] == pytest.approx(30.0)
-        assert {t["name"] for t in clip["tracks"]} == {".position", ".quaternion"}
+        # only the property the joint moves is animated: a slide's position, a hinge's rotation
+        want = ".position" if kinds[name] == "prismatic" else ".quaternion"
+        assert [t["name"] for t in clip["tracks"]] == [want], name
         for track in clip["tracks"]:
             np.testing.assert_allclose([k["time"] for k in track["keys"]],
                                        np.arange(times.size), atol=1e-9)
     # keyframe k of the y slide is the torso's y of frame k
-    ytrack = next(t for t in clips[f"/meshcat/{paths['base_y']}"]["tracks"]
-                  if t["name"] == ".position")
+    ytrack = clips[f"/meshcat/{paths['base_y']}"]["tracks"][0]
     np.testing.assert_allclose([k["value"][1] for k in ytrack["keys"]], q[:, IDX["y"]],
                                atol=1e-12)
+    # keyframe k of the stance knee is a rotation by the knee angle about x: quaternion
+    # (x, y, z, w) = (sin(a/2), 0, 0, cos(a/2))
+    a = q[:, IDX["st_knee"]]
+    knee = np.array([k["value"] for k in clips[f"/meshcat/{paths['st_shank']}"]["tracks"][0]
+                     ["keys"]])
+    knee *= np.sign(knee[:, 3:4])  # q and -q are the same rotation
+    np.testing.assert_allclose(knee, np.column_stack([np.sin(a / 2), 0 * a, 0 * a,
+                                                      np.cos(a / 2)]), atol=1e-12)
+    # the constant part of every node's transform is set once, outside the animation
+    static = {c["path"] for c in cmds if c["type"] == "set_transform"}
+    assert {f"/meshcat/{v}" for v in paths.values()} <= static
     print(f"HTML {html_file.stat().st_size / 1e6:.2f} MB, {times.size} frames")
 
 

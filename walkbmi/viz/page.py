@@ -108,7 +108,35 @@ class StaticWindow:
         """Nothing to close (``Visualizer.close()`` calls this)."""
 
 
-def write_page(path, vis) -> Path:
+def with_caption(html: str, caption: str) -> str:
+    """The page with ``caption`` as its title and as a line of text over the viewer.
+
+    Parameters
+    ----------
+    html : str
+        A page from ``static_html()``.
+    caption : str
+        Plain text (escaped here).
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> "<title>a &lt; b</title>" in with_caption("<head><title>MeshCat</title></head><body>", "a < b")
+    True
+    """
+    import html as html_lib
+
+    text = html_lib.escape(caption)
+    style = ("position:absolute;bottom:8px;left:12px;max-width:70%;z-index:10;font:13px sans-serif;"
+             "background:rgba(255,255,255,0.8);padding:2px 6px")
+    html = html.replace("<title>MeshCat</title>", f"<title>{text}</title>", 1)
+    return html.replace("<body>", f'<body>\n<div style="{style}">{text}</div>', 1)
+
+
+def write_page(path, vis, caption: str | None = None) -> Path:
     """Write ``vis.static_html()`` to ``path`` (parent folders created).
 
     Parameters
@@ -116,6 +144,8 @@ def write_page(path, vis) -> Path:
     path : str or Path
     vis : meshcat.Visualizer
         Typically ``meshcat.Visualizer(window=StaticWindow())``.
+    caption : str, optional
+        A line of text shown over the viewer (:func:`with_caption`).
 
     Returns
     -------
@@ -130,7 +160,10 @@ def write_page(path, vis) -> Path:
     >>> out.stat().st_size > 500_000
     True
     """
+    html = vis.static_html()
+    if caption:
+        html = with_caption(html, caption)
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(vis.static_html(), encoding="utf-8")
+    out.write_text(html, encoding="utf-8")
     return out

@@ -64,7 +64,7 @@ def load_replay(vis, params, times, q_world, follow: bool | None = None,
 
 
 def write_html(path, params, times, q_world, follow: bool | None = None,
-               repetitions: int = 1) -> FilePath:
+               repetitions: int = 1, caption: str | None = None) -> FilePath:
     """Write the replay as one self-contained HTML file (viewer JS inlined, plays offline).
 
     Parameters
@@ -76,6 +76,9 @@ def write_html(path, params, times, q_world, follow: bool | None = None,
         Frames from :func:`world_configurations`.
     follow, repetitions
         See :func:`load_replay`.
+    caption : str, optional
+        A line of text shown over the viewer (e.g. what the walk is and whether it is
+        admissible).
 
     Returns
     -------
@@ -92,7 +95,7 @@ def write_html(path, params, times, q_world, follow: bool | None = None,
 
     vis = meshcat.Visualizer(window=StaticWindow())
     load_replay(vis, params, times, q_world, follow=follow, repetitions=repetitions)
-    return write_page(path, vis)
+    return write_page(path, vis, caption=caption)
 
 
 def replay_html(trajectory, path, model=None, fps: float = 30.0, **kwargs) -> FilePath:
@@ -107,7 +110,7 @@ def replay_html(trajectory, path, model=None, fps: float = 30.0, **kwargs) -> Fi
     fps : float
         Frame rate of the replay.
     **kwargs
-        Passed to :func:`write_html` (``follow``, ``repetitions``).
+        Passed to :func:`write_html` (``follow``, ``repetitions``, ``caption``).
 
     Returns
     -------

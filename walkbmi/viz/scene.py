@@ -5,7 +5,7 @@ Every body of :func:`walkbmi.model.kinematics.bodies` is a Meshcat node under it
 (:func:`walkbmi.model.kinematics.joint_transform`, so composed down the tree the nodes give the
 model's forward kinematics); its drawing is a child node with a fixed transform
 (``<body>/visual``). One :class:`meshcat.animation.Animation` holds a keyframe per frame for
-every body node.
+every body node, on the one property its joint moves.
 
 >>> vis = meshcat.Visualizer(window=StaticWindow())        # walkbmi.viz.page
 >>> build_scene(vis, model.params)
@@ -230,14 +230,16 @@ def animation(params, times, q_world, follow: bool | None = False):
     Returns
     -------
     meshcat.animation.Animation
-        Keyframe ``k`` at frame ``k`` with clip rate ``1 / dt``, so it plays in real time.
+        Keyframe ``k`` at frame ``k`` with clip rate ``1 / dt``, so it plays in real time: a
+        ``.position`` track for the slides (and the followed root), a ``.quaternion`` track for
+        the hinges (the constant rest of each transform is the node's own).
 
     Raises
     ------
     ValueError
         If ``times`` and ``q_world`` do not have shapes (F,) and (F, 14).
     """
-    from meshcat.animation import Animation
+    from meshcat.animation import Animation, js_position, js_quaternion
     from meshcat.path import Path
 
     times = np.asarray(times, dtype=float)
@@ -250,12 +252,19 @@ def animation(params, times, q_world, follow: bool | None = False):
     paths = body_paths(p)
     anim = Animation(default_framerate=fps)
     root = SimpleNamespace(path=Path(("meshcat",)))  # Animation.at_frame reads only the path
+    # A joint moves its node along one track only: a slide its position, a hinge its
+    # quaternion. The other part of the node's transform is constant (set by load_replay), so
+    # it gets no keyframes: that halves the page's animation data.
+    slides = {b.name for b in kinematics.bodies(p) if b.joint.kind == "prismatic"}
     follow, shift = scene_shift(q_world, follow)
     for k, (t, q) in enumerate(zip(times, q_world)):
         frame = (t - times[0]) * fps  # == k for uniform frames
         with anim.at_frame(root, frame) as f:
             for name, T in joint_transforms(p, q).items():
-                f[paths[name]].set_transform(T)
+                if name in slides:
+                    f[paths[name]].set_property("position", "vector3", js_position(T))
+                else:
+                    f[paths[name]].set_property("quaternion", "quaternion", js_quaternion(T))
             if follow:
-                f[ROOT].set_transform(homogeneous(t=shift[k]))
+                f[ROOT].set_property("position", "vector3", js_position(homogeneous(t=shift[k])))
     return anim

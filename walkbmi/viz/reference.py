@@ -1,0 +1,231 @@
+"""The reference figures of the repository (top-level ``figures/``), from the packaged artifacts.
+
+:func:`write_reference_figures` reads only what the package ships: the model data, the default
+gait, orbit, xi* and the BMI history of the run that made xi*. It writes the model, the gait,
+the paper's Fig. 2 phase portraits for xi* and xi0 (100 steps from the documented perturbed
+start of :mod:`walkbmi.validation`), the decay of the Poincare-section distance for both
+controllers, rho per BMI iteration and a short offline replay page.
+
+The simulators hold every contact bilaterally (the ground may pull) and carry on past an
+admissibility violation, so every figure of a simulated walk says which steps violate the
+admissibility conditions of :mod:`walkbmi.hybrid.admissibility` (the default perturbed runs do,
+in their first steps; see README).
+
+>>> summary = write_reference_figures(Path("figures"))     # about a minute on 2 cores
+>>> summary["files"]
+"""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+#: files written, relative to the output folder
+FILES = {
+    "model": "model.png",
+    "gait": "gait.png",
+    "portraits_xi_star": "phase_portraits_xi_star.png",
+    "portraits_xi0": "phase_portraits_xi0.png",
+    "distance": "poincare_distance.png",
+    "bmi": "bmi_rho.png",
+    "replay": "walk.html",
+}
+#: frame rate of the replay page: meshcat interpolates between keyframes, and 15 per second
+#: keep 10 steps under 1 MB (the inlined viewer is 0.85 MB of it)
+REPLAY_FPS = 15.0
+N_STEPS = 100
+#: the portraits are wide (three panels): this keeps their lines sharp and the files small
+PORTRAIT_DPI = 90
+
+#: how each admissibility quantity is written in a figure: label, scale, unit
+_QUANTITIES = {"min_normal_force_N": ("min normal force", 1.0, "N"),
+               "friction_ratio": ("friction ratio", 1.0, ""),
+               "cop_margin_m": ("CoP margin", 1e3, "mm"),
+               "swing_clearance_m": ("swing clearance", 1e3, "mm"),
+               "stance_heel_clearance_m": ("stance heel clearance", 1e3, "mm")}
+
+
+def _step_ranges(steps) -> str:
+    """``[0, 1, 2, 5]`` -> ``"0-2, 5"``."""
+    out, steps = [], sorted(set(steps))
+    for s in steps:
+        if out and s == out[-1][1] + 1:
+            out[-1][1] = s
+        else:
+            out.append([s, s])
+    return ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in out)
+
+
+def admissibility_note(violations, steps_limit: int | None = None) -> str:
+    """One line on the admissibility of a simulated walk (contacts are held bilaterally).
+
+    Parameters
+    ----------
+    violations : list of walkbmi.hybrid.admissibility.Violation
+    steps_limit : int, optional
+        Only violations in steps below this count.
+
+    Returns
+    -------
+    str
+        ``"bilateral contacts, every step admissible"`` or the violating steps and the worst
+        value of each violated quantity.
+
+    Examples
+    --------
+    >>> admissibility_note([])
+    'bilateral contacts, every step admissible'
+    """
+    from walkbmi.hybrid.admissibility import is_worse
+
+    v = [x for x in violations if steps_limit is None or x.step < steps_limit]
+    if not v:
+        return "bilateral contacts, every step admissible"
+    worst = {}
+    for x in v:
+        if is_worse(x.quantity, x.value, getattr(worst.get(x.quantity), "value", None)):
+            worst[x.quantity] = x
+    parts = []
+    for q, x in worst.items():
+        label, scale, unit = _QUANTITIES.get(q, (q, 1.0, ""))
+        parts.append(f"{label} {scale * x.value:.3g} {unit}".rstrip())
+    return (f"bilateral contacts, NOT admissible in steps {_step_ranges(x.step for x in v)} "
+            f"(worst: {', '.join(parts)})")
+
+
+def _report(progress):
+    if progress is None or progress is False:
+        return lambda msg: None
+    if callable(progress):
+        return progress
+    return lambda msg: print(msg, file=sys.stderr, flush=True)
+
+
+def write_reference_figures(out: Path, replay_steps: int = 10, progress=None) -> dict:
+    """Write the reference figures and the short replay page from the packaged artifacts.
+
+    Parameters
+    ----------
+    out : Path
+        Output folder (created); the repository's copy is ``figures/``.
+    replay_steps : int
+        Steps of the xi* walk in the replay page (10 keep it under 1 MB).
+    progress : None, bool or callable
+        True prints a line per figure to stderr (and the rollouts show progress bars); a
+        callable receives each line instead.
+
+    Returns
+    -------
+    dict
+        ``files`` (name -> path written), ``rho_bmi`` (rho per BMI iteration of the packaged
+        history), ``rho_predicted_bmi``, ``rho_xi_star``, ``rho_xi0`` (rho(A) at the packaged
+        xi* and at xi0), ``steps``, ``status_xi_star``/``_xi0``, ``final_distance_xi_star``/
+        ``_xi0``, ``rate_xi_star``/``_xi0``, ``violating_steps_xi_star``/``_xi0``,
+        ``admissibility_xi_star``/``_xi0`` (the note in the figures), ``replay_steps``,
+        ``replay_frames``, ``replay_bytes`` and ``seconds``.
+
+    Raises
+    ------
+    ValueError
+        If ``replay_steps`` is not between 1 and the validation's 100 steps.
+
+    Examples
+    --------
+    >>> s = write_reference_figures(Path("figures"))             # doctest: +SKIP
+    >>> s["rho_bmi"][-1] < 0.75 < s["rho_bmi"][0]                # doctest: +SKIP
+    True
+    """
+    from matplotlib.figure import Figure
+
+    from walkbmi.bmi.iteration import BMIHistory
+    from walkbmi.control.orbit import default_orbit_path, load_orbit
+    from walkbmi.control.params import xi0
+    from walkbmi.control.rollout import Rollout
+    from walkbmi.control.xifile import default_bmi_history_path, default_xi_path, load_xi
+    from walkbmi.gait.gaitfile import default_gait_path, load_gait
+    from walkbmi.hybrid import HybridModel
+    from walkbmi.hybrid.worldframe import world_configurations
+    from walkbmi.model.numeric import BipedModel
+    from walkbmi.poincare.variational import PoincareJacobian
+    from walkbmi.validation import Perturbation, validate
+    from walkbmi.viz.figures import bmi_history_figure, gait_figure, model_figure, save_figure
+    from walkbmi.viz.portraits import decay_plot, phase_portraits
+    from walkbmi.viz.replay import write_html
+
+    if not 1 <= replay_steps <= N_STEPS:
+        raise ValueError(f"replay_steps must be in 1..{N_STEPS}, got {replay_steps}")
+    say = _report(progress)
+    t_start = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {k: out / v for k, v in FILES.items()}
+    summary: dict = {}
+
+    model = BipedModel()
+    say("model figure")
+    model_figure(model.params, files["model"])
+    say("gait figure")
+    gait_figure(load_gait(default_gait_path(), model), files["gait"])
+    say("BMI history figure")
+    hist = BMIHistory.load(default_bmi_history_path())
+    bmi_history_figure(hist, files["bmi"])
+    summary["rho_bmi"] = [float(r) for r in hist.rho]
+    summary["rho_predicted_bmi"] = [float(r) for r in hist.rho_predicted]
+
+    say("orbit, xi*, rho(A)")
+    orbit = load_orbit(default_orbit_path(), HybridModel(model))
+    xi_star = load_xi(default_xi_path(), orbit)
+    pj = PoincareJacobian(orbit)
+    xis = {"xi_star": xi_star, "xi0": xi0()}
+    names = {"xi_star": "xi*", "xi0": "xi0"}
+    rollout = Rollout(orbit.closed_loop)
+    runs, notes = {}, {}
+    for tag, xi in xis.items():
+        rho = float(np.abs(np.linalg.eigvals(pj.jacobian(xi))).max())
+        say(f"{N_STEPS} steps with {names[tag]} (rho(A) = {rho:.4f})")
+        res = validate(orbit, xi, N_STEPS, Perturbation(), rollout=rollout,
+                       progress=progress is True)
+        runs[tag], notes[tag] = res, admissibility_note(res.violations)
+        summary.update({f"rho_{tag}": rho, f"status_{tag}": res.status,
+                        f"steps_{tag}": res.steps, f"rate_{tag}": res.rate,
+                        f"final_distance_{tag}": res.final_distance,
+                        f"violating_steps_{tag}": sorted({v.step for v in res.violations}),
+                        f"admissibility_{tag}": notes[tag]})
+        fig = Figure(figsize=(13, 4.4))
+        phase_portraits(res.trajectory, axes=fig.subplots(1, 3),
+                        title=f"{names[tag]}: {res.status}, {res.steps} steps from the perturbed "
+                              f"start (rho(A) = {rho:.3f})\n{notes[tag]}")
+        save_figure(fig, files[f"portraits_{tag}"], dpi=PORTRAIT_DPI)
+    summary["steps"] = N_STEPS
+
+    say("Poincare distance decay")
+    fig = Figure(figsize=(7.5, 4.8))
+    ax = fig.add_subplot()
+    decay_plot({f"{names[t]} (rho {summary[f'rho_{t}']:.3f}; inadmissible steps "
+                f"{_step_ranges(summary[f'violating_steps_{t}']) or 'none'})":
+                (r.distances, summary[f"rho_{t}"]) for t, r in runs.items()}, ax=ax)
+    ax.set_title("distance to the fixed point on the Poincare section\n"
+                 "(bilateral contacts: the walks continue past admissibility violations)",
+                 fontsize=9)
+    # the rho^k guide lines run on below the integration floor; keep the measured range in view
+    floor = min(min(r.distances) for r in runs.values())
+    ax.set_ylim(bottom=0.2 * floor)
+    fig.tight_layout()
+    save_figure(fig, files["distance"])
+
+    say(f"replay page ({replay_steps} steps of the xi* walk)")
+    traj = runs["xi_star"].trajectory
+    k0 = traj.segments[0].step
+    segments = [s for s in traj.segments if s.step - k0 < replay_steps]
+    times, q_world = world_configurations(segments, fps=REPLAY_FPS, model=model)
+    caption = (f"walkbmi: xi* from the perturbed start, steps 0-{replay_steps - 1} "
+               f"(rho(A) = {summary['rho_xi_star']:.3f}); "
+               f"{admissibility_note(runs['xi_star'].violations, replay_steps)}")
+    write_html(files["replay"], model.params, times, q_world, caption=caption)
+    summary.update(replay_steps=replay_steps, replay_frames=int(times.size),
+                   replay_bytes=files["replay"].stat().st_size,
+                   files={k: str(v) for k, v in files.items()},
+                   seconds=time.perf_counter() - t_start)
+    return summary
