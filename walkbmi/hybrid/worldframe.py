@@ -6,10 +6,10 @@ Here the steps are put back in physical labels and chained: odd steps are mirror
 ``S`` (:func:`walkbmi.hybrid.impacts.mirror_matrix`, ``S @ S = I``), so the model's ``st_`` leg
 is the same physical leg throughout (the stance leg of even steps, the swing leg of odd ones),
 and each step is shifted in (x, y) so that its stance heel lands where the previous step's swing
-heel struck. The result is one robot walking forward with alternating legs (for the replay).
+heel struck. The result is one robot walking forward with alternating legs (for the replay)::
 
->>> segs = world_segments(traj, model)                     # per segment, no resampling
->>> times, q_world = world_configurations(traj, fps=30.0)  # uniform frames
+    segs = world_segments(traj, model)                     # per segment, no resampling
+    times, q_world = world_configurations(traj, fps=30.0)  # uniform frames
 """
 from __future__ import annotations
 
@@ -55,9 +55,20 @@ def world_segments(trajectory, model=None) -> list[WorldSegment]:
 
     Examples
     --------
-    >>> segs = world_segments(traj, model)
-    >>> [(s.phase, s.step) for s in segs][:3]
-    [(1, 0), (2, 0), (3, 0)]
+    Two one-sample "steps" at the same relabeled state: the second is mirrored back (x, yaw,
+    roll and hip rolls change sign, legs swap) and shifted so its stance heel is where the
+    first step's swing heel was.
+
+    >>> from walkbmi.hybrid.simulator import Segment
+    >>> x = np.zeros(28)
+    >>> x[IDX["x"]], x[IDX["st_hip_pitch"]] = 0.01, 0.3
+    >>> steps = [Segment(3, k, np.array([k, k + 0.5]), np.array([x, x]), None, None)
+    ...          for k in (0, 1)]
+    >>> segs = world_segments(steps)
+    >>> [(s.phase, s.step) for s in segs]
+    [(3, 0), (3, 1)]
+    >>> bool(segs[1].q[0, IDX["sw_hip_pitch"]] == 0.3)   # the same physical leg
+    True
     """
     p = parameter_values(model)
     S = mirror_matrix()
@@ -110,8 +121,12 @@ def world_configurations(trajectory, fps: float = 30.0, model=None):
 
     Examples
     --------
-    >>> times, q = world_configurations(traj, fps=30.0)
-    >>> q[:, IDX["y"]]           # torso progress along the walking direction
+    >>> from walkbmi.hybrid.simulator import Segment
+    >>> x = np.zeros((2, 28))
+    >>> x[:, IDX["y"]] = [0.0, 0.1]       # the torso moves 0.1 m forward in 0.1 s
+    >>> times, q = world_configurations([Segment(1, 0, np.array([0.0, 0.1]), x, None, None)])
+    >>> times.size, round(float(q[1, IDX["y"]]), 6)
+    (4, 0.033333)
     """
     if fps <= 0:
         raise ValueError(f"fps must be positive, got {fps}")

@@ -7,7 +7,10 @@ coordinates are a chain of massless bodies (x, y, z slides, then yaw, roll, pitc
 realizes ``R = Rz(yaw) Ry(roll) Rx(pitch)`` of :mod:`walkbmi.coordinates`.
 
 The functions take a parameter mapping whose values may be numbers or symbols, so the same tree
-serves the symbolic derivation and the numeric URDF.
+serves the symbolic derivation and the numeric URDF. :func:`rotation`, :func:`joint_transform`,
+:func:`forward_kinematics` and :func:`point_position` are the one numeric forward kinematics of
+walkbmi (stick figures, the Meshcat scene, chaining replayed steps, rigid perturbations); the
+generated code is the reference for dynamics and contact Jacobians.
 """
 from __future__ import annotations
 

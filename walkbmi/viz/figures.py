@@ -1,11 +1,11 @@
 """Figures of the model, the gait and the BMI run, drawn on matplotlib ``Figure`` objects.
 
 No pyplot: the figures never touch the caller's backend or pyplot's list of open figures, so
-the functions are safe in scripts, stages and notebooks alike.
+the functions are safe in scripts, stages and notebooks alike::
 
->>> model_figure(BipedModel().params, "figures/model.png")
->>> gait_figure(load_gait(default_gait_path()), "figures/gait.png")
->>> bmi_history_figure(BMIHistory.load(default_bmi_history_path()), "figures/bmi_rho.png")
+    model_figure(BipedModel().params, "figures/model.png")
+    gait_figure(load_gait(default_gait_path()), "figures/gait.png")
+    bmi_history_figure(BMIHistory.load(default_bmi_history_path()), "figures/bmi_rho.png")
 """
 from __future__ import annotations
 

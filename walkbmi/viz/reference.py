@@ -9,10 +9,9 @@ controllers, rho per BMI iteration and a short offline replay page.
 The simulators hold every contact bilaterally (the ground may pull) and carry on past an
 admissibility violation, so every figure of a simulated walk says which steps violate the
 admissibility conditions of :mod:`walkbmi.hybrid.admissibility` (the default perturbed runs do,
-in their first steps; see README).
+in their first steps; see README)::
 
->>> summary = write_reference_figures(Path("figures"))     # about a minute on 2 cores
->>> summary["files"]
+    summary = write_reference_figures(Path("figures"))     # about 40 s on 2 cores
 """
 from __future__ import annotations
 

@@ -1,8 +1,8 @@
-"""Meshcat replay of a walk, written as one self-contained HTML file that plays offline.
+"""Meshcat replay of a walk, written as one self-contained HTML file that plays offline::
 
->>> times, q_world = world_configurations(traj, fps=30.0)      # physical world, uniform frames
->>> write_html("walk.html", BipedModel().params, times, q_world)
->>> replay_html(traj, "walk.html")                              # the two steps in one call
+    times, q_world = world_configurations(traj, fps=30.0)      # physical world, uniform frames
+    write_html("walk.html", BipedModel().params, times, q_world)
+    replay_html(traj, "walk.html")                              # the two steps in one call
 
 The pieces live where they belong, and this module puts them together:
 
@@ -88,8 +88,15 @@ def write_html(path, params, times, q_world, follow: bool | None = None,
 
     Examples
     --------
-    >>> times, q = world_configurations(traj)
-    >>> write_html("figures/walk.html", BipedModel().params, times, q)
+    Three frames of a robot standing still:
+
+    >>> import tempfile
+    >>> from walkbmi.model.anthropometry import load_parameters
+    >>> from walkbmi.viz.stick import standing_configuration
+    >>> q = np.tile(standing_configuration(load_parameters()), (3, 1))
+    >>> page = write_html(FilePath(tempfile.mkdtemp()) / "walk.html", None, np.arange(3) / 30, q)
+    >>> "new MeshCat.Viewer(" in page.read_text()
+    True
     """
     import meshcat
 
@@ -119,7 +126,8 @@ def replay_html(trajectory, path, model=None, fps: float = 30.0, **kwargs) -> Fi
 
     Examples
     --------
-    >>> replay_html(traj, "figures/walk.html", model=hybrid.model)
+    >>> replay_html(traj, "walk.html", model=hybrid.model)       # doctest: +SKIP
+    PosixPath('walk.html')
     """
     times, q_world = world_configurations(trajectory, fps=fps, model=model)
     return write_html(path, model, times, q_world, **kwargs)

@@ -5,11 +5,11 @@ Every body of :func:`walkbmi.model.kinematics.bodies` is a Meshcat node under it
 (:func:`walkbmi.model.kinematics.joint_transform`, so composed down the tree the nodes give the
 model's forward kinematics); its drawing is a child node with a fixed transform
 (``<body>/visual``). One :class:`meshcat.animation.Animation` holds a keyframe per frame for
-every body node, on the one property its joint moves.
+every body node, on the one property its joint moves::
 
->>> vis = meshcat.Visualizer(window=StaticWindow())        # walkbmi.viz.page
->>> build_scene(vis, model.params)
->>> vis.set_animation(animation(model.params, times, q_world))
+    vis = meshcat.Visualizer(window=StaticWindow())        # walkbmi.viz.page
+    build_scene(vis, model.params)
+    vis.set_animation(animation(model.params, times, q_world))
 """
 from __future__ import annotations
 
@@ -80,7 +80,7 @@ def joint_transforms(params, q) -> dict[str, np.ndarray]:
     Examples
     --------
     >>> T = joint_transforms(None, np.zeros(14))
-    >>> T["st_hip"][0, 3] > 0                # the model's st hip is at +x
+    >>> bool(T["st_hip"][0, 3] > 0)          # the model's st hip is at +x
     True
     """
     out = {}
