@@ -4,14 +4,21 @@ The generated module (``walkbmi/model/generated/biped_default.py`` for the packa
 ``evaluate(q, qd, sin, cos)``: straight-line code over the common subexpressions, generic in the
 backend, so the same text builds CasADi SX graphs (exact derivatives by AD, compiled C) and
 evaluates with numpy (vectorized over a batch of states). Its header lists the coordinate order,
-the parameter values and ``INPUT_HASH``, the hash of the derivation inputs (the data file and the
-source of the modules that derive from it); :func:`walkbmi.model.numeric.load_generated`
-refuses a module whose hash is stale.
+the parameter values and two hashes:
+
+* ``INPUT_HASH``, of the derivation inputs (the data file and the code of the modules that derive
+  from it, read as syntax trees without docstrings, so a comment or docstring edit does not make
+  the module stale); :func:`walkbmi.model.numeric.load_generated` refuses a module whose
+  ``INPUT_HASH`` is stale;
+* ``MODEL_HASH``, of what the derivation produced (the parameter values and the generated
+  equations). It is :attr:`BipedModel.hash`, which gait, orbit and xi files record: a refactor of
+  the derivation code that gives the same equations leaves those files valid.
 
 Regenerate with ``walkbmi model --regenerate``.
 """
 from __future__ import annotations
 
+import ast
 import hashlib
 import time
 from pathlib import Path
@@ -29,15 +36,31 @@ GENERATED_DIR = Path(__file__).resolve().parent / "generated"
 DEFAULT_MODULE = GENERATED_DIR / "biped_default.py"
 
 
+def _code_fingerprint(source: str) -> str:
+    """The syntax tree of ``source`` without docstrings, as text (comments are not in it)."""
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef))
+                and body and isinstance(body[0], ast.Expr)
+                and isinstance(body[0].value, ast.Constant) and isinstance(body[0].value.value, str)):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree)
+
+
 def input_hash(params: BipedParameters) -> str:
-    """SHA-256 (hex, first 16 characters) of the data file contents and derivation sources."""
+    """SHA-256 (hex, first 16 characters) of the data file contents and the derivation code."""
     h = hashlib.sha256(canonical_json(params.data).encode())
     root = Path(coordinates.__file__).resolve().parent
     for rel in DERIVATION_SOURCES:
         h.update(rel.encode())
-        # normalize line endings so a checkout on another OS hashes the same
-        h.update((root / rel).read_bytes().replace(b"\r\n", b"\n"))
+        h.update(_code_fingerprint((root / rel).read_text()).encode())
     return h.hexdigest()[:16]
+
+
+def model_hash(body: str) -> str:
+    """SHA-256 (hex, first 16 characters) of a generated module's body (parameters, equations)."""
+    return hashlib.sha256(body.encode()).hexdigest()[:16]
 
 
 def output_layout(exprs: dict) -> dict:
@@ -90,6 +113,9 @@ def generate_source(params: BipedParameters, exprs: dict | None = None) -> tuple
         "# flake8: noqa",
         "",
         f"INPUT_HASH = {input_hash(params)!r}",
+    ]
+    header = len(lines)
+    lines += [
         f"Q_NAMES = {tuple(Q_NAMES)!r}",
         f"OUTPUTS = {layout!r}",
         "",
@@ -109,6 +135,7 @@ def generate_source(params: BipedParameters, exprs: dict | None = None) -> tuple
     lines.append("    return [")
     lines += [f"        {expr}," for expr in reduced]
     lines += ["    ]", ""]
+    lines.insert(header, f"MODEL_HASH = {model_hash(chr(10).join(lines[header:]))!r}")
     missing = set(map(str, PARAMS)) - set(params.values)
     assert not missing, missing
     info = {"derive_seconds": t1 - t0, "cse_seconds": t2 - t1,

@@ -163,7 +163,7 @@ class BipedModel:
         self.data_path = None if _is_default(data_path) else Path(data_path)
         self.params = load_parameters(data_path)
         self.module = load_generated(self.params, self.data_path)
-        self.hash = self.module.INPUT_HASH
+        self.hash = self.module.MODEL_HASH  # of the equations; artifacts record it
         self.B = input_matrix()
         self.n_q = N_Q
         self.m = self.B.shape[1]
