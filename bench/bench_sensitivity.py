@@ -32,7 +32,7 @@ import time
 
 import numpy as np
 
-from walkbmi.control.orbit import default_orbit_path, load_orbit
+from walkbmi.poincare.orbit import default_orbit_path, load_orbit
 from walkbmi.control.params import N_XI, xi0
 from walkbmi.hybrid import HybridModel
 from walkbmi.model import BipedModel

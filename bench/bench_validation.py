@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from walkbmi.control.orbit import default_orbit_path, load_orbit
+from walkbmi.poincare.orbit import default_orbit_path, load_orbit
 from walkbmi.control.params import xi0
 from walkbmi.control.rollout import Rollout
 from walkbmi.control.xifile import default_xi_path, load_xi

@@ -85,7 +85,7 @@ def test_theorem1_hull_check():
 
 @pytest.fixture(scope="module")
 def orbit_pj():
-    from walkbmi.control.orbit import default_orbit_path, load_orbit
+    from walkbmi.poincare.orbit import default_orbit_path, load_orbit
     from walkbmi.hybrid import HybridModel
     from walkbmi.model import BipedModel
     from walkbmi.poincare.variational import PoincareJacobian

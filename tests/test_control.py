@@ -10,7 +10,7 @@ from walkbmi.poincare import section
 
 @pytest.fixture(scope="module")
 def orbit(model):
-    from walkbmi.control.orbit import default_orbit_path, load_orbit
+    from walkbmi.poincare.orbit import default_orbit_path, load_orbit
     from walkbmi.hybrid import HybridModel
 
     return load_orbit(default_orbit_path(), HybridModel(model))
@@ -58,7 +58,7 @@ def test_piecewise_chebyshev_derivatives_match_finite_differences():
 
 def test_orbit_is_invariant_for_random_xi(orbit):
     """Assumption 3: the fixed point does not move with xi, and Gamma_i = u* on the orbit."""
-    from walkbmi.control.orbit import invariance_error
+    from walkbmi.poincare.orbit import invariance_error
 
     e0 = invariance_error(orbit, xi0())
     assert e0["fixed_point_error"] <= 1e-7
@@ -77,7 +77,7 @@ def test_orbit_lies_on_the_section(orbit, model):
 
 
 def test_jacobian_matches_finite_differences(orbit, jac):
-    from walkbmi.control.orbit import fd_section_jacobian
+    from walkbmi.poincare.orbit import fd_section_jacobian
 
     rng = np.random.default_rng(2)
     for xi in (xi0(), xi0() + 0.1 * rng.normal(size=N_XI)):

@@ -49,7 +49,7 @@ def test_design_summary(design_run):
     assert len(b["rho"]) == b["iterations"] + 1 and b["rho"][0] == pytest.approx(
         p["spectral_radius"], rel=1e-9)
     # the xi* file of this run gives the recorded spectral radius on this run's orbit
-    from walkbmi.control.orbit import load_orbit
+    from walkbmi.poincare.orbit import load_orbit
     from walkbmi.control.xifile import load_xi
     from walkbmi.hybrid import HybridModel
     from walkbmi.model import BipedModel
@@ -73,7 +73,7 @@ def test_design_summary(design_run):
 
 @pytest.mark.slow
 def test_design_reproduces_committed_artifacts(design_run, model):
-    from walkbmi.control.orbit import default_orbit_path, load_orbit
+    from walkbmi.poincare.orbit import default_orbit_path, load_orbit
     from walkbmi.gait.gaitfile import default_gait_path, load_gait
     from walkbmi.hybrid import HybridModel
 

@@ -22,7 +22,7 @@ N_STEPS = 3
 
 @pytest.fixture(scope="module")
 def walk():
-    from walkbmi.control.orbit import default_orbit_path, load_orbit
+    from walkbmi.poincare.orbit import default_orbit_path, load_orbit
     from walkbmi.control.params import xi0
     from walkbmi.hybrid.simulator import HybridModel
     from walkbmi.model.numeric import BipedModel

@@ -9,7 +9,7 @@ from walkbmi.control.params import N_XI, XiError, xi0
 
 @pytest.fixture(scope="module")
 def orbit(model):
-    from walkbmi.control.orbit import default_orbit_path, load_orbit
+    from walkbmi.poincare.orbit import default_orbit_path, load_orbit
     from walkbmi.hybrid import HybridModel
 
     return load_orbit(default_orbit_path(), HybridModel(model))

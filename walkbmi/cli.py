@@ -108,7 +108,7 @@ def _resumable(stage: str, out: Path, data) -> dict | None:
 
             load_gait(out / artifact, model)
         elif stage in ("orbit", "bmi"):
-            from walkbmi.control.orbit import load_orbit
+            from walkbmi.poincare.orbit import load_orbit
             from walkbmi.control.xifile import load_xi
             from walkbmi.hybrid import HybridModel
 
@@ -228,7 +228,7 @@ def run(args) -> dict:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from walkbmi.bmi.step import BMIError
-    from walkbmi.control.orbit import OrbitError
+    from walkbmi.poincare.orbit import OrbitError
     from walkbmi.control.params import XiError
     from walkbmi.gait.gaitfile import GaitFileError
     from walkbmi.gait.generate import GaitVerificationError

@@ -188,7 +188,7 @@ def orbit_stage(out: Path, data=None, log=None) -> dict:
     """
     import numpy as np
 
-    from walkbmi.control.orbit import build_orbit, invariance_error, save_orbit
+    from walkbmi.poincare.orbit import build_orbit, invariance_error, save_orbit
     from walkbmi.control.params import xi0
     from walkbmi.hybrid import HybridModel
     from walkbmi.model.numeric import BipedModel
@@ -201,7 +201,7 @@ def orbit_stage(out: Path, data=None, log=None) -> dict:
     t0 = time.perf_counter()
 
     def jacobian(cl, x, xi):  # exact A for Newton (orbit-local: built at the current guess)
-        from walkbmi.control.orbit import Orbit
+        from walkbmi.poincare.orbit import Orbit
 
         return PoincareJacobian(Orbit(x, {}, cl.desired, cl)).jacobian(xi)
 
@@ -220,7 +220,7 @@ def orbit_stage(out: Path, data=None, log=None) -> dict:
 
 
 def _load_orbit_for(model, out: Path):
-    from walkbmi.control.orbit import default_orbit_path, load_orbit
+    from walkbmi.poincare.orbit import default_orbit_path, load_orbit
     from walkbmi.hybrid import HybridModel
 
     path = out / "orbit.npz"
@@ -236,7 +236,7 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
     """
     import numpy as np
 
-    from walkbmi.control.orbit import fd_section_jacobian
+    from walkbmi.poincare.orbit import fd_section_jacobian
     from walkbmi.control.params import xi0
     from walkbmi.control.xifile import load_xi
     from walkbmi.model.numeric import BipedModel
@@ -285,7 +285,7 @@ def bmi_stage(out: Path, data=None, rho_target: float = 0.75, max_iterations: in
 
     from walkbmi.bmi.conditioning import conditioning, gain_deviation
     from walkbmi.bmi.iteration import run_bmi, theorem1_check
-    from walkbmi.control.orbit import invariance_error
+    from walkbmi.poincare.orbit import invariance_error
     from walkbmi.control.xifile import orbit_fingerprint, save_xi
     from walkbmi.model.numeric import BipedModel
     from walkbmi.poincare.sensitivity import Sensitivity
