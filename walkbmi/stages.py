@@ -3,20 +3,14 @@ artifacts there, and returns a dict of figures (the ``--json`` summary of the co
 """
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 from walkbmi.coordinates import N_Q, N_U
+from walkbmi.io import write_json
 
 #: weight mu of the feedback-gain penalty in the BMI step (see walkbmi.bmi.conditioning)
 BMI_GAIN_PENALTY = 1e-4
-
-
-def _write_json(path: Path, obj) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(obj, indent=2))
-    tmp.replace(path)
 
 
 def _file_pyplot():
@@ -81,7 +75,7 @@ def model_stage(out: Path, data=None, regenerate: bool = False, urdf=None,
     summary = {"n_q": N_Q, "m": N_U, "mass_kg": params.mass_kg, "height_m": params.height_m,
                "total_mass_kg": model.total_mass(), "generated_hash": model.hash,
                "urdf": str(urdf_path), **summary}
-    _write_json(out / "model.json", summary)
+    write_json(out / "model.json", summary)
     return summary
 
 
@@ -168,7 +162,7 @@ def gait_stage(out: Path, speed: float = 0.8, data=None, progress: bool = True) 
             bar.close()
     path = save_gait(gait, out / "gait.npz")
     summary = gait_summary(gait, path)
-    _write_json(out / "gait.json", summary)
+    write_json(out / "gait.json", summary)
     return summary
 
 
@@ -215,7 +209,7 @@ def orbit_stage(out: Path, data=None, log=None) -> dict:
                "control_invariance_error": max(e["control_error"] for e in inv),
                "periods_s": [orbit.durations[i] for i in (1, 2, 3)],
                "seconds": time.perf_counter() - t0, "orbit_file": str(out / "orbit.npz")}
-    _write_json(out / "orbit.json", summary)
+    write_json(out / "orbit.json", summary)
     return summary
 
 
@@ -263,7 +257,7 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
         summary["fd_relative_error"] = float(np.linalg.norm(A - Afd) / np.linalg.norm(Afd))
         summary["speedup_vs_finite_differences"] = summary["finite_difference_seconds"] / t_jac
     np.save(out / "A.npy", A)
-    _write_json(out / "poincare.json", summary)
+    write_json(out / "poincare.json", summary)
     return summary
 
 
@@ -323,7 +317,7 @@ def bmi_stage(out: Path, data=None, rho_target: float = 0.75, max_iterations: in
             iterations=summary["iterations"], rho_history=hist.rho, weight=w, gain_penalty=mu,
             made_by="walkbmi bmi", seconds=time.perf_counter() - t0)
     _bmi_figure(hist, out / "figures" / "bmi_rho.png")
-    _write_json(out / "bmi.json", summary)
+    write_json(out / "bmi.json", summary)
     return summary
 
 
@@ -391,7 +385,7 @@ def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
     decay_plot({f"{tag} (rho {summary[f'rho_{tag}']:.3f})": (r.distances, summary[f"rho_{tag}"])
                 for tag, (_, r) in runs.items()}, fig_dir / "poincare_distance.png")
     plt.close("all")
-    _write_json(out / "simulate.json", summary)
+    write_json(out / "simulate.json", summary)
     return summary
 
 
@@ -410,7 +404,7 @@ def replay_stage(out: Path, data=None, fps: float = 30.0) -> dict:
     times, q_world = world_configurations(load_trajectory(path), fps=fps, model=model)
     html = write_html(out / "figures" / "walk.html", model.params, times, q_world)
     summary = {"replay_file": str(html), "frames": len(times), "bytes": html.stat().st_size}
-    _write_json(out / "replay.json", summary)
+    write_json(out / "replay.json", summary)
     return summary
 
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from walkbmi.coordinates import IDX, N_Q
 from walkbmi.hybrid.simulator import project_velocity
+from walkbmi.io import write_npz
 from walkbmi.model.kinematics import _rotation
 from walkbmi.poincare import section
 
@@ -152,23 +153,17 @@ def validate(orbit, xi, n_steps: int = 100, perturbation: Perturbation = Perturb
 
 def save_trajectory(path, trajectory) -> None:
     """The segments (phase, step, t, x) and events of a walk, for the replay."""
-    from pathlib import Path
-
     arrays = {}
     for k, seg in enumerate(trajectory.segments):
         arrays[f"t{k}"], arrays[f"x{k}"] = seg.t, seg.x
     meta = np.array([[seg.phase, seg.step] for seg in trajectory.segments], dtype=int)
     ev = trajectory.events
-    path = Path(path)
-    tmp = path.with_name(path.name + ".partial")
-    with open(tmp, "wb") as f:
-        np.savez_compressed(
-            f, segments=meta.reshape(-1, 2), status=np.array(trajectory.status),
-            reason=np.array(trajectory.reason), steps=trajectory.steps_completed,
-            events=np.array([[e.source, e.target, e.step, e.t] for e in ev]).reshape(-1, 4),
-            x_minus=np.array([e.x_minus for e in ev]).reshape(-1, 2 * N_Q),
-            x_plus=np.array([e.x_plus for e in ev]).reshape(-1, 2 * N_Q), **arrays)
-    tmp.replace(path)
+    write_npz(
+        path, compressed=True, segments=meta.reshape(-1, 2), status=np.array(trajectory.status),
+        reason=np.array(trajectory.reason), steps=trajectory.steps_completed,
+        events=np.array([[e.source, e.target, e.step, e.t] for e in ev]).reshape(-1, 4),
+        x_minus=np.array([e.x_minus for e in ev]).reshape(-1, 2 * N_Q),
+        x_plus=np.array([e.x_plus for e in ev]).reshape(-1, 2 * N_Q), **arrays)
 
 
 def load_trajectory(path):

@@ -25,6 +25,7 @@ import numpy as np
 from walkbmi.bmi.conditioning import gain_deviation, relative_gains
 from walkbmi.bmi.step import BMIError, bmi_step
 from walkbmi.control.params import check_xi, xi0
+from walkbmi.io import write_npz
 
 
 @dataclass
@@ -49,10 +50,7 @@ class BMIHistory:
         meta = {k: getattr(self, k) for k in ("rho", "rho_predicted", "gamma", "eta", "seconds",
                                               "sensitivity_seconds", "sdp_seconds", "rejected",
                                               "eta_max", "orbit")}
-        tmp = path.with_name(path.name + ".partial")
-        with open(tmp, "wb") as f:
-            np.savez(f, meta=np.array(json.dumps(meta)), **arrays)
-        tmp.replace(path)
+        write_npz(path, meta=np.array(json.dumps(meta)), **arrays)
 
     @classmethod
     def load(cls, path: Path) -> "BMIHistory":

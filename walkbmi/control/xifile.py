@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from walkbmi.control.params import XiError, check_xi
+from walkbmi.io import write_npz
+from walkbmi.jsonable import jsonable
 
 XI_FORMAT = "walkbmi-xi-1"
 
@@ -29,18 +31,11 @@ def orbit_fingerprint(orbit) -> str:
 
 def save_xi(path, xi, orbit, **meta) -> Path:
     """Write ``xi`` with provenance (extra ``meta`` entries must be JSON-serializable)."""
-    from walkbmi.jsonable import jsonable
-
     xi = check_xi(xi)
     record = {"format": XI_FORMAT, "orbit": orbit_fingerprint(orbit),
               "packing": "(vec H1, vec H2, K2, vec H3), H_i[:, 3:] column-major",
               **jsonable(meta)}
-    path = Path(path)
-    tmp = path.with_name(path.name + ".partial")
-    with open(tmp, "wb") as f:
-        np.savez(f, xi=xi, metadata=np.array(json.dumps(record)))
-    tmp.replace(path)
-    return path
+    return write_npz(path, xi=xi, metadata=np.array(json.dumps(record)))
 
 
 def load_xi(path, orbit=None) -> np.ndarray:

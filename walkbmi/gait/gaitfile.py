@@ -17,7 +17,6 @@ Loading a gait made for another model is refused: regenerate it with ``walkbmi g
 """
 from __future__ import annotations
 
-import io
 import json
 from dataclasses import dataclass, field
 from importlib import resources
@@ -26,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from walkbmi.gait.verify import input_interpolant
+from walkbmi.io import write_npz
 
 FORMAT = "walkbmi-gait/1"
 
@@ -71,12 +71,7 @@ def save_gait(gait: Gait, path) -> Path:
         arrays[f"input_u_{i}"] = gait.inputs[i]["u"]
         for key in ("t", "q", "qd", "u", "lam"):
             arrays[f"{key}_{i}"] = gait.phases[i][key]
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
-    tmp = path.with_name(path.name + ".partial")
-    tmp.write_bytes(buf.getvalue())
-    tmp.replace(path)
-    return path
+    return write_npz(path, compressed=True, **arrays)
 
 
 def load_gait(path, model=None) -> Gait:

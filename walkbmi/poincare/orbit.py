@@ -21,6 +21,7 @@ from walkbmi.control.params import ANKLE_INPUT, xi0
 from walkbmi.control.phasing import THETA_INDEX
 from walkbmi.control.virtual import ClosedLoop, GainSettings
 from walkbmi.coordinates import N_Q
+from walkbmi.io import write_npz
 from walkbmi.poincare import section
 from walkbmi.poincare.map import poincare_map
 
@@ -186,7 +187,6 @@ ORBIT_FORMAT = "walkbmi-orbit/1"
 def save_orbit(orbit: Orbit, path, model_hash: str, gait_meta: dict) -> None:
     """Write ``orbit.npz``: fixed point, durations, desired evolution, gains, provenance."""
     import json
-    from pathlib import Path
 
     meta = {"format": ORBIT_FORMAT, "model_hash": model_hash,
             "gait_durations_s": gait_meta.get("durations_s"),
@@ -195,12 +195,8 @@ def save_orbit(orbit: Orbit, path, model_hash: str, gait_meta: dict) -> None:
             "gains": {"eps": orbit.closed_loop.gains.eps, "kp": orbit.closed_loop.gains.kp,
                       "kd": orbit.closed_loop.gains.kd},
             "info": orbit.info}
-    path = Path(path)
-    tmp = path.with_name(path.name + ".partial")
-    with open(tmp, "wb") as f:
-        np.savez_compressed(f, metadata=np.array(json.dumps(meta)), x_star=orbit.x_star,
-                            **orbit.desired.to_arrays())
-    tmp.replace(path)
+    write_npz(path, compressed=True, metadata=np.array(json.dumps(meta)), x_star=orbit.x_star,
+              **orbit.desired.to_arrays())
 
 
 def load_orbit(path, hybrid) -> Orbit:
