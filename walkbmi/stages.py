@@ -1,16 +1,27 @@
 """The pipeline's stages as functions: each reads its inputs from the output folder, writes its
 artifacts there, and returns a dict of figures (the ``--json`` summary of the command line).
+
+:data:`STAGES` declares them (inputs, outputs, options, resume check) for the command line and
+``walkbmi design`` (:mod:`walkbmi.registry`).
 """
 from __future__ import annotations
 
 import time
 from pathlib import Path
 
+from walkbmi.bmi.settings import BMI_DEFAULTS
 from walkbmi.coordinates import N_Q, N_U
 from walkbmi.io import write_json
+from walkbmi.registry import Option, Stage, design_order, summary_file
 
-#: weight mu of the feedback-gain penalty in the BMI step (see walkbmi.bmi.conditioning)
-BMI_GAIN_PENALTY = 1e-4
+# the artifacts one stage hands to another (file names inside the output folder)
+GAIT_FILE = "gait.npz"
+ORBIT_FILE = "orbit.npz"
+JACOBIAN_FILE = "A.npy"
+XI_FILE = "xi_star.npz"
+BMI_CHECKPOINT_FILE = "bmi_checkpoint.npz"
+TRAJECTORY_FILE = "closed_loop.npz"
+REPLAY_FILE = "figures/walk.html"
 
 
 def _file_pyplot():
@@ -75,7 +86,7 @@ def model_stage(out: Path, data=None, regenerate: bool = False, urdf=None,
     summary = {"n_q": N_Q, "m": N_U, "mass_kg": params.mass_kg, "height_m": params.height_m,
                "total_mass_kg": model.total_mass(), "generated_hash": model.hash,
                "urdf": str(urdf_path), **summary}
-    write_json(out / "model.json", summary)
+    write_json(out / summary_file("model"), summary)
     return summary
 
 
@@ -125,8 +136,9 @@ def gait_summary(gait, path) -> dict:
             "total_seconds": md.get("total_seconds"), "gait_file": str(path)}
 
 
-def gait_stage(out: Path, speed: float = 0.8, data=None, progress: bool = True) -> dict:
+def gait_stage(out: Path, speed: float | None = None, data=None, progress: bool = True) -> dict:
     """Optimize, polish and verify a gait; write ``gait.npz`` and ``gait.json`` to ``out``.
+    ``speed`` (m/s) defaults to that of :class:`walkbmi.gait.nlp.GaitOptions`.
 
     Nothing is written unless the gait passed its verification, so a failed or interrupted run
     never replaces a good gait file.
@@ -156,13 +168,14 @@ def gait_stage(out: Path, speed: float = 0.8, data=None, progress: bool = True) 
             bar.write(msg)
 
     try:
-        gait = make_gait(model, GaitOptions(speed=speed), progress=on_iter, log=log)
+        options = GaitOptions() if speed is None else GaitOptions(speed=speed)
+        gait = make_gait(model, options, progress=on_iter, log=log)
     finally:
         if bar is not None:
             bar.close()
-    path = save_gait(gait, out / "gait.npz")
+    path = save_gait(gait, out / GAIT_FILE)
     summary = gait_summary(gait, path)
-    write_json(out / "gait.json", summary)
+    write_json(out / summary_file("gait"), summary)
     return summary
 
 
@@ -170,7 +183,7 @@ def _load_gait_for(model, out: Path):
     """The gait in the output folder if there is one, else the packaged default."""
     from walkbmi.gait.gaitfile import default_gait_path, load_gait
 
-    path = out / "gait.npz"
+    path = out / GAIT_FILE
     return load_gait(path if path.exists() else default_gait_path(), model), path
 
 
@@ -202,14 +215,14 @@ def orbit_stage(out: Path, data=None, log=None) -> dict:
     orbit = build_orbit(hybrid, gait, jacobian=jacobian, log=log)
     rng = np.random.default_rng(0)
     inv = [invariance_error(orbit, xi0() + 0.1 * rng.normal(size=xi0().size)) for _ in range(3)]
-    save_orbit(orbit, out / "orbit.npz", model.hash, gait.metadata)
+    save_orbit(orbit, out / ORBIT_FILE, model.hash, gait.metadata)
     summary = {"fixed_point_residual": min(orbit.info["newton_history_2"]),
                "newton_history": [orbit.info["newton_history_1"], orbit.info["newton_history_2"]],
                "invariance_error": max(e["fixed_point_error"] for e in inv),
                "control_invariance_error": max(e["control_error"] for e in inv),
                "periods_s": [orbit.durations[i] for i in (1, 2, 3)],
-               "seconds": time.perf_counter() - t0, "orbit_file": str(out / "orbit.npz")}
-    write_json(out / "orbit.json", summary)
+               "seconds": time.perf_counter() - t0, "orbit_file": str(out / ORBIT_FILE)}
+    write_json(out / summary_file("orbit"), summary)
     return summary
 
 
@@ -217,7 +230,7 @@ def _load_orbit_for(model, out: Path):
     from walkbmi.poincare.orbit import default_orbit_path, load_orbit
     from walkbmi.hybrid import HybridModel
 
-    path = out / "orbit.npz"
+    path = out / ORBIT_FILE
     return load_orbit(path if path.exists() else default_orbit_path(), HybridModel(model))
 
 
@@ -256,15 +269,17 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
         summary["finite_difference_seconds"] = time.perf_counter() - t1
         summary["fd_relative_error"] = float(np.linalg.norm(A - Afd) / np.linalg.norm(Afd))
         summary["speedup_vs_finite_differences"] = summary["finite_difference_seconds"] / t_jac
-    np.save(out / "A.npy", A)
-    write_json(out / "poincare.json", summary)
+    np.save(out / JACOBIAN_FILE, A)
+    write_json(out / summary_file("poincare"), summary)
     return summary
 
 
-def bmi_stage(out: Path, data=None, rho_target: float = 0.75, max_iterations: int = 8,
-              w: float = 1000.0, mu: float = BMI_GAIN_PENALTY, log=None) -> dict:
+def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
+              max_iterations: int = BMI_DEFAULTS.max_iterations, w: float = BMI_DEFAULTS.w,
+              mu: float = BMI_DEFAULTS.mu, log=None) -> dict:
     """The iterative BMI from xi0 on the orbit in ``out`` (or the packaged one); resumes from
-    ``out/bmi_checkpoint.npz``. Writes ``xi_star.npz`` (:mod:`walkbmi.control.xifile`),
+    ``out/bmi_checkpoint.npz``. The defaults are :data:`walkbmi.bmi.settings.BMI_DEFAULTS`
+    (the other settings of :func:`walkbmi.bmi.iteration.run_bmi` keep theirs). Writes ``xi_star.npz`` (:mod:`walkbmi.control.xifile`),
     ``bmi.json`` and ``figures/bmi_rho.png``.
 
     Keys: ``iterations``, ``rho`` (one per iterate, xi0 first), ``rho_predicted``,
@@ -312,12 +327,12 @@ def bmi_stage(out: Path, data=None, rho_target: float = 0.75, max_iterations: in
                "decoupling_conditioning": conditioning(pj, xi_star),
                "orbit_drift": drift["fixed_point_error"],
                "orbit_control_error_Nm": drift["control_error"],
-               "xi_file": str(out / "xi_star.npz")}
-    save_xi(out / "xi_star.npz", xi_star, orbit, rho=hist.rho[-1], rho_xi0=hist.rho[0],
+               "xi_file": str(out / XI_FILE)}
+    save_xi(out / XI_FILE, xi_star, orbit, rho=hist.rho[-1], rho_xi0=hist.rho[0],
             iterations=summary["iterations"], rho_history=hist.rho, weight=w, gain_penalty=mu,
             made_by="walkbmi bmi", seconds=time.perf_counter() - t0)
     _bmi_figure(hist, out / "figures" / "bmi_rho.png")
-    write_json(out / "bmi.json", summary)
+    write_json(out / summary_file("bmi"), summary)
     return summary
 
 
@@ -326,7 +341,7 @@ def _load_xi_for(orbit, out: Path, xi_file=None):
     from walkbmi.control.xifile import default_xi_path, load_xi
 
     if xi_file is None:
-        xi_file = out / "xi_star.npz"
+        xi_file = out / XI_FILE
         if not xi_file.exists():
             xi_file = default_xi_path()
     return load_xi(xi_file, orbit), Path(xi_file)
@@ -371,7 +386,7 @@ def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
     summary["simulate_seconds"] = res_star.seconds
     if compare_xi0:
         summary["fell_with_xi0"] = runs["xi0"][1].status != "completed"
-    save_trajectory(out / "closed_loop.npz", res_star.trajectory)
+    save_trajectory(out / TRAJECTORY_FILE, res_star.trajectory)
     plt = _file_pyplot()
     fig_dir = out / "figures"
     phase_portraits(res_star.trajectory, fig_dir / "phase_portraits.png",
@@ -385,7 +400,7 @@ def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
     decay_plot({f"{tag} (rho {summary[f'rho_{tag}']:.3f})": (r.distances, summary[f"rho_{tag}"])
                 for tag, (_, r) in runs.items()}, fig_dir / "poincare_distance.png")
     plt.close("all")
-    write_json(out / "simulate.json", summary)
+    write_json(out / summary_file("simulate"), summary)
     return summary
 
 
@@ -397,15 +412,145 @@ def replay_stage(out: Path, data=None, fps: float = 30.0) -> dict:
     from walkbmi.viz.replay import world_configurations, write_html
 
     out = check_writable(out)
-    path = out / "closed_loop.npz"
+    path = out / TRAJECTORY_FILE
     if not path.exists():
         raise FileNotFoundError(f"{path} not found: run `walkbmi simulate --out {out}` first")
     model = BipedModel(data)
     times, q_world = world_configurations(load_trajectory(path), fps=fps, model=model)
-    html = write_html(out / "figures" / "walk.html", model.params, times, q_world)
+    html = write_html(out / REPLAY_FILE, model.params, times, q_world)
     summary = {"replay_file": str(html), "frames": len(times), "bytes": html.stat().st_size}
-    write_json(out / "replay.json", summary)
+    write_json(out / summary_file("replay"), summary)
     return summary
+
+
+def figures_stage(out: Path = Path("figures"), replay_steps: int = 10, progress=None) -> dict:
+    """The reference figures of README from the packaged artifacts, and a short replay page
+    (``replay_steps`` steps), into ``out`` (:func:`walkbmi.viz.reference.write_reference_figures`).
+    Returns its summary."""
+    from walkbmi.viz.reference import write_reference_figures
+
+    out = check_writable(out)
+    return write_reference_figures(out, replay_steps=replay_steps, progress=progress)
+
+
+# ---- the registry: resume checks and the declaration of every stage ----
+
+def _check_gait(out: Path, data) -> None:
+    """A finished gait stage's gait file must load for the current model."""
+    from walkbmi.gait.gaitfile import load_gait
+    from walkbmi.model.numeric import BipedModel
+
+    load_gait(out / GAIT_FILE, BipedModel(data))
+
+
+def _check_orbit(out: Path, data):
+    """A finished orbit stage's orbit file must load for the current model."""
+    from walkbmi.hybrid import HybridModel
+    from walkbmi.model.numeric import BipedModel
+    from walkbmi.poincare.orbit import load_orbit
+
+    return load_orbit(out / ORBIT_FILE, HybridModel(BipedModel(data)))
+
+
+def _check_xi(out: Path, data) -> None:
+    """A finished BMI stage's xi* must belong to the orbit in ``out``."""
+    from walkbmi.control.xifile import load_xi
+
+    load_xi(out / XI_FILE, _check_orbit(out, data))
+
+
+def _check_model(out: Path, data) -> None:
+    """The model data must load (a stage without its own artifact check)."""
+    from walkbmi.model.numeric import BipedModel
+
+    BipedModel(data)
+
+
+def _perturbation(values: dict) -> dict:
+    """The simulate stage's keywords: the five perturbation options -> ``perturbation``."""
+    from walkbmi.validation import Perturbation
+
+    names = ("yaw_deg", "roll_deg", "pitch_deg", "torso_rate", "joint_rate")
+    given = {k: values.pop(k) for k in names}
+    values["perturbation"] = Perturbation(**{k: v for k, v in given.items() if v is not None})
+    return values
+
+
+def _xi_option(default_text: str) -> Option:
+    return Option("--xi", "xi_file", f"xi file (.npz from `walkbmi bmi`, or .npy; default: "
+                                     f"{default_text})", type=Path)
+
+
+_SIMULATE_FIGURES = ("figures/phase_portraits.png", "figures/phase_portraits_xi0.png",
+                     "figures/poincare_distance.png")
+
+#: every stage, in the order of ``walkbmi design`` (``figures`` is not part of it)
+STAGES = {s.name: s for s in (
+    Stage("model", "build/check the biped model, export URDF", model_stage,
+          outputs=(summary_file("model"), "walkbmi_biped.urdf", "figures/model.png"),
+          options=(Option("--regenerate", "regenerate",
+                          "re-derive the dynamics and rewrite the generated code",
+                          action="store_true"),
+                   Option("--urdf", "urdf", "where to write the URDF", type=Path),
+                   Option("--states", "n_states", "random states for the Pinocchio cross-check "
+                                                  "(default %(default)s)", type=int),
+                   Option("--seed", "seed", "seed of the cross-check states", type=int))),
+    Stage("gait", "optimize a periodic gait (collocation + IPOPT), verify it", gait_stage,
+          outputs=(summary_file("gait"), GAIT_FILE), done=GAIT_FILE, check=_check_gait,
+          options=(Option("--speed", "speed", "average speed, m/s (default: "
+                                              "walkbmi.gait.nlp.GaitOptions.speed)", type=float),)),
+    Stage("orbit", "invariant closed-loop orbit from the gait (Newton)", orbit_stage,
+          inputs=(GAIT_FILE,), outputs=(summary_file("orbit"), ORBIT_FILE), done=ORBIT_FILE,
+          check=_check_orbit, log="log"),
+    Stage("poincare", "Poincare Jacobian A(xi) by variational equations", poincare_stage,
+          inputs=(ORBIT_FILE,), outputs=(summary_file("poincare"), JACOBIAN_FILE),
+          done=JACOBIAN_FILE, check=_check_model,
+          options=(_xi_option("xi0"),
+                   Option("--no-fd", "finite_differences", "skip the finite-difference check",
+                          action="store_false"))),
+    Stage("bmi", "iterative BMI: from xi0 to rho(A(xi)) <= --rho-target", bmi_stage,
+          inputs=(ORBIT_FILE, BMI_CHECKPOINT_FILE),
+          outputs=(summary_file("bmi"), XI_FILE, BMI_CHECKPOINT_FILE, "figures/bmi_rho.png"),
+          done=XI_FILE, check=_check_xi, log="log",
+          options=(Option("--rho-target", "rho_target", "stop at this spectral radius "
+                                                        "(default %(default)s)", type=float),
+                   Option("--max-iterations", "max_iterations",
+                          "most BMI iterations (default %(default)s)", type=int),
+                   Option("--weight", "w", "w of the cost (19), > 0 (default %(default)s)",
+                          type=float),
+                   Option("--gain-penalty", "mu", "mu of the feedback-gain penalty "
+                                                  "(default %(default)s; 0 = the paper's cost)",
+                          type=float))),
+    Stage("simulate", "closed-loop walk from a perturbed start, xi* vs xi0", simulate_stage,
+          inputs=(ORBIT_FILE, XI_FILE),
+          outputs=(summary_file("simulate"), TRAJECTORY_FILE, *_SIMULATE_FIGURES),
+          done=TRAJECTORY_FILE, check=_check_model, adapt=_perturbation,
+          options=(_xi_option("OUT/xi_star.npz, else the packaged design"),
+                   Option("--steps", "n_steps", "steps to walk (default %(default)s)", type=int),
+                   *(Option(f"--{flag}", dest, f"perturbation of the start: {flag} ({unit}; "
+                                               "default: walkbmi.validation.Perturbation)",
+                            type=float, default=None)
+                     for flag, dest, unit in (("yaw", "yaw_deg", "deg"),
+                                              ("roll", "roll_deg", "deg"),
+                                              ("pitch", "pitch_deg", "deg"),
+                                              ("torso-rate", "torso_rate", "rad/s"),
+                                              ("joint-rate", "joint_rate", "rad/s"))),
+                   Option("--no-xi0", "compare_xi0", "skip the comparison run with xi0",
+                          action="store_false"))),
+    Stage("replay", "Meshcat replay of the simulated walk -> figures/walk.html", replay_stage,
+          inputs=(TRAJECTORY_FILE,), outputs=(summary_file("replay"), REPLAY_FILE),
+          done=REPLAY_FILE, check=_check_model,
+          options=(Option("--fps", "fps", "frames per second (default %(default)s)",
+                          type=float),)),
+    Stage("figures", "the reference figures of README from the packaged artifacts",
+          figures_stage, uses_data=False, default_out=Path("figures"), in_design=False,
+          log="progress",
+          options=(Option("--replay-steps", "replay_steps",
+                          "steps of the committed replay page (default %(default)s)", type=int),)),
+)}
+
+#: the stages of ``walkbmi design``, in order
+DESIGN_ORDER = design_order(STAGES)
 
 
 def _bmi_figure(hist, path: Path) -> None:

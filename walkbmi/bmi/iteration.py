@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from walkbmi.bmi.conditioning import gain_deviation, relative_gains
+from walkbmi.bmi.settings import BMI_DEFAULTS as D
 from walkbmi.bmi.step import BMIError, bmi_step
 from walkbmi.control.params import check_xi, xi0
 from walkbmi.io import write_npz
@@ -41,7 +42,7 @@ class BMIHistory:
     Ahat: list = field(default_factory=list)
     W: list = field(default_factory=list)
     rejected: list = field(default_factory=list)  # (iteration, eta_max, rho_true)
-    eta_max: float = 1.0
+    eta_max: float = D.eta_max
     orbit: str = ""  # fingerprint of the orbit the run belongs to (walkbmi.control.xifile)
 
     def save(self, path: Path) -> None:
@@ -86,11 +87,15 @@ def theorem1_check(Ahats, A_final) -> dict:
             "alpha": res.x[:N].tolist() if res.success else []}
 
 
-def run_bmi(sensitivity, xi_start=None, rho_target: float = 0.75, max_iterations: int = 8,
-            w: float = 1000.0, eta_max: float = 16.0, eta_cap: float = 64.0,
-            kappa: float | None = 0.3, mu: float = 0.0, checkpoint_dir=None,
-            progress=None, fingerprint: str = "") -> BMIHistory:
+def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
+            max_iterations: int = D.max_iterations, w: float = D.w, eta_max: float = D.eta_max,
+            eta_cap: float = D.eta_cap, kappa: float | None = D.kappa, mu: float = D.mu,
+            checkpoint_dir=None, progress=None, fingerprint: str = "") -> BMIHistory:
     """Iterate BMI steps from ``xi_start`` (xi0) until rho(A) <= rho_target.
+
+    The defaults are :data:`walkbmi.bmi.settings.BMI_DEFAULTS`. The conditioning cones
+    (``kappa``) and the gain penalty (``mu > 0``) need an orbit's Gauss nodes
+    (``sensitivity.pj.nodes``); pass ``kappa=None, mu=0.0`` for an abstract family.
 
     Raises
     ------
@@ -119,7 +124,7 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = 0.75, max_iterations
         xi = np.asarray(hist.xi[-1])
         A, Abar = sensitivity.compute(xi)
         t_sens = time.perf_counter() - t0
-        decoupling = relative_gains(pj, xi, every=6) if kappa else None
+        decoupling = relative_gains(pj, xi, every=D.decoupling_every) if kappa else None
         gains = gain_deviation(pj, xi, hist.xi[0]) if mu > 0 else None
         sdp = 0.0
         while True:

@@ -41,6 +41,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
+from walkbmi.bmi.settings import BMI_DEFAULTS as D
+
 
 class BMIError(RuntimeError):
     """An SDP of the BMI step failed or was infeasible."""
@@ -58,7 +60,7 @@ class StepResult:
     status: str
 
 
-def lyapunov_W(A, delta=1e-3):
+def lyapunov_W(A, delta=D.delta):
     """W > 0, scaled to ``lambda_max(W) = 1``, with ``A W A^T <= (rho(A) + delta)^2 W``
     (discrete Lyapunov)."""
     rho = float(np.max(np.abs(np.linalg.eigvals(A))))
@@ -93,8 +95,8 @@ def _decoupling_cones(dxi, decoupling, kappa):
     return cons
 
 
-def dxi_block(A, Abar, W, w, eta_max, margin=1e-9, solver="CLARABEL", decoupling=None,
-              kappa=0.3, gains=None, mu=0.0):
+def dxi_block(A, Abar, W, w, eta_max, margin=D.margin, solver="CLARABEL", decoupling=None,
+              kappa=D.kappa, gains=None, mu=D.mu):
     """The LMI in (dxi, gamma, eta) for fixed W. Returns (dxi, gamma, eta, seconds, status).
 
     ``decoupling``: the per-phase relative gains of :func:`walkbmi.bmi.conditioning.relative_gains`;
@@ -151,9 +153,14 @@ def compress_least_squares(c, L):
     return np.linalg.solve(U.T, L.T @ c), U
 
 
-def bmi_step(A, Abar, w=1.0, eta_max=1.0, max_alternations=8, tol=0.5,
-             delta=1e-3, decoupling=None, kappa=0.3, gains=None, mu=0.0) -> StepResult:
-    """Solve (19)-(22) locally by alternating the W and dxi blocks (see module docstring)."""
+def bmi_step(A, Abar, w=D.w, eta_max=D.eta_max, max_alternations=D.max_alternations, tol=D.tol,
+             delta=D.delta, decoupling=None, kappa=D.kappa, gains=None, mu=D.mu) -> StepResult:
+    """Solve (19)-(22) locally by alternating the W and dxi blocks (see module docstring).
+
+    The defaults are :data:`walkbmi.bmi.settings.BMI_DEFAULTS`. The gain penalty acts only
+    when ``gains`` (:func:`walkbmi.bmi.conditioning.gain_deviation`) is given, the
+    conditioning cones only when ``decoupling`` is.
+    """
     if not w > 0:
         raise ValueError(f"weight w must be positive, got {w}")
     if not np.all(np.isfinite(Abar)):

@@ -1,0 +1,65 @@
+"""The settings of the iterative BMI in one place: every default of :func:`walkbmi.bmi.iteration.run_bmi`,
+:func:`walkbmi.bmi.step.bmi_step`, the ``bmi`` stage and ``walkbmi bmi`` reads
+:data:`BMI_DEFAULTS`, the values with which ``walkbmi design`` made the packaged xi*.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class BMISettings:
+    """Settings of the BMI design (see :mod:`walkbmi.bmi.step` for the problem they enter).
+
+    Parameters
+    ----------
+    rho_target : float
+        Stop when the true spectral radius rho(A(xi)) is at most this.
+    max_iterations : int
+        Most accepted BMI iterations.
+    w : float
+        Weight of -gamma against the step size eta in the cost (19); must be positive.
+    mu : float
+        Weight of the feedback-gain penalty (:func:`walkbmi.bmi.conditioning.gain_deviation`);
+        0 is the paper's cost.
+    kappa : float or None
+        Bound of the conditioning cones ``|dH E (H E)^-1|_F <= kappa``; None drops them.
+    eta_max : float
+        Initial trust region ``|dxi|^2 <= eta_max``.
+    eta_cap : float
+        Largest trust region the iteration may grow to.
+    decoupling_every : int
+        Stride over the Gauss nodes of the orbit for the conditioning cones.
+    max_alternations : int
+        Most W/dxi alternations of one BMI step.
+    tol : float
+        A step's alternation stops when its objective improves by less than this.
+    delta : float
+        Margin of the W-block: W certifies ``rho(Ahat) + delta``.
+    margin : float
+        Strictness margin of the LMI (20).
+
+    Examples
+    --------
+    >>> BMI_DEFAULTS.rho_target, BMI_DEFAULTS.w, BMI_DEFAULTS.mu
+    (0.75, 1000.0, 0.0001)
+    >>> BMISettings(mu=0.0).mu  # the paper's cost
+    0.0
+    """
+
+    rho_target: float = 0.75
+    max_iterations: int = 8
+    w: float = 1000.0
+    mu: float = 1e-4
+    kappa: float | None = 0.3
+    eta_max: float = 16.0
+    eta_cap: float = 64.0
+    decoupling_every: int = 6
+    max_alternations: int = 8
+    tol: float = 0.5
+    delta: float = 1e-3
+    margin: float = 1e-9
+
+
+#: the settings of the packaged design (``walkbmi design``)
+BMI_DEFAULTS = BMISettings()
