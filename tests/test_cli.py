@@ -1,4 +1,5 @@
 """Bad input on the command line: one clear line on stderr, exit status 2, no traceback."""
+import inspect
 import json
 
 import numpy as np
@@ -58,3 +59,78 @@ def test_a_fall_is_reported_not_raised(capsys, tmp_path):
     assert s["status_xi_star"] == "fell" and s["fell_with_xi0"]
     assert "step" in s["reason_xi_star"] and s["steps_xi_star"] < 5
     assert (tmp_path / "figures" / "phase_portraits.png").exists()
+
+
+def test_every_registered_stage_has_its_subcommand_and_options():
+    """The parser is built from the registry: each stage's options with the stage function's
+    defaults, ``--out`` with the stage's default folder, ``--data`` where the stage takes it."""
+    from walkbmi.cli import build_parser
+    from walkbmi.stages import STAGES
+
+    parser = build_parser()
+    for name, stage in STAGES.items():
+        args = parser.parse_args([name])
+        assert args.stage == name and args.out == stage.default_out and args.json is False
+        assert hasattr(args, "data") == stage.uses_data
+        for o in stage.options:
+            assert getattr(args, o.dest) == o.default_for(stage.run), (name, o.flag)
+            if o.action in ("store_true", "store_false"):
+                given = parser.parse_args([name, o.flag])
+                assert getattr(given, o.dest) is (o.action == "store_true"), (name, o.flag)
+            else:
+                given = parser.parse_args([name, o.flag, "3"])
+                assert getattr(given, o.dest) == o.type("3"), (name, o.flag)
+        # every keyword the stage function receives is one it accepts
+        accepted = inspect.signature(stage.run).parameters
+        assert all(k in accepted for k in stage.keywords(vars(args))), name
+    assert STAGES["figures"].default_out.name == "figures"
+
+
+def test_bmi_defaults_are_the_settings():
+    from walkbmi.bmi.settings import BMI_DEFAULTS
+    from walkbmi.cli import build_parser
+
+    args = build_parser().parse_args(["bmi"])
+    assert (args.rho_target, args.max_iterations, args.w, args.mu) == (
+        BMI_DEFAULTS.rho_target, BMI_DEFAULTS.max_iterations, BMI_DEFAULTS.w, BMI_DEFAULTS.mu)
+
+
+def test_design_runs_the_registry_order_and_resumes(monkeypatch, tmp_path, capsys):
+    """``design`` runs the registry's stages in order; on a second run the finished ones are
+    reused, and a stage that must be recomputed forces every later one."""
+    from walkbmi import cli, stages
+    from walkbmi.io import write_json
+    from walkbmi.registry import Stage, design_order
+
+    assert cli.DESIGN_STAGES == stages.DESIGN_ORDER == (
+        "model", "gait", "orbit", "poincare", "bmi", "simulate", "replay")
+    assert "figures" in stages.STAGES and "figures" not in stages.DESIGN_ORDER
+
+    calls = []
+    figures = {"simulate": {"final_distance_xi_star": 1e-9, "steps": 3, "status_xi_star": "ok",
+                            "reason_xi_star": None},
+               "bmi": {"rho": [1.2, 0.7], "iterations": 1},
+               "replay": {"replay_file": str(tmp_path / "figures" / "walk.html")}}
+
+    def fake(name):
+        def run(out, data=None):
+            calls.append(name)
+            (out / f"{name}.done").write_text("")
+            write_json(out / f"{name}.json", figures.get(name, {}))
+            return figures.get(name, {})
+        return Stage(name, name, run, done=None if name == "model" else f"{name}.done")
+
+    fakes = {name: fake(name) for name in stages.DESIGN_ORDER}
+    monkeypatch.setattr(cli, "STAGES", fakes)
+    monkeypatch.setattr(cli, "DESIGN_ORDER", design_order(fakes))
+    assert cli.main(["design", "--out", str(tmp_path), "--json"]) == 0
+    assert calls == list(stages.DESIGN_ORDER)
+    calls.clear()
+    assert cli.main(["design", "--out", str(tmp_path), "--json"]) == 0
+    assert calls == ["model"]  # the model is always checked, the rest resumed
+    (tmp_path / "poincare.done").unlink()
+    calls.clear()
+    assert cli.main(["design", "--out", str(tmp_path), "--json"]) == 0
+    assert calls == ["model", "poincare", "bmi", "simulate", "replay"]
+    s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert s["resumed"] == ["gait", "orbit"] and s["rho_xi_star"] == 0.7
