@@ -117,6 +117,33 @@ def write_json(path, obj, indent: int | None = 2) -> Path:
     return write_text(path, json.dumps(obj, indent=indent))
 
 
+def write_npy(path, array) -> Path:
+    """Write one numpy array as ``.npy`` (:func:`numpy.save`) to ``path`` atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        Target file (its folder must exist); no suffix is appended.
+    array : array_like
+        The array.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> p = write_npy(pathlib.Path(tempfile.mkdtemp()) / "A.npy", np.eye(2))
+    >>> np.load(p).tolist()
+    [[1.0, 0.0], [0.0, 1.0]]
+    """
+    with atomic_write(path, "wb") as f:
+        np.save(f, array)
+    return Path(path)
+
+
 def write_npz(path, compressed: bool = False, **arrays) -> Path:
     """Write numpy arrays as one ``.npz`` to ``path`` atomically (no suffix is appended).
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from walkbmi.bmi.settings import BMI_DEFAULTS
 from walkbmi.coordinates import N_Q, N_U
-from walkbmi.io import write_json
+from walkbmi.io import write_json, write_npy
 from walkbmi.registry import Option, Stage, design_order, summary_file
 
 # the artifacts one stage hands to another (file names inside the output folder)
@@ -269,7 +269,7 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
         summary["finite_difference_seconds"] = time.perf_counter() - t1
         summary["fd_relative_error"] = float(np.linalg.norm(A - Afd) / np.linalg.norm(Afd))
         summary["speedup_vs_finite_differences"] = summary["finite_difference_seconds"] / t_jac
-    np.save(out / JACOBIAN_FILE, A)
+    write_npy(out / JACOBIAN_FILE, A)
     write_json(out / summary_file("poincare"), summary)
     return summary
 
