@@ -101,6 +101,8 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
     ------
     BMIError
         If a BMI step's SDP fails even at the smallest trust region.
+    TypeError
+        If ``kappa`` or ``mu`` asks for orbit data that ``sensitivity.pj`` does not have.
     """
     pj = sensitivity.pj
     path = Path(checkpoint_dir) / "bmi_checkpoint.npz" if checkpoint_dir else None
@@ -124,6 +126,10 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
         xi = np.asarray(hist.xi[-1])
         A, Abar = sensitivity.compute(xi)
         t_sens = time.perf_counter() - t0
+        if (kappa or mu > 0) and not hasattr(pj, "nodes"):
+            raise TypeError("the conditioning cones (kappa) and the gain penalty (mu) need the "
+                            "orbit's Gauss nodes (sensitivity.pj.nodes); for an abstract family "
+                            "pass kappa=None, mu=0.0")
         decoupling = relative_gains(pj, xi, every=D.decoupling_every) if kappa else None
         gains = gain_deviation(pj, xi, hist.xi[0]) if mu > 0 else None
         sdp = 0.0
