@@ -29,7 +29,8 @@ def _common(p: argparse.ArgumentParser, default_out: Path = Path("out"),
                        help="model data file (default: the packaged 1.75 m / 75 kg human)")
 
 
-def _files(stage) -> str:
+def _files(stage) -> str | None:
+    """The help epilog: the files a stage reads from and writes to its output folder."""
     lines = []
     if stage.inputs:
         lines.append("reads from --out: " + ", ".join(stage.inputs))
