@@ -9,7 +9,7 @@ one run:
    the section's tangent basis), after a warm-up construction so that compilation of the CasADi
    functions (cached on disk) is not counted;
 2. A(xi) per xi, best of 5, at xi0 and at a random xi near xi0;
-3. the central finite-difference Jacobian :func:`walkbmi.control.orbit.fd_section_jacobian`
+3. the central finite-difference Jacobian :func:`walkbmi.poincare.orbit.fd_section_jacobian`
    (42 closed-loop Poincare maps at rtol 1e-12), once, at xi0;
 4. the speed ratios (finite differences / A per xi, and / (setup + A)) and the agreement
    ``|A - A_fd|_F / |A_fd|_F``.

@@ -56,14 +56,15 @@ def test_bad_inputs_are_refused():
 def test_iteration_stabilizes_an_unstable_linear_family_and_resumes(tmp_path):
     rng = np.random.default_rng(2)
     fam = _family(rng, rho=1.1)
-    # an abstract family has no orbit, so no decoupling matrices to guard (kappa=None)
+    # an abstract family has no orbit: no decoupling matrices to guard (kappa=None) and no
+    # feedback gains to penalize (mu=0)
     hist = run_bmi(fam, rho_target=0.9, max_iterations=1, w=100.0, eta_max=0.01, kappa=None,
-                   checkpoint_dir=tmp_path)
+                   mu=0.0, checkpoint_dir=tmp_path)
     assert len(hist.xi) == 2 and hist.rho[1] < hist.rho[0]
     saved = BMIHistory.load(tmp_path / "bmi_checkpoint.npz")
     np.testing.assert_array_equal(saved.xi[-1], hist.xi[-1])
     resumed = run_bmi(fam, rho_target=0.9, max_iterations=12, w=100.0, eta_max=0.01,
-                      kappa=None, checkpoint_dir=tmp_path)
+                      kappa=None, mu=0.0, checkpoint_dir=tmp_path)
     np.testing.assert_array_equal(resumed.xi[1], hist.xi[1])  # finished iterations kept
     assert resumed.rho[-1] <= 0.9 and len(resumed.xi) > 2
     assert all(b < a for a, b in zip(resumed.rho, resumed.rho[1:]))

@@ -23,6 +23,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from walkbmi.io import write_bytes
+
 _CASADI_INT = ctypes.c_longlong
 
 
@@ -98,9 +100,7 @@ def compile_library(fn: ca.Function, flags=("-O1",)) -> Path | None:
         if proc.returncode != 0:
             warnings.warn(f"compiling {fn.name()} failed, using CasADi's VM: {proc.stderr[-500:]}")
             return None
-        partial = lib.with_suffix(f".{os.getpid()}.part")
-        shutil.copyfile(out, partial)
-        partial.replace(lib)  # atomic, so concurrent processes never load half a library
+        write_bytes(lib, out.read_bytes())  # atomic: concurrent processes never load half a library
     return lib
 
 

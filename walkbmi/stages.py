@@ -82,27 +82,14 @@ def model_stage(out: Path, data=None, regenerate: bool = False, urdf=None,
         summary["crosscheck_note"] = "Pinocchio not installed (pip install pin)"
     figures = out / "figures"
     figures.mkdir(exist_ok=True)
-    _model_figure(params, figures / "model.png")
+    from walkbmi.viz.figures import model_figure
+
+    model_figure(params, figures / "model.png")
     summary = {"n_q": N_Q, "m": N_U, "mass_kg": params.mass_kg, "height_m": params.height_m,
                "total_mass_kg": model.total_mass(), "generated_hash": model.hash,
                "urdf": str(urdf_path), **summary}
     write_json(out / summary_file("model"), summary)
     return summary
-
-
-def _model_figure(params, path: Path) -> None:
-    plt = _file_pyplot()
-
-    from walkbmi.coordinates import IDX
-    from walkbmi.viz.stick import draw, standing_configuration
-
-    q = standing_configuration(params)
-    q[IDX["st_hip_pitch"]], q[IDX["sw_hip_pitch"]] = -0.25, 0.35
-    q[IDX["sw_knee"]], q[IDX["st_ankle"]] = -0.6, 0.25
-    ax = draw(params, q)
-    ax.set_title("walkbmi biped (stance leg red)")
-    ax.figure.savefig(path, dpi=100, bbox_inches="tight")
-    plt.close(ax.figure)
 
 
 def gait_summary(gait, path) -> dict:
@@ -331,7 +318,9 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
     save_xi(out / XI_FILE, xi_star, orbit, rho=hist.rho[-1], rho_xi0=hist.rho[0],
             iterations=summary["iterations"], rho_history=hist.rho, weight=w, gain_penalty=mu,
             made_by="walkbmi bmi", seconds=time.perf_counter() - t0)
-    _bmi_figure(hist, out / "figures" / "bmi_rho.png")
+    from walkbmi.viz.figures import bmi_history_figure
+
+    bmi_history_figure(hist, out / "figures" / "bmi_rho.png")
     write_json(out / summary_file("bmi"), summary)
     return summary
 
@@ -551,19 +540,3 @@ STAGES = {s.name: s for s in (
 
 #: the stages of ``walkbmi design``, in order
 DESIGN_ORDER = design_order(STAGES)
-
-
-def _bmi_figure(hist, path: Path) -> None:
-    plt = _file_pyplot()
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(figsize=(5, 3.5))
-    ax.plot(range(len(hist.rho)), hist.rho, "o-", label="true rho(A(xi^l))")
-    ax.plot(range(1, len(hist.rho)), hist.rho_predicted, "s--", label="predicted rho(Ahat)")
-    ax.axhline(1.0, color="k", lw=0.8)
-    ax.set_xlabel("BMI iteration l")
-    ax.set_ylabel("spectral radius")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)

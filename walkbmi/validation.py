@@ -26,7 +26,7 @@ import numpy as np
 from walkbmi.coordinates import IDX, N_Q
 from walkbmi.hybrid.simulator import project_velocity
 from walkbmi.io import write_npz
-from walkbmi.model.kinematics import _rotation
+from walkbmi.model.kinematics import rotation
 from walkbmi.poincare import section
 
 
@@ -70,8 +70,8 @@ def perturbed_start(hybrid, x_start, perturbation: Perturbation = Perturbation()
     best = None
     for s_roll in (1, -1):
         for s_pitch in (1, -1):
-            R = (_rotation("z", np.radians(p.yaw_deg)) @ _rotation("y", s_roll *
-                 np.radians(p.roll_deg)) @ _rotation("x", s_pitch * np.radians(p.pitch_deg)))
+            R = (rotation("z", np.radians(p.yaw_deg)) @ rotation("y", s_roll *
+                 np.radians(p.roll_deg)) @ rotation("x", s_pitch * np.radians(p.pitch_deg)))
             q = rotate_about_stance_heel(model, q0, R)
             if best is None or _swing_height(model, q) > _swing_height(model, best):
                 best = q

@@ -27,6 +27,7 @@ import symengine as se
 
 from walkbmi import coordinates
 from walkbmi.coordinates import N_Q, Q_NAMES
+from walkbmi.io import write_text
 from walkbmi.model.anthropometry import BipedParameters, canonical_json
 
 #: modules whose source is part of the derivation inputs (a change makes generated code stale)
@@ -149,9 +150,7 @@ def write_module(params: BipedParameters, path: str | Path = DEFAULT_MODULE) -> 
     source, info = generate_source(params)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(source)
-    tmp.replace(path)  # atomic: a killed run never leaves a half-written module
+    write_text(path, source)  # atomic: a killed run never leaves a half-written module
     info["codegen_seconds"] = time.perf_counter() - t0
     info["path"] = str(path)
     return info

@@ -157,8 +157,6 @@ def rotation(axis: str, a: float):
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
-#: Old private name, kept until walkbmi.validation imports :func:`rotation`.
-_rotation = rotation
 
 
 def joint_transform(body: Body, q):

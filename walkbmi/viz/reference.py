@@ -139,7 +139,7 @@ def write_reference_figures(out: Path, replay_steps: int = 10, progress=None) ->
     from matplotlib.figure import Figure
 
     from walkbmi.bmi.iteration import BMIHistory
-    from walkbmi.control.orbit import default_orbit_path, load_orbit
+    from walkbmi.poincare.orbit import default_orbit_path, load_orbit
     from walkbmi.control.params import xi0
     from walkbmi.control.rollout import Rollout
     from walkbmi.control.xifile import default_bmi_history_path, default_xi_path, load_xi

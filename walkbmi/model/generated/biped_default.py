@@ -41,7 +41,7 @@ all others row-major):
 """
 # flake8: noqa
 
-INPUT_HASH = 'b6a5e5d8fcf08368'
+INPUT_HASH = 'edd6e0692c73b68a'
 MODEL_HASH = '8486a122b5a74896'
 Q_NAMES = ('x', 'y', 'z', 'yaw', 'roll', 'pitch', 'st_hip_roll', 'st_hip_pitch', 'st_knee', 'st_ankle', 'sw_hip_roll', 'sw_hip_pitch', 'sw_knee', 'sw_ankle')
 OUTPUTS = {'D': (14, 14), 'bias': (14, 1), 'G': (14, 1), 'p_st_h': (3, 1), 'J_st_h': (3, 14), 'dJdq_st_h': (3, 1), 'p_st_rt': (3, 1), 'J_st_rt': (3, 14), 'dJdq_st_rt': (3, 1), 'p_st_lt': (3, 1), 'J_st_lt': (3, 14), 'dJdq_st_lt': (3, 1), 'p_sw_h': (3, 1), 'J_sw_h': (3, 14), 'dJdq_sw_h': (3, 1), 'p_sw_rt': (3, 1), 'J_sw_rt': (3, 14), 'dJdq_sw_rt': (3, 1), 'p_sw_lt': (3, 1), 'J_sw_lt': (3, 14), 'dJdq_sw_lt': (3, 1), 'R_st_foot': (3, 3), 'Jw_st_foot': (3, 14), 'dJwdq_st_foot': (3, 1), 'R_sw_foot': (3, 3), 'Jw_sw_foot': (3, 14), 'dJwdq_sw_foot': (3, 1), 'p_torso': (3, 1), 'R_torso': (3, 3), 'p_com': (3, 1), 'J_com': (3, 14), 'KE': (1, 1), 'PE': (1, 1)}
