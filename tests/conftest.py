@@ -1,3 +1,10 @@
+"""Objects many tests share, built once per test run (session scope).
+
+Loading the default orbit compiles (or loads from ~/.cache/walkbmi) its closed-loop functions,
+and a Poincare Jacobian sets up its variational scheme once per orbit: building them once for
+the whole run, not once per test file, is most of what keeps the fast lane fast. Tests must not
+mutate these objects (copy arrays such as ``orbit.x_star`` before editing them).
+"""
 import os
 
 import numpy as np
@@ -8,9 +15,75 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 @pytest.fixture(scope="session")
 def model():
+    """The packaged biped (committed generated code, compiled functions from the cache)."""
     from walkbmi.model import BipedModel
 
     return BipedModel()
+
+
+@pytest.fixture(scope="session")
+def hybrid(model):
+    """A hybrid model (domains 1 -> 2 -> 3, guards, impacts) of the default model, with the
+    default heel-lift threshold (the orbit's own hybrid model is ``closed_loop.hybrid``)."""
+    from walkbmi.hybrid import HybridModel
+
+    return HybridModel(model)
+
+
+@pytest.fixture(scope="session")
+def gait(model):
+    """The packaged default gait."""
+    from walkbmi.gait.gaitfile import default_gait_path, load_gait
+
+    return load_gait(default_gait_path(), model)
+
+
+@pytest.fixture(scope="session")
+def orbit(model):
+    """The packaged default closed-loop orbit (fixed point ``x_star``, desired evolution)."""
+    from walkbmi.control.orbit import default_orbit_path, load_orbit  # H2-MOVE
+    from walkbmi.hybrid import HybridModel
+
+    # its own hybrid model: loading sets the heel-lift guard to the orbit's threshold
+    return load_orbit(default_orbit_path(), HybridModel(model))
+
+
+@pytest.fixture(scope="session")
+def closed_loop(orbit):
+    """The default orbit's closed loop (controllers Gamma_i(x, xi) on the hybrid model)."""
+    return orbit.closed_loop
+
+
+@pytest.fixture(scope="session")
+def poincare_jacobian(orbit):
+    """A(xi) by variational equations about the default orbit (set up once)."""
+    from walkbmi.poincare.variational import PoincareJacobian
+
+    return PoincareJacobian(orbit)  # H2-API: PoincareJacobian.from_orbit(orbit)
+
+
+@pytest.fixture(scope="session")
+def rollout(closed_loop):
+    """The compiled fast rollout (RK4, exact guard location) of the default closed loop."""
+    from walkbmi.control.rollout import Rollout
+
+    return Rollout(closed_loop)
+
+
+@pytest.fixture
+def xi_0():
+    """The shape-only controller parameters xi0 (a fresh array: tests may edit it)."""
+    from walkbmi.control.params import xi0
+
+    return xi0()
+
+
+@pytest.fixture
+def xi_star(orbit):
+    """The packaged BMI design xi* (a fresh array: tests may edit it)."""
+    from walkbmi.control.xifile import default_xi_path, load_xi
+
+    return load_xi(default_xi_path(), orbit)
 
 
 @pytest.fixture

@@ -83,14 +83,9 @@ def test_theorem1_hull_check():
     assert not outside["in_hull"] and outside["distance"] > 1
 
 
-@pytest.fixture(scope="module")
-def orbit_pj():
-    from walkbmi.control.orbit import default_orbit_path, load_orbit
-    from walkbmi.hybrid import HybridModel
-    from walkbmi.model import BipedModel
-    from walkbmi.poincare.variational import PoincareJacobian
-
-    return PoincareJacobian(load_orbit(default_orbit_path(), HybridModel(BipedModel())))
+@pytest.fixture
+def orbit_pj(poincare_jacobian):  # the shared one (conftest)
+    return poincare_jacobian
 
 
 def test_gain_deviation_is_the_linearization_of_the_feedback_gains(orbit_pj):

@@ -8,19 +8,9 @@ from walkbmi.coordinates import N_Q
 from walkbmi.poincare import section
 
 
-@pytest.fixture(scope="module")
-def orbit(model):
-    from walkbmi.control.orbit import default_orbit_path, load_orbit
-    from walkbmi.hybrid import HybridModel
-
-    return load_orbit(default_orbit_path(), HybridModel(model))
-
-
-@pytest.fixture(scope="module")
-def jac(orbit):
-    from walkbmi.poincare.variational import PoincareJacobian
-
-    return PoincareJacobian(orbit)
+@pytest.fixture
+def jac(poincare_jacobian):  # the shared one (conftest)
+    return poincare_jacobian
 
 
 def test_xi_packing_roundtrip_and_xi0():

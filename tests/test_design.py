@@ -72,21 +72,20 @@ def test_design_summary(design_run):
 
 
 @pytest.mark.slow
-def test_design_reproduces_committed_artifacts(design_run, model):
-    from walkbmi.control.orbit import default_orbit_path, load_orbit
-    from walkbmi.gait.gaitfile import default_gait_path, load_gait
+def test_design_reproduces_committed_artifacts(design_run, model, gait, orbit, poincare_jacobian):
+    from walkbmi.control.orbit import load_orbit
+    from walkbmi.gait.gaitfile import load_gait
     from walkbmi.hybrid import HybridModel
 
     out, s, _ = design_run
-    fresh, committed = load_gait(out / "gait.npz", model), load_gait(default_gait_path(), model)
+    fresh, committed = load_gait(out / "gait.npz", model), gait  # committed: the packaged one
     np.testing.assert_allclose(fresh.durations, committed.durations, atol=1e-5)
     np.testing.assert_allclose(fresh.x_start, committed.x_start, atol=1e-4)
     o_new = load_orbit(out / "orbit.npz", HybridModel(model))
-    o_old = load_orbit(default_orbit_path(), HybridModel(model))
+    o_old = orbit  # the packaged one
     np.testing.assert_allclose(o_new.x_star, o_old.x_star, atol=1e-4)
     committed_rho = np.abs(np.linalg.eigvals(
-        __import__("walkbmi.poincare.variational", fromlist=["x"]).PoincareJacobian(o_old)
-        .jacobian(__import__("walkbmi.control.params", fromlist=["x"]).xi0()))).max()
+        poincare_jacobian.jacobian(__import__("walkbmi.control.params", fromlist=["x"]).xi0()))).max()
     assert s["poincare"]["spectral_radius"] == pytest.approx(committed_rho, rel=1e-4)
     # the BMI on the fresh orbit retraces the committed run (same decisions, same radii)
     from walkbmi.control.xifile import default_xi_path, xi_metadata

@@ -15,11 +15,6 @@ from walkbmi.gait.verify import input_interpolant
 
 
 @pytest.fixture(scope="module")
-def gait(model):
-    return load_gait(default_gait_path(), model)
-
-
-@pytest.fixture(scope="module")
 def verification(model, gait):
     return verify_exact(model, gait)
 

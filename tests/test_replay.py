@@ -21,14 +21,10 @@ N_STEPS = 3
 
 
 @pytest.fixture(scope="module")
-def walk():
-    from walkbmi.control.orbit import default_orbit_path, load_orbit
+def walk(closed_loop, orbit):
     from walkbmi.control.params import xi0
-    from walkbmi.hybrid.simulator import HybridModel
-    from walkbmi.model.numeric import BipedModel
 
-    orbit = load_orbit(default_orbit_path(), HybridModel(BipedModel()))
-    cl = orbit.closed_loop
+    cl = closed_loop
     traj = cl.hybrid.simulate(orbit.x_star, cl.controller(xi0()), n_steps=N_STEPS)
     assert traj.status == "completed", traj.reason
     return traj, cl.hybrid.model

@@ -7,21 +7,6 @@ import pytest
 from walkbmi.control.params import N_XI, XiError, xi0
 
 
-@pytest.fixture(scope="module")
-def orbit(model):
-    from walkbmi.control.orbit import default_orbit_path, load_orbit
-    from walkbmi.hybrid import HybridModel
-
-    return load_orbit(default_orbit_path(), HybridModel(model))
-
-
-@pytest.fixture(scope="module")
-def rollout(orbit):
-    from walkbmi.control.rollout import Rollout
-
-    return Rollout(orbit.closed_loop)
-
-
 def test_guard_expressions_match_the_hybrid_model(orbit, model, rng):
     import casadi as ca
 
@@ -111,15 +96,14 @@ def test_xi_file_roundtrip_and_refusals(orbit, tmp_path):
         load_xi(tmp_path / "missing.npz")
 
 
-def test_packaged_design_is_stable_and_walks(orbit, rollout):
+def test_packaged_design_is_stable_and_walks(orbit, rollout, poincare_jacobian):
     """The committed xi* (documented in its metadata) has rho(A) <= 0.75, as recorded, and a
     100-step run from the documented perturbed start converges to <= 1e-6 at the rate rho."""
     from walkbmi.control.xifile import default_xi_path, load_xi, xi_metadata
-    from walkbmi.poincare.variational import PoincareJacobian
     from walkbmi.validation import validate
 
     xi = load_xi(default_xi_path(), orbit)
-    rho = np.abs(np.linalg.eigvals(PoincareJacobian(orbit).jacobian(xi))).max()
+    rho = np.abs(np.linalg.eigvals(poincare_jacobian.jacobian(xi))).max()
     assert rho <= 0.75
     assert rho == pytest.approx(xi_metadata(default_xi_path())["rho"], abs=1e-6)
     res = validate(orbit, xi, n_steps=100, rollout=rollout)

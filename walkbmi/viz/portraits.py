@@ -13,9 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from walkbmi.coordinates import IDX, N_Q
+from walkbmi.viz.style import PHASE_COLORS, PHASE_LABELS  # noqa: F401 (also re-exported here)
 
-PHASE_COLORS = {1: "tab:blue", 2: "tab:green", 3: "tab:orange", "DP": "tab:red"}
-PHASE_LABELS = {1: "P1 heel-roll", 2: "P2 flat-foot", 3: "P3 toe-roll", "DP": "DP impact"}
 ANGLES = ("yaw", "roll", "pitch")
 
 

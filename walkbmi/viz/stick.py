@@ -5,6 +5,7 @@ import numpy as np
 
 from walkbmi.coordinates import LEGS
 from walkbmi.model import kinematics
+from walkbmi.viz.style import LEG_COLORS
 
 
 def skeleton(params, q) -> dict:
@@ -30,11 +31,39 @@ def skeleton(params, q) -> dict:
     return out
 
 
-def draw(params, q, ax=None, colors=("tab:red", "tab:blue"), limits=True):
-    """Draw configuration ``q`` on a 3D axis (created when None) and return the axis.
+def draw(params, q, ax=None, colors=(LEG_COLORS["st"], LEG_COLORS["sw"]), limits=True):
+    """Draw configuration ``q`` as a 3D stick figure.
 
     The stance leg is drawn in ``colors[0]``, the swing leg in ``colors[1]``; the torso as a line
     from the hips to its centre of mass.
+
+    Parameters
+    ----------
+    params : walkbmi.model.anthropometry.Parameters or dict
+        The model's parameters (``model.params``).
+    q : numpy.ndarray
+        Configuration (n_q,).
+    ax : mpl_toolkits.mplot3d.axes3d.Axes3D, optional
+        Axis to draw on; a new figure's 3D axis when None.
+    colors : tuple of str, optional
+        Stance and swing leg colours (default :data:`walkbmi.viz.style.LEG_COLORS`).
+    limits : bool, optional
+        Centre a 1.2 m cube on the hips.
+
+    Returns
+    -------
+    mpl_toolkits.mplot3d.axes3d.Axes3D
+        The axis drawn on.
+
+    Examples
+    --------
+    >>> import matplotlib.figure
+    >>> from walkbmi.model import BipedModel
+    >>> params = BipedModel().params
+    >>> ax = matplotlib.figure.Figure().add_subplot(projection="3d")
+    >>> ax = draw(params, standing_configuration(params), ax)
+    >>> len(ax.lines) > 0
+    True
     """
     import matplotlib.pyplot as plt
 
@@ -62,6 +91,51 @@ def draw(params, q, ax=None, colors=("tab:red", "tab:blue"), limits=True):
         ax.set_zlim(0, 2 * r)
         ax.set_box_aspect((1, 1, 1))
     return ax
+
+
+def draw_side(params, q, ax, dy=0.0, colors=(LEG_COLORS["st"], LEG_COLORS["sw"])):
+    """Draw configuration ``q`` as a stick figure seen from the side (y forward, z up).
+
+    Parameters
+    ----------
+    params : walkbmi.model.anthropometry.Parameters or dict
+        The model's parameters (``model.params``).
+    q : numpy.ndarray
+        Configuration (n_q,).
+    ax : matplotlib.axes.Axes
+        A 2D axis to draw on.
+    dy : float, optional
+        Forward offset (m) added to every point, to lay several configurations side by side.
+    colors : tuple of str, optional
+        Stance and swing leg colours.
+
+    Returns
+    -------
+    dict
+        The :func:`skeleton` of ``q`` (world points, without the offset).
+
+    Examples
+    --------
+    >>> import matplotlib.figure
+    >>> from walkbmi.model import BipedModel
+    >>> params = BipedModel().params
+    >>> ax = matplotlib.figure.Figure().add_subplot()
+    >>> s = draw_side(params, standing_configuration(params), ax, dy=0.3)
+    >>> len(ax.lines)
+    5
+    """
+    s = skeleton(params, q)
+
+    def yz(points):
+        return [p[1] + dy for p in points], [p[2] for p in points]
+
+    ax.plot(*yz([s["hips"], s["torso_com"]]), color="k", lw=3)
+    for leg, c in (("sw", colors[1]), ("st", colors[0])):  # the stance leg in front
+        ax.plot(*yz([s[f"{leg}_hip"], s[f"{leg}_knee"], s[f"{leg}_ankle"]]), color=c, lw=2,
+                marker="o", ms=2.5)
+        ax.plot(*yz([s[f"{leg}_ankle"], s[f"{leg}_h"], s[f"{leg}_rt"], s[f"{leg}_ankle"]]),
+                color=c, lw=1.2)
+    return s
 
 
 def standing_configuration(params) -> np.ndarray:
