@@ -31,6 +31,7 @@ def _family(rng, n=21, p=275, rho=1.3):
     return fam
 
 
+@pytest.mark.slow
 def test_step_lowers_the_predicted_spectral_radius():
     rng = np.random.default_rng(0)
     fam = _family(rng)
@@ -53,6 +54,7 @@ def test_bad_inputs_are_refused():
         bmi_step(fam.A0, bad)
 
 
+@pytest.mark.slow
 def test_iteration_stabilizes_an_unstable_linear_family_and_resumes(tmp_path):
     rng = np.random.default_rng(2)
     fam = _family(rng, rho=1.1)
@@ -109,6 +111,7 @@ def test_gain_deviation_is_the_linearization_of_the_feedback_gains(orbit_pj):
         assert 0.4 < e_small / e_big < 0.6
 
 
+@pytest.mark.slow
 def test_step_on_the_orbit_keeps_the_decoupling_matrices_well_conditioned(orbit_pj):
     """The conditioning cones hold after the step, so sigma_min(H E) falls by at most 1-kappa,
     and the predicted rho decreases."""

@@ -66,6 +66,7 @@ def test_orbit_lies_on_the_section(orbit, model):
     np.testing.assert_allclose(x, orbit.x_star, atol=1e-10)
 
 
+@pytest.mark.slow
 def test_jacobian_matches_finite_differences(orbit, jac):
     from walkbmi.control.orbit import fd_section_jacobian
 

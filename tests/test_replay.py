@@ -267,6 +267,7 @@ def _chromium():
     return None
 
 
+@pytest.mark.slow
 def test_chromium_renders_biped_and_ground(html_file, tmp_path):
     exe = _chromium()
     if exe is None:

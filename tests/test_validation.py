@@ -96,6 +96,7 @@ def test_xi_file_roundtrip_and_refusals(orbit, tmp_path):
         load_xi(tmp_path / "missing.npz")
 
 
+@pytest.mark.slow
 def test_packaged_design_is_stable_and_walks(orbit, rollout, poincare_jacobian):
     """The committed xi* (documented in its metadata) has rho(A) <= 0.75, as recorded, and a
     100-step run from the documented perturbed start converges to <= 1e-6 at the rate rho."""
