@@ -56,9 +56,9 @@ def main() -> dict:
     xi_rand = x0 + 0.1 * np.random.default_rng(0).normal(size=N_XI)
 
     t0 = time.perf_counter()
-    PoincareJacobian(orbit).jacobian(x0)  # warm-up: compiles / loads the cached functions
+    PoincareJacobian.from_orbit(orbit).jacobian(x0)  # warm-up: compiles / loads the cached functions
     first = time.perf_counter() - t0
-    setup, pj = best_of(lambda: PoincareJacobian(orbit), repeats=2)
+    setup, pj = best_of(lambda: PoincareJacobian.from_orbit(orbit), repeats=2)
     t_a, A = best_of(lambda: pj.jacobian(x0))
     t_a_rand, A_rand = best_of(lambda: pj.jacobian(xi_rand))
     t0 = time.perf_counter()

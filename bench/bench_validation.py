@@ -69,7 +69,7 @@ def main(quick: bool = False) -> dict:
         from walkbmi.poincare.sensitivity import Sensitivity
         from walkbmi.poincare.variational import PoincareJacobian
 
-        pj = PoincareJacobian(orbit)
+        pj = PoincareJacobian.from_orbit(orbit)
         sens = Sensitivity(pj)
         t0 = time.perf_counter()
         A, Abar = sens.compute(xi0())

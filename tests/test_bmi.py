@@ -90,7 +90,7 @@ def orbit_pj():
     from walkbmi.model import BipedModel
     from walkbmi.poincare.variational import PoincareJacobian
 
-    return PoincareJacobian(load_orbit(default_orbit_path(), HybridModel(BipedModel())))
+    return PoincareJacobian.from_orbit(load_orbit(default_orbit_path(), HybridModel(BipedModel())))
 
 
 def test_gain_deviation_is_the_linearization_of_the_feedback_gains(orbit_pj):

@@ -20,7 +20,7 @@ def orbit(model):
 def jac(orbit):
     from walkbmi.poincare.variational import PoincareJacobian
 
-    return PoincareJacobian(orbit)
+    return PoincareJacobian.from_orbit(orbit)
 
 
 def test_xi_packing_roundtrip_and_xi0():

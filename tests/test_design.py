@@ -56,7 +56,7 @@ def test_design_summary(design_run):
     from walkbmi.poincare.variational import PoincareJacobian
 
     orbit = load_orbit(out / "orbit.npz", HybridModel(BipedModel()))
-    A = PoincareJacobian(orbit).jacobian(load_xi(b["xi_file"], orbit))
+    A = PoincareJacobian.from_orbit(orbit).jacobian(load_xi(b["xi_file"], orbit))
     assert np.abs(np.linalg.eigvals(A)).max() == pytest.approx(b["rho"][-1], abs=1e-8)
     v = s["simulate"]
     assert v["status_xi_star"] == "completed" and v["steps_xi_star"] == 100
@@ -85,7 +85,7 @@ def test_design_reproduces_committed_artifacts(design_run, model):
     o_old = load_orbit(default_orbit_path(), HybridModel(model))
     np.testing.assert_allclose(o_new.x_star, o_old.x_star, atol=1e-4)
     committed_rho = np.abs(np.linalg.eigvals(
-        __import__("walkbmi.poincare.variational", fromlist=["x"]).PoincareJacobian(o_old)
+        __import__("walkbmi.poincare.variational", fromlist=["x"]).PoincareJacobian.from_orbit(o_old)
         .jacobian(__import__("walkbmi.control.params", fromlist=["x"]).xi0()))).max()
     assert s["poincare"]["spectral_radius"] == pytest.approx(committed_rho, rel=1e-4)
     # the BMI on the fresh orbit retraces the committed run (same decisions, same radii)

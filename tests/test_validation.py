@@ -119,7 +119,7 @@ def test_packaged_design_is_stable_and_walks(orbit, rollout):
     from walkbmi.validation import validate
 
     xi = load_xi(default_xi_path(), orbit)
-    rho = np.abs(np.linalg.eigvals(PoincareJacobian(orbit).jacobian(xi))).max()
+    rho = np.abs(np.linalg.eigvals(PoincareJacobian.from_orbit(orbit).jacobian(xi))).max()
     assert rho <= 0.75
     assert rho == pytest.approx(xi_metadata(default_xi_path())["rho"], abs=1e-6)
     res = validate(orbit, xi, n_steps=100, rollout=rollout)

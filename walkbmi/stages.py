@@ -201,9 +201,7 @@ def orbit_stage(out: Path, data=None, log=None) -> dict:
     t0 = time.perf_counter()
 
     def jacobian(cl, x, xi):  # exact A for Newton (orbit-local: built at the current guess)
-        from walkbmi.control.orbit import Orbit
-
-        return PoincareJacobian(Orbit(x, {}, cl.desired, cl)).jacobian(xi)
+        return PoincareJacobian(cl, x).jacobian(xi)
 
     orbit = build_orbit(hybrid, gait, jacobian=jacobian, log=log)
     rng = np.random.default_rng(0)
@@ -248,7 +246,7 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
     orbit = _load_orbit_for(model, out)
     xi = xi0() if xi_file is None else load_xi(xi_file, orbit)
     t0 = time.perf_counter()
-    pj = PoincareJacobian(orbit)
+    pj = PoincareJacobian.from_orbit(orbit)
     A = pj.jacobian(xi)
     t_jac = time.perf_counter() - t0
     ev = np.linalg.eigvals(A)
@@ -296,7 +294,7 @@ def bmi_stage(out: Path, data=None, rho_target: float = 0.75, max_iterations: in
     out = check_writable(out)
     model = BipedModel(data)
     orbit = _load_orbit_for(model, out)
-    pj = PoincareJacobian(orbit)
+    pj = PoincareJacobian.from_orbit(orbit)
     t0 = time.perf_counter()
     hist = run_bmi(Sensitivity(pj), rho_target=rho_target, max_iterations=max_iterations, w=w,
                    mu=mu, checkpoint_dir=out, progress=log, fingerprint=orbit_fingerprint(orbit))
@@ -364,7 +362,7 @@ def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
     model = BipedModel(data)
     orbit = _load_orbit_for(model, out)
     xi_star, xi_path = _load_xi_for(orbit, out, xi_file)
-    pj = PoincareJacobian(orbit)
+    pj = PoincareJacobian.from_orbit(orbit)
     runs = {"xi_star": (xi_star, validate(orbit, xi_star, n_steps, perturbation,
                                           progress=progress))}
     if compare_xi0:

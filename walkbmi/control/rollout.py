@@ -26,43 +26,14 @@ import numpy as np
 from walkbmi.compiled import CompiledFunction
 from walkbmi.control.params import check_xi
 from walkbmi.control.phasing import THETA_INDEX
-from walkbmi.coordinates import IDX, N_Q
-from walkbmi.hybrid import guards as G
-from walkbmi.hybrid.admissibility import check_segment, merge_extremes
-from walkbmi.hybrid.simulator import Segment, Trajectory
-
-
-def heel_lift_threshold(hybrid) -> float:
-    """The heel-lift guard's theta threshold (the guard is ``theta(x) - threshold``)."""
-    x = np.zeros(2 * N_Q)
-    return float(G.hip_ahead_of_heel(hybrid.model, x) - hybrid.guards[2].value(x))
+from walkbmi.coordinates import N_Q
+from walkbmi.hybrid.cycle import Segment, Trajectory, walk
 
 
 def guard_sx(model, hybrid, i, x):
-    """The value of phase ``i``'s guard as SX (the same surfaces as :mod:`walkbmi.hybrid.guards`)."""
-    q = x[:N_Q]
-    point = {name: ca.Function(name, [model.q_sx], [model.sx(f"p_{name}")])(q)
-             for name in ("st_h", "st_rt", "st_lt", "sw_h")}
-    if i == 1:
-        return 0.5 * (point["st_rt"][2] + point["st_lt"][2])
-    if i == 2:
-        return q[IDX["y"]] - point["st_h"][1] - heel_lift_threshold(hybrid)
-    return point["sw_h"][2]
-
-
-def fall_margins_sx(model, hybrid, i, x, penetration_tol=1e-4):
-    """The fall events of :func:`walkbmi.hybrid.guards.fall_events` as one SX vector (a fall
-    when any entry is negative)."""
-    q = x[:N_Q]
-    out = [q[IDX["z"]] - hybrid.fall_height]
-    if i == 3:
-        out.append(ca.Function("h", [model.q_sx], [model.sx("p_st_h")])(q)[2] + penetration_tol)
-    for k in ("h", "rt", "lt"):
-        if i == 3 and k == "h":
-            continue
-        p = ca.Function(k, [model.q_sx], [model.sx(f"p_sw_{k}")])(q)
-        out.append(p[2] + penetration_tol)
-    return ca.vertcat(*out)
+    """Phase ``i``'s guard value at the SX state ``x`` (:meth:`walkbmi.hybrid.guards.Guard.sx`,
+    the same expression the reference simulator evaluates)."""
+    return hybrid.guards[i].sx(x)
 
 
 class Rollout:
@@ -99,10 +70,7 @@ class Rollout:
             k3 = f(x + h / 2 * k2, xi)
             k4 = f(x + h * k3, xi)
             xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            xs = cl.x_sx
-            aux = ca.Function(f"aux{i}", [xs], [guard_sx(m, self.hybrid, i, xs),
-                                                fall_margins_sx(m, self.hybrid, i, xs)])
-            g, falls = aux(xn)
+            g, falls = self.hybrid.guards[i].sx(xn), self.hybrid.fall_margins[i].sx(xn)
             fn = ca.Function(f"rk4_{i}_{m.hash}_{cl._fingerprint}", [x, xi, h],
                              [xn, g, falls])
             out[i] = CompiledFunction(fn, compile=m._compile)
@@ -138,18 +106,20 @@ class Rollout:
         return s, xs
 
     def _phase(self, i, step_index, t0, x, xi, max_time, tol=1e-13):
-        """Integrate phase i from x; returns (segment, end state, status, reason)."""
+        """Integrate phase i from x; returns (segment, status, reason) (see
+        :mod:`walkbmi.hybrid.cycle`)."""
         step = self._steppers[i]
         direction = self.hybrid.guards[i].direction
         breaks = self._theta_breaks(i)
         ts, xs = [0.0], [x.copy()]
         t, n = 0.0, 0
-        g_prev = float(np.asarray(self.hybrid.guards[i].value(x)).item())
+        g_prev = self.hybrid.guards[i].value(x)
         status, reason = "guard", ""
-        if np.min(step(x, xi, 0.0)[2]) < 0:  # a phase that starts below a fall margin (the
-            # zero crossing alone would miss it), as in HybridModel.simulate
+        fallen = self.hybrid.fall_margins[i].first_negative(x)
+        if fallen is not None:  # a phase that starts below a fall margin (the zero crossing
+            # alone would miss it), as in HybridModel.simulate
             seg = Segment(i, step_index, t0 + np.array(ts), np.array(xs), None, None)
-            return seg, x.copy(), "fell", self._fall_reason(i, x) + " (at the phase start)"
+            return seg, "fell", f"{fallen} (at the start of the phase)"
         while True:
             out = step(x, xi, self.h)
             xn, g, falls = out
@@ -191,13 +161,10 @@ class Rollout:
                 reason = f"no {self.hybrid.guards[i].name} within {max_time} s"
                 break
         seg = Segment(i, step_index, t0 + np.array(ts), np.array(xs), None, None)
-        return seg, np.array(xs[-1]), status, reason
+        return seg, status, reason
 
     def _fall_reason(self, i, x):
-        for name, fn in G.fall_events(self.model, i, self.hybrid.fall_height):
-            if fn(x) < 0:
-                return name
-        return "fall margin negative"
+        return self.hybrid.fall_margins[i].first_negative(x) or "fall margin negative"
 
     def _inputs_and_forces(self, seg, xi):
         """Inputs Gamma_i and contact forces at a segment's samples (for admissibility)."""
@@ -216,46 +183,38 @@ class Rollout:
                  progress: bool = False) -> Trajectory:
         """Walk ``n_steps`` steps from ``x0`` (a state of ``start_phase``).
 
-        ``on_section(step, x)`` is called with each pre-toe-strike state (the Poincare section
-        S_{1->2}). A fall or a missed guard ends the run with ``status`` and ``reason`` set:
-        a reported result, not an exception.
+        Parameters
+        ----------
+        x0 : array_like (28,)
+        xi : array_like (275,)
+            Controller parameters.
+        n_steps : int
+        start_phase : int
+        max_phase_time : float
+            A phase without its guard crossing within this time is a missed guard.
+        on_section : callable, optional
+            ``on_section(step, x)`` with each pre-toe-strike state (the Poincare section
+            S_{1->2}).
+        check_admissibility : bool
+            Check the sampled segments and the impacts (:func:`walkbmi.hybrid.cycle.walk`).
+        progress : bool
+
+        Returns
+        -------
+        Trajectory
+            A fall or a missed guard ends the run with ``status`` and ``reason`` set: a
+            reported result, not an exception.
+
+        Raises
+        ------
+        walkbmi.control.params.XiError
+            For a malformed ``xi``.
+        walkbmi.hybrid.domains.PhaseStateError
+            For an ``x0`` off the phase's manifold.
         """
         xi = check_xi(xi)
-        x = np.asarray(x0, dtype=float).copy()
-        self.hybrid.domains[start_phase].check_state(x)
-        traj = Trajectory()
-        t0, phase, step = 0.0, start_phase, 0
-        bar = None
-        if progress:
-            from tqdm import tqdm
-            bar = tqdm(total=n_steps, desc="simulate", unit="step")
-        while step < n_steps:
-            seg, x_minus, status, reason = self._phase(phase, step, t0, x, xi, max_phase_time)
-            if check_admissibility:
-                self._inputs_and_forces(seg, xi)
-                viol, ext = check_segment(self.model, phase, step, seg.t, seg.x, seg.lam,
-                                          self.hybrid.mu)
-                traj.violations += viol
-                merge_extremes(traj.extremes, ext)
-            traj.segments.append(seg)
-            if status != "guard":
-                traj.status = status
-                traj.reason = f"step {step} phase {phase}: {reason} at t = {seg.t[-1]:.4f} s"
-                break
-            if phase == 1 and on_section is not None:
-                on_section(step, x_minus)
-            ev, _ = self.hybrid.transition(phase, step, float(seg.t[-1]), x_minus)
-            traj.events.append(ev)
-            t0 = float(seg.t[-1])
-            if phase == 3:
-                step += 1
-                traj.steps_completed = step
-                if bar is not None:
-                    bar.update(1)
-            phase = self.hybrid.next_phase(phase)
-            x = ev.x_plus
-        else:
-            traj.status = "completed"
-        if bar is not None:
-            bar.close()
-        return traj
+        return walk(self.hybrid, x0,
+                    lambda i, k, t0, x: self._phase(i, k, t0, x, xi, max_phase_time),
+                    n_steps, start_phase, on_section=on_section,
+                    check_admissibility=check_admissibility,
+                    forces=lambda seg: self._inputs_and_forces(seg, xi), progress=progress)

@@ -11,7 +11,7 @@ from walkbmi.jsonable import jsonable
 from walkbmi.coordinates import N_Q
 from walkbmi.gait.gaitfile import FORMAT, Gait
 from walkbmi.gait.nlp import GaitOptions, solve_gait
-from walkbmi.gait.polish import heel_lift_threshold, nlp_inputs, phase_flow, polish_periodic
+from walkbmi.gait.polish import nlp_inputs, phase_flow, polish_periodic
 from walkbmi.gait.verify import verify_gait
 from walkbmi.hybrid.simulator import HybridModel
 
@@ -38,7 +38,7 @@ def exact_samples(hybrid, starts, inputs, T2, n=SAMPLES_PER_PHASE):
         phases[i] = {"t": t, "q": x[:, :N_Q], "qd": x[:, N_Q:], "u": u, "lam": lam}
         durations.append(te)
         if i == 2:
-            theta = heel_lift_threshold(hybrid, xe)
+            theta = hybrid.guards[2].measure(xe)  # the heel-lift guard's threshold
     return phases, np.array(durations), theta
 
 

@@ -20,7 +20,6 @@ import numpy as np
 
 from walkbmi.coordinates import N_Q
 from walkbmi.gait.verify import input_interpolant
-from walkbmi.hybrid.guards import hip_ahead_of_heel
 from walkbmi.hybrid.simulator import flow_to_guard
 
 
@@ -134,11 +133,6 @@ def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=
     z = best[1]
     return {"starts": {1: z[:n], 2: z[n:2 * n], 3: z[2 * n:]}, "residual": best[0],
             "iterations": it, "history": history}
-
-
-def heel_lift_threshold(hybrid, x_end_phase2) -> float:
-    """The phasing-variable value at the end of phase 2, for the heel-lift guard."""
-    return float(hip_ahead_of_heel(hybrid.model, x_end_phase2))
 
 
 def nlp_inputs(solution) -> dict:

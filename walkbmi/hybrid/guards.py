@@ -1,76 +1,211 @@
 """Guards S_{i -> mu(i)} of the walking cycle, and the events that end a run (falls).
 
-A :class:`Guard` is a scalar function of the state whose zero crossing in ``direction`` triggers
-the transition. The defaults:
+Each guard is written once, as a CasADi SX expression in the state ``x = (q, qd)`` built from the
+model's SX foot points: ``value(x) = surface(x) - threshold``, crossed in ``direction``. The
+threshold is a named field, not part of the expression, so it can change (per step, per gait)
+without rebuilding anything. From that one expression come
 
-* ``1 -> 2`` toe strike: height of the stance toe midpoint reaches 0 going down;
-* ``2 -> 3`` heel lift: a phasing-variable threshold, ``theta(x) = y_hip - y_stance_heel`` (how
-  far the hips are ahead of the stance heel) reaches ``heel_lift_theta`` going up. The gait sets
-  the threshold to the value at the end of its flat-foot phase;
-* ``3 -> 1`` swing-heel strike: swing heel height reaches 0 going down.
+* the numeric value (:meth:`Guard.value`, compiled C: the reference simulator's solve_ivp event),
+* its gradient (:meth:`Guard.gradient`, by AD: the saltation matrix of the variational equations),
+* the SX value at any SX state (:meth:`Guard.sx`: embedded in the compiled rollout stepper).
 
-Fall events (terminal, reported as a fall): torso origin below ``fall_height``; any swing foot
-point more than ``penetration_tol`` below the ground other than the guard's own point; in
-toe-roll, the lifted stance heel going below the ground. A phase that *starts* with one of these
-already negative ends at once as a fall (a zero crossing alone would miss it).
+The defaults:
+
+* ``1 -> 2`` toe strike: height of the stance toe midpoint reaches the ground height (0) going
+  down;
+* ``2 -> 3`` heel lift: the phasing variable ``theta(x) = y_hip - y_stance_heel`` (how far the
+  hips are ahead of the stance heel, :func:`hip_ahead_of_heel`) reaches ``threshold`` going up.
+  The gait sets the threshold to the value at the end of its flat-foot phase;
+* ``3 -> 1`` swing-heel strike: swing heel height reaches the ground height (0) going down.
+
+Fall events (:class:`FallMargins`, terminal, reported as a fall): torso origin below
+``fall_height``; any swing foot point more than ``penetration_tol`` below the ground other than
+the guard's own point; in toe-roll, the lifted stance heel going below the ground. One SX vector
+with names serves both simulators. A phase that *starts* with one of these already negative ends
+at once as a fall (a zero crossing alone would miss it).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Callable
+from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
+from walkbmi.compiled import CompiledFunction
 from walkbmi.coordinates import IDX, N_Q
+
+
+def _state_sx(model) -> ca.SX:
+    return ca.vertcat(model.q_sx, model.qd_sx)
+
+
+def _compiled(model, name: str, expr) -> CompiledFunction:
+    """``x -> (expr, d expr / dx)`` compiled once per model and expression (cached on the
+    model, so the many HybridModels of one model share it)."""
+    cache = model.__dict__.setdefault("_guard_functions", {})
+    key = (name, str(expr))
+    if key not in cache:
+        x = _state_sx(model)
+        fn = ca.Function(f"{name}_{model.hash}", [x], [expr, ca.jacobian(expr, x)])
+        cache[key] = CompiledFunction(fn, compile=model._compile)
+    return cache[key]
+
+
+def _as_function_of(model, expr, x) -> ca.SX:
+    """``expr`` (SX in the model's state symbols) evaluated at the SX or MX state ``x``."""
+    return ca.Function("subst", [_state_sx(model)], [expr])(x)
 
 
 @dataclass
 class Guard:
-    """A switching surface ``{x : value(x) = 0}`` crossed in ``direction`` (+1 up, -1 down)."""
+    """A switching surface ``{x : surface(x) - threshold = 0}`` crossed in ``direction``.
+
+    Parameters
+    ----------
+    name : str
+        What happens at the crossing (``"toe strike"``, ...).
+    source, target : int
+        The transition ``source -> target`` it triggers.
+    direction : int
+        +1 (value increasing) or -1 (decreasing) at the crossing.
+    surface : casadi.SX
+        Scalar SX in ``(model.q_sx, model.qd_sx)``: a height (m) or the phasing variable.
+    threshold : float
+        The surface's level at the guard: ground height for the strikes, theta for heel lift.
+    model : BipedModel
+
+    Examples
+    --------
+    >>> g = heel_lift(model, 0.2)                               # doctest: +SKIP
+    >>> g.value(x), g.gradient(x), g.threshold                  # doctest: +SKIP
+    """
 
     name: str
     source: int
     target: int
-    value: Callable
     direction: int
+    surface: ca.SX = field(repr=False)
+    threshold: float
+    model: object = field(repr=False)
+
+    @property
+    def _fn(self) -> CompiledFunction:
+        return _compiled(self.model, f"guard_{self.name.replace(' ', '_').replace('-', '_')}",
+                         self.surface)
+
+    def measure(self, x) -> float:
+        """``surface(x)``: the guard's quantity at ``x`` (without the threshold)."""
+        return float(self._fn(x)[0][0])
+
+    def value(self, x) -> float:
+        """``surface(x) - threshold``; the guard is crossed where this changes sign."""
+        return self.measure(x) - self.threshold
+
+    def gradient(self, x) -> np.ndarray:
+        """``d value / dx`` (28,), by AD of the same expression."""
+        return self._fn(x)[1].ravel()
+
+    def sx(self, x) -> ca.SX:
+        """``value`` at the SX (or MX) state ``x`` (the same expression, for compiled code)."""
+        return _as_function_of(self.model, self.surface, x) - self.threshold
 
 
-def toe_strike(model) -> Guard:
-    def value(x):
-        q = x[:N_Q]
-        return 0.5 * (model.point("st_rt", q)[2] + model.point("st_lt", q)[2])
-    return Guard("toe strike", 1, 2, value, -1)
+def _point_sx(model, name: str) -> ca.SX:
+    return model.sx(f"p_{name}")
 
 
-def hip_ahead_of_heel(model, x) -> float:
-    """Phasing variable of the default heel-lift guard: ``y_hip - y_stance_heel`` (m)."""
-    q = x[:N_Q]
-    return q[IDX["y"]] - model.point("st_h", q)[1]
+def toe_strike(model, ground_height: float = 0.0) -> Guard:
+    """``1 -> 2``: the stance toe midpoint reaches ``ground_height`` going down."""
+    z = 0.5 * (_point_sx(model, "st_rt")[2] + _point_sx(model, "st_lt")[2])
+    return Guard("toe strike", 1, 2, -1, z, float(ground_height), model)
+
+
+def _theta_sx(model) -> ca.SX:
+    return model.q_sx[IDX["y"]] - _point_sx(model, "st_h")[1]
 
 
 def heel_lift(model, theta: float) -> Guard:
-    return Guard("heel lift", 2, 3, lambda x: hip_ahead_of_heel(model, x) - theta, +1)
+    """``2 -> 3``: the phasing variable ``y_hip - y_stance_heel`` reaches ``theta`` going up."""
+    return Guard("heel lift", 2, 3, +1, _theta_sx(model), float(theta), model)
 
 
-def swing_heel_strike(model) -> Guard:
-    return Guard("swing-heel strike", 3, 1, lambda x: model.point("sw_h", x[:N_Q])[2], -1)
+def swing_heel_strike(model, ground_height: float = 0.0) -> Guard:
+    """``3 -> 1``: the swing heel reaches ``ground_height`` going down."""
+    return Guard("swing-heel strike", 3, 1, -1, _point_sx(model, "sw_h")[2],
+                 float(ground_height), model)
 
 
-def fall_events(model, phase: int, fall_height: float, penetration_tol: float = 1e-4) -> list:
-    """(name, value function) pairs that end a run when they cross zero going down."""
-    events = [("torso below fall height", lambda x: x[IDX["z"]] - fall_height)]
+def hip_ahead_of_heel(model, x) -> float:
+    """Phasing variable of the heel-lift guard: ``y_hip - y_stance_heel`` (m).
+
+    This is the heel-lift guard's surface; its value at the end of a gait's flat-foot phase is
+    the guard's ``threshold``.
+    """
+    return heel_lift(model, 0.0).measure(np.asarray(x, dtype=float))
+
+
+@dataclass
+class FallMargins:
+    """The fall events of one phase as one SX vector; a fall when an entry goes negative.
+
+    Parameters
+    ----------
+    names : tuple of str
+        What each entry's crossing means (the reported reason).
+    expr : casadi.SX
+        The margins (len(names),) as SX in ``(model.q_sx, model.qd_sx)``.
+    model : BipedModel
+    """
+
+    phase: int
+    names: tuple
+    expr: ca.SX = field(repr=False)
+    model: object = field(repr=False)
+
+    @property
+    def _fn(self) -> CompiledFunction:
+        return _compiled(self.model, f"fall_margins_{self.phase}", self.expr)
+
+    def values(self, x) -> np.ndarray:
+        """The margins at ``x`` (len(names),)."""
+        return self._fn(x)[0].ravel()
+
+    def sx(self, x) -> ca.SX:
+        """The margins at the SX (or MX) state ``x``."""
+        return _as_function_of(self.model, self.expr, x)
+
+    def first_negative(self, x) -> str | None:
+        """The name of the first negative margin at ``x`` (None if none is)."""
+        v = self.values(x)
+        bad = np.flatnonzero(v < 0)
+        return self.names[bad[0]] if bad.size else None
+
+
+def fall_margins(model, phase: int, fall_height: float,
+                 penetration_tol: float = 1e-4) -> FallMargins:
+    """The fall events of ``phase`` (see the module docstring) as a :class:`FallMargins`."""
+    names = ["torso below fall height"]
+    out = [model.q_sx[IDX["z"]] - fall_height]
     if phase == 3:  # the lifted stance heel rotates about the toe line and must stay up
-        events.append(("stance heel st_h went through the ground",
-                       lambda x: model.point("st_h", x[:N_Q])[2] + penetration_tol))
+        names.append("stance heel st_h went through the ground")
+        out.append(_point_sx(model, "st_h")[2] + penetration_tol)
     for k in ("h", "rt", "lt"):
         if phase == 3 and k == "h":
             continue  # the swing heel is phase 3's guard
-        events.append((f"swing point sw_{k} hit the ground",
-                       lambda x, k=k: model.point(f"sw_{k}", x[:N_Q])[2] + penetration_tol))
-    return events
+        names.append(f"swing point sw_{k} hit the ground")
+        out.append(_point_sx(model, f"sw_{k}")[2] + penetration_tol)
+    return FallMargins(phase, tuple(names), ca.vertcat(*out), model)
+
+
+def fall_events(model, phase: int, fall_height: float, penetration_tol: float = 1e-4) -> list:
+    """(name, value function) pairs of :func:`fall_margins`, each ending a run when it crosses
+    zero going down."""
+    fm = fall_margins(model, phase, fall_height, penetration_tol)
+    return [(name, lambda x, k=k: fm.values(x)[k]) for k, name in enumerate(fm.names)]
 
 
 def as_solve_ivp_event(fn, direction: int, terminal: bool = True):
+    """``fn(x)`` as a solve_ivp event ``event(t, x)`` with ``terminal`` and ``direction``."""
     def event(_t, x):
         return float(fn(np.asarray(x)))
     event.terminal = terminal

@@ -1,20 +1,32 @@
 """Discrete transitions: inelastic impacts (5)-(6), the identity reset, and the relabeling.
 
 Impact: ``D (qd+ - qd-) = J^T Lam``, ``J qd+ = 0`` with ``J`` the Jacobian of the contact rows
-that come to rest, solved as ``Lam = -(J D^-1 J^T)^-1 J qd-`` and ``qd+ = qd- + D^-1 J^T Lam``.
-Configurations do not jump.
+that come to rest, solved as ``Lam = -(J D^-1 J^T)^-1 J qd-`` and ``qd+ = qd- + D^-1 J^T Lam``
+(``D^-1`` through the Cholesky factor of ``D``). Configurations do not jump.
 
 Relabeling (after the swing-heel strike ``3 -> 1``): mirror the robot in the sagittal plane and
 swap stance and swing legs (x, yaw, roll and both hip rolls change sign), then move the origin
 in (x, y) to the new stance heel, so one step is one period of a period-one gait.
+
+Each map is written once, as CasADi SX (:func:`impact_sx`, :func:`relabel_sx`); an
+:class:`ImpactMap` builds ``Delta_{1->2}`` (toe strike: the whole stance foot stops) or
+``Delta_{3->1}`` (swing-heel strike, then the relabeling) from them, and gives both the numeric
+reset (compiled C: post-impact state, impulse, kinetic-energy loss, residual) and its Jacobian
+(AD) for the variational equations.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
+import casadi as ca
 import numpy as np
 
+from walkbmi.compiled import CompiledFunction
 from walkbmi.coordinates import IDX, MIRROR_SIGNS, N_Q, N_U, SWAP_LEGS
+
+#: an impact Jacobian whose singular values spread more than this is refused
+SINGULAR_RATIO = 1e-9
 
 
 def mirror_matrix() -> np.ndarray:
@@ -39,28 +51,183 @@ class ImpactResult:
     residual: float  # max |J qd+|
 
 
-def impact(model, q, qd_minus, J) -> ImpactResult:
-    """Inelastic impact (5)-(6) for contact rows with Jacobian ``J``."""
-    D = model.mass_matrix(q)
-    L = np.linalg.cholesky(D)
-    DinvJT = np.linalg.solve(L.T, np.linalg.solve(L, J.T))
-    A = J @ DinvJT
+def impact_sx(D, J, qd_minus):
+    """The impact (5)-(6) as CasADi expressions: ``(qd+, Lam, kinetic-energy loss)``.
+
+    Parameters
+    ----------
+    D : casadi.SX
+        Mass matrix (14x14, symmetric positive definite).
+    J : casadi.SX
+        Jacobian (k x 14) of the contact rows that come to rest.
+    qd_minus : casadi.SX
+        Pre-impact velocity (14).
+
+    Returns
+    -------
+    tuple of casadi.SX
+        Post-impact velocity (14), impulse ``Lam`` (k), ``KE(qd-) - KE(qd+)`` (scalar).
+    """
+    R = ca.chol(D)  # upper triangular, R^T R = D
+    DinvJT = ca.solve(R, ca.solve(R.T, J.T))
+    Rk = ca.chol(J @ DinvJT)  # the k x k contact mass is symmetric positive definite too
+    lam = -ca.solve(Rk, ca.solve(Rk.T, J @ qd_minus))
+    qd_plus = qd_minus + DinvJT @ lam
+    ke_loss = 0.5 * (ca.dot(qd_minus, D @ qd_minus) - ca.dot(qd_plus, D @ qd_plus))
+    return qd_plus, lam, ke_loss
+
+
+def relabel_sx(model, x):
+    """The relabeling as CasADi expressions: mirror + swap legs, then the new stance heel at the
+    (x, y) origin. ``x`` is an SX (or MX) state (28)."""
+    S = ca.DM(mirror_matrix())
+    q, qd = S @ x[:N_Q], S @ x[N_Q:]
+    heel = ca.Function("heel", [model.q_sx], [model.sx("p_st_h")])(q)
+    shift = np.zeros((N_Q, 2))
+    shift[IDX["x"], 0] = shift[IDX["y"], 1] = 1.0
+    return ca.vertcat(q - ca.DM(shift) @ heel[:2], qd)
+
+
+def _check_rank(J) -> None:
     s = np.linalg.svd(J, compute_uv=False)
-    if s[-1] / s[0] < 1e-9:
+    if s[-1] / s[0] < SINGULAR_RATIO:
         from walkbmi.hybrid.domains import SingularConstraintError
 
         raise SingularConstraintError(f"impact Jacobian is singular (sigma ratio {s[-1]/s[0]:.2e})")
-    Lam = -np.linalg.solve(A, J @ qd_minus)
-    qd_plus = qd_minus + DinvJT @ Lam
-    ke = lambda v: 0.5 * v @ D @ v  # noqa: E731
-    return ImpactResult(qd_plus, Lam, ke(qd_minus) - ke(qd_plus), float(np.max(np.abs(J @ qd_plus))))
+
+
+def _result(J, qd_plus, lam, ke_loss) -> ImpactResult:
+    return ImpactResult(qd_plus, lam, float(np.asarray(ke_loss).item()),
+                        float(np.max(np.abs(J @ qd_plus))))
+
+
+_GENERIC = {}
+
+
+def impact(model, q, qd_minus, J) -> ImpactResult:
+    """Inelastic impact (5)-(6) at ``(q, qd_minus)`` for contact rows with numeric Jacobian ``J``.
+
+    Parameters
+    ----------
+    model : BipedModel
+    q, qd_minus : array_like (14,)
+    J : array_like (k, 14)
+
+    Returns
+    -------
+    ImpactResult
+
+    Raises
+    ------
+    walkbmi.hybrid.domains.SingularConstraintError
+        If ``J`` is (numerically) rank deficient.
+    """
+    J = np.atleast_2d(np.asarray(J, dtype=float))
+    _check_rank(J)
+    k = J.shape[0]
+    if k not in _GENERIC:
+        D_, J_, v_ = ca.SX.sym("D", N_Q, N_Q), ca.SX.sym("J", k, N_Q), ca.SX.sym("qd", N_Q)
+        _GENERIC[k] = ca.Function(f"impact{k}", [D_, J_, v_], list(impact_sx(D_, J_, v_)))
+    qd_plus, lam, ke = (np.asarray(o).ravel()
+                        for o in _GENERIC[k](model.mass_matrix(q), J, qd_minus))
+    return _result(J, qd_plus, lam, ke)
+
+
+@dataclass
+class ImpactMap:
+    """A reset ``Delta_{source -> target}``: the impact of the contact rows ``contact_jacobian``
+    comes to rest, then (``relabel=True``) the relabeling.
+
+    Parameters
+    ----------
+    name : str
+    source, target : int
+    contact_jacobian : casadi.SX
+        ``J(q)`` (k x 14) in ``model.q_sx``.
+    relabel : bool
+    model : BipedModel
+
+    Examples
+    --------
+    >>> delta = heel_strike_impact(model)                        # doctest: +SKIP
+    >>> x_plus, res = delta(x_minus); dDelta = delta.jacobian(x_minus)  # doctest: +SKIP
+    """
+
+    name: str
+    source: int
+    target: int
+    contact_jacobian: ca.SX = field(repr=False)
+    relabel: bool
+    model: object = field(repr=False)
+
+    @cached_property
+    def _x(self):
+        return ca.vertcat(self.model.q_sx, self.model.qd_sx)
+
+    @cached_property
+    def _expr(self):
+        """(x+, qd+, Lam, KE loss, J) as SX of the pre-impact state."""
+        m = self.model
+        J = self.contact_jacobian
+        qd_plus, lam, ke = impact_sx(m.sx("D"), J, m.qd_sx)
+        x_plus = ca.vertcat(m.q_sx, qd_plus)
+        if self.relabel:
+            x_plus = relabel_sx(m, x_plus)
+        return x_plus, qd_plus, lam, ke, J
+
+    @property
+    def _fn(self) -> CompiledFunction:
+        m = self.model
+        cache = m.__dict__.setdefault("_impact_functions", {})
+        key = (self.name, self.relabel)
+        if key not in cache:
+            fn = ca.Function(f"reset{self.source}{self.target}_{m.hash}", [self._x],
+                             list(self._expr))
+            cache[key] = CompiledFunction(fn, compile=m._compile)
+        return cache[key]
+
+    def sx(self, x):
+        """``Delta(x)`` at the SX (or MX) state ``x``."""
+        return ca.Function("delta", [self._x], [self._expr[0]])(x)
+
+    def __call__(self, x) -> tuple[np.ndarray, ImpactResult]:
+        """The post-reset state and the :class:`ImpactResult` at the pre-impact state ``x``.
+
+        Raises
+        ------
+        walkbmi.hybrid.domains.SingularConstraintError
+            If the impact Jacobian is (numerically) rank deficient at ``x``.
+        """
+        x_plus, qd_plus, lam, ke, J = self._fn(np.asarray(x, dtype=float))
+        _check_rank(J)
+        return x_plus, _result(J, qd_plus, lam, ke)
+
+    @cached_property
+    def _jac(self) -> ca.Function:
+        return ca.Function(f"dDelta{self.source}{self.target}", [self._x],
+                           [ca.jacobian(self._expr[0], self._x)])
+
+    def jacobian(self, x) -> np.ndarray:
+        """``d Delta / dx`` (28x28) at ``x`` by AD (CasADi's VM; used once per orbit)."""
+        return np.array(self._jac(np.asarray(x, dtype=float)))
+
+
+def toe_strike_impact(model, domains) -> ImpactMap:
+    """``Delta_{1->2}``: the whole stance foot (the flat-foot rows of ``domains[2]``) stops."""
+    return ImpactMap("toe strike", 1, 2, domains[2].sx_jacobian()[0], False, model)
+
+
+def heel_strike_impact(model) -> ImpactMap:
+    """``Delta_{3->1}``: the swing heel stops, then the legs are relabeled."""
+    return ImpactMap("swing-heel strike", 3, 1, model.sx("J_sw_h"), True, model)
 
 
 def relabel(model, x) -> np.ndarray:
-    """Mirror + swap legs, then put the new stance heel at the (x, y) origin."""
-    S = mirror_matrix()
-    q, qd = S @ x[:N_Q], S @ x[N_Q:]
-    heel = model.point("st_h", q)
-    q[IDX["x"]] -= heel[0]
-    q[IDX["y"]] -= heel[1]
-    return np.concatenate([q, qd])
+    """Mirror + swap legs, then put the new stance heel at the (x, y) origin (numeric
+    :func:`relabel_sx`)."""
+    cache = model.__dict__.setdefault("_impact_functions", {})
+    if "relabel" not in cache:
+        xs = ca.vertcat(model.q_sx, model.qd_sx)
+        fn = ca.Function(f"relabel_{model.hash}", [xs], [relabel_sx(model, xs)])
+        cache["relabel"] = CompiledFunction(fn, compile=model._compile)
+    return cache["relabel"](np.asarray(x, dtype=float))[0]

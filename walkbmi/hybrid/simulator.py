@@ -13,69 +13,22 @@ dynamics of :mod:`walkbmi.hybrid.domains`.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 from scipy.integrate import solve_ivp
 
 from walkbmi.coordinates import IDX, N_Q, N_U
 from walkbmi.hybrid import guards as G
-from walkbmi.hybrid.admissibility import check_segment, merge_extremes
+from walkbmi.hybrid.cycle import Event, Segment, Trajectory, walk
 from walkbmi.hybrid.domains import PhaseStateError, walking_domains
-from walkbmi.hybrid.impacts import impact, relabel
+from walkbmi.hybrid.impacts import heel_strike_impact, toe_strike_impact
+
+__all__ = ["ControllerError", "Event", "HybridModel", "MissedGuardError", "PhaseStateError",
+           "Segment", "Trajectory", "flow_to_guard", "pd_controller", "place_on_ground",
+           "project_velocity"]
 
 
 class ControllerError(ValueError):
     """A feedback law returned an input of the wrong shape or a non-finite value."""
-
-
-@dataclass
-class Segment:
-    """Samples of one phase visit: times, states (N, 28), inputs (N, 8), forces (N, k)."""
-
-    phase: int
-    step: int
-    t: np.ndarray
-    x: np.ndarray
-    u: np.ndarray
-    lam: np.ndarray
-    rhs_evaluations: int = 0
-
-
-@dataclass
-class Event:
-    """A transition: guard crossing at time ``t`` with pre- and post-reset states."""
-
-    kind: str
-    source: int
-    target: int
-    t: float
-    step: int
-    x_minus: np.ndarray
-    x_plus: np.ndarray
-    impulse: np.ndarray | None = None
-    kinetic_energy_loss: float = 0.0
-    residual: float = 0.0
-
-
-@dataclass
-class Trajectory:
-    """Result of :meth:`HybridModel.simulate`."""
-
-    segments: list = field(default_factory=list)
-    events: list = field(default_factory=list)
-    violations: list = field(default_factory=list)
-    extremes: dict = field(default_factory=dict)
-    status: str = "running"  # "completed", "fell", "missed guard"
-    reason: str = ""
-    steps_completed: int = 0
-
-    @property
-    def admissible(self) -> bool:
-        return not self.violations
-
-    def final_state(self) -> np.ndarray:
-        return self.segments[-1].x[-1]
 
 
 class HybridModel:
@@ -102,23 +55,21 @@ class HybridModel:
             0.6 * (p["l_thigh"] + p["l_shank"] + p["ankle_height"])
         self.guards = {1: G.toe_strike(model), 2: G.heel_lift(model, heel_lift_theta),
                        3: G.swing_heel_strike(model)}
+        self.impacts = {1: toe_strike_impact(model, self.domains), 3: heel_strike_impact(model)}
+        self.fall_margins = {i: G.fall_margins(model, i, self.fall_height) for i in (1, 2, 3)}
 
     def next_phase(self, i: int) -> int:
         """``mu(i) = mod(i, 3) + 1``."""
         return i % 3 + 1
 
     def reset(self, i: int, x) -> tuple[np.ndarray, object]:
-        """Reset map of the transition ``i -> mu(i)``: impact (and relabel) or identity."""
-        q, qd = x[:N_Q], x[N_Q:]
-        if i == 1:  # toe strike: the whole stance foot stops (flat-foot rows)
-            J, _ = self.domains[2].jacobian(q)
-            res = impact(self.model, q, qd, J)
-            return np.concatenate([q, res.qd_plus]), res
+        """Reset map of the transition ``i -> mu(i)``: impact (and relabel) or identity.
+
+        Returns the post-reset state and the :class:`walkbmi.hybrid.impacts.ImpactResult`
+        (None for the identity reset ``2 -> 3``)."""
         if i == 2:
             return np.array(x, dtype=float), None
-        J = self.model.point_jacobian("sw_h", q)
-        res = impact(self.model, q, qd, J)
-        return relabel(self.model, np.concatenate([q, res.qd_plus])), res
+        return self.impacts[i](x)
 
     def transition(self, phase: int, step: int, t: float, x_minus):
         """The reset at the end of ``phase`` as an :class:`Event` (with the impact's impulse and
@@ -131,7 +82,7 @@ class HybridModel:
                 res.impulse, res.kinetic_energy_loss, res.residual
         return ev, res
 
-    def _impact_violations(self, phase, step, ev, res) -> list:
+    def impact_violations(self, phase, step, ev, res) -> list:
         """An impact must push (normal impulse >= 0); at the swing-heel strike the old stance
         toes must leave the ground (upward velocity), else double support was skipped."""
         from walkbmi.hybrid.admissibility import Violation
@@ -161,53 +112,45 @@ class HybridModel:
     def simulate(self, x0, controller, n_steps: int = 1, start_phase: int = 1,
                  rtol: float = 1e-10, atol: float = 1e-10, max_phase_time: float = 2.0,
                  samples_per_phase: int = 40, check_admissibility: bool = True,
-                 progress: bool = False) -> Trajectory:
+                 progress: bool = False, on_section=None) -> Trajectory:
         """Integrate the hybrid cycle from ``x0`` (in ``start_phase``) for ``n_steps`` steps.
 
-        A step ends with the swing-heel strike (3 -> 1). Returns a :class:`Trajectory`; a fall
-        or a missed guard (no transition within ``max_phase_time``) ends it with ``status`` and
-        ``reason`` set. Raises :class:`PhaseStateError` for an ``x0`` off the phase's manifold
-        and :class:`ControllerError` for a bad feedback law.
+        Parameters
+        ----------
+        x0 : array_like (28,)
+        controller : callable
+            ``controller(phase, t, x) -> u`` (8,), ``t`` the time since the phase began.
+        n_steps : int
+            A step ends with the swing-heel strike (3 -> 1).
+        start_phase : int
+        rtol, atol : float
+            DOP853 tolerances.
+        max_phase_time : float
+            A phase without its guard crossing within this time is a missed guard.
+        samples_per_phase : int
+            Samples kept per segment (the guard crossing is the last).
+        check_admissibility : bool
+        progress : bool
+        on_section : callable, optional
+            ``on_section(step, x)`` with each pre-toe-strike state.
+
+        Returns
+        -------
+        Trajectory
+            A fall or a missed guard ends it with ``status`` and ``reason`` set.
+
+        Raises
+        ------
+        PhaseStateError
+            For an ``x0`` off the phase's manifold.
+        ControllerError
+            For a bad feedback law.
         """
-        x = np.asarray(x0, dtype=float)
-        self.domains[start_phase].check_state(x)
-        traj = Trajectory()
-        t0, phase, step = 0.0, start_phase, 0
-        bar = None
-        if progress:
-            from tqdm import tqdm
-            bar = tqdm(total=n_steps, desc="simulate", unit="step")
-        while step < n_steps:
-            seg, hit = self._integrate_phase(phase, step, t0, x, controller, rtol, atol,
-                                             max_phase_time, samples_per_phase)
-            traj.segments.append(seg)
-            if check_admissibility:
-                viol, ext = check_segment(self.model, phase, step, seg.t, seg.x, seg.lam, self.mu)
-                traj.violations += viol
-                merge_extremes(traj.extremes, ext)
-            if hit != "guard":
-                traj.status = "missed guard" if hit == "timeout" else "fell"
-                traj.reason = (f"step {step} phase {phase}: " +
-                               (f"no {self.guards[phase].name} within {max_phase_time} s"
-                                if hit == "timeout" else hit) + f" at t = {seg.t[-1]:.4f} s")
-                break
-            ev, res = self.transition(phase, step, float(seg.t[-1]), seg.x[-1])
-            x_plus = ev.x_plus
-            traj.events.append(ev)
-            if check_admissibility and res is not None:
-                traj.violations += self._impact_violations(phase, step, ev, res)
-            t0, x = float(seg.t[-1]), x_plus
-            if phase == 3:
-                step += 1
-                traj.steps_completed = step
-                if bar is not None:
-                    bar.update(1)
-            phase = self.next_phase(phase)
-        else:
-            traj.status = "completed"
-        if bar is not None:
-            bar.close()
-        return traj
+        def integrate(phase, step, t0, x):
+            return self._integrate_phase(phase, step, t0, x, controller, rtol, atol,
+                                         max_phase_time, samples_per_phase)
+        return walk(self, x0, integrate, n_steps, start_phase, on_section=on_section,
+                    check_admissibility=check_admissibility, progress=progress)
 
     def _integrate_phase(self, phase, step, t0, x0, controller, rtol, atol, max_time, n_samples):
         dom = self.domains[phase]
@@ -220,17 +163,17 @@ class HybridModel:
             qdd, _ = dom.dynamics(q, qd, u)
             return np.concatenate([qd, qdd])
 
-        guard = self.guards[phase]
+        guard, falls = self.guards[phase], self.fall_margins[phase]
+        fallen = falls.first_negative(x0)
+        if fallen is not None:  # already through the ground at the start of the phase
+            u0 = self._controller_call(controller, phase, 0.0, x0)
+            lam0 = dom.dynamics(x0[:N_Q], x0[N_Q:], u0)[1]
+            return (Segment(phase, step, np.array([t0]), x0[None, :], u0[None, :],
+                            lam0[None, :], 0), "fell", f"{fallen} (at the start of the phase)")
         events = [G.as_solve_ivp_event(guard.value, guard.direction)]
-        names = ["guard"]
-        for name, fn in G.fall_events(self.model, phase, self.fall_height):
-            if fn(x0) < 0:  # already through the ground at the start of the phase
-                u0 = self._controller_call(controller, phase, 0.0, x0)
-                lam0 = dom.dynamics(x0[:N_Q], x0[N_Q:], u0)[1]
-                return Segment(phase, step, np.array([t0]), x0[None, :], u0[None, :],
-                               lam0[None, :], 0), f"{name} (at the start of the phase)"
-            events.append(G.as_solve_ivp_event(fn, -1))
-            names.append(name)
+        events += [G.as_solve_ivp_event(lambda x, k=k: falls.values(x)[k], -1)
+                   for k in range(len(falls.names))]
+        names = ["guard", *falls.names]
         sol = solve_ivp(rhs, (t0, t0 + max_time), x0, method="DOP853", rtol=rtol, atol=atol,
                         events=events, dense_output=True)
         if sol.status == -1:
@@ -247,7 +190,12 @@ class HybridModel:
         us = np.array([self._controller_call(controller, phase, t - t0, x)
                        for t, x in zip(ts, xs)])
         lams = np.array([dom.dynamics(x[:N_Q], x[N_Q:], u)[1] for x, u in zip(xs, us)])
-        return Segment(phase, step, ts, xs, us, lams, count[0]), hit
+        seg = Segment(phase, step, ts, xs, us, lams, count[0])
+        if hit == "guard":
+            return seg, "guard", ""
+        if hit == "timeout":
+            return seg, "missed guard", f"no {guard.name} within {max_time} s"
+        return seg, "fell", hit
 
 
 class MissedGuardError(RuntimeError):

@@ -34,87 +34,54 @@ import time
 import numpy as np
 import scipy.linalg as sla
 
-from walkbmi.control.params import ANKLE_INPUT, N_NT, N_XI, check_xi, phase_slices, unpack
-from walkbmi.control.phasing import THETA_INDEX
-from walkbmi.coordinates import N_Q, N_U, NON_TRANSLATIONAL
+from walkbmi.control.params import N_NT, N_XI, check_xi, phase_slices, unpack
+from walkbmi.coordinates import N_Q, N_U
 from walkbmi.poincare import section
-from walkbmi.poincare.variational import GAUSS_A, GAUSS_B, REM, PoincareJacobian
+from walkbmi.poincare.variational import (GAUSS_A, GAUSS_B, K2_COLUMNS, PoincareJacobian,
+                                          closed_loop_factors, stack_pieces)
 
 N_X = 2 * N_Q
-K2_COLUMNS = tuple(NON_TRANSLATIONAL) + tuple(N_Q + j for j in NON_TRANSLATIONAL)
+
+
+def _expand(i, Ug, Wr):
+    """The full derivatives (n_p x rows x 28), in xi order, from rank-1 factors of one node
+    (``Ug`` rows x n_u, ``Wr`` n_r x 28; see :func:`closed_loop_factors`)."""
+    if i != 2:
+        return np.einsum("ar,cb->crab", Ug, Wr).reshape(-1, Ug.shape[0], N_X)
+    n_h = N_U - 1
+    dH = np.einsum("ar,cb->crab", Ug[:, :n_h], Wr[:N_NT]).reshape(-1, Ug.shape[0], N_X)
+    dK = np.einsum("a,kb->kab", Ug[:, n_h], Wr[N_NT:])
+    return np.concatenate([dH, dK])
 
 
 def gain_derivatives(i, pieces, mats):
     """The feedback's state gain ``Gamma_x`` (8x28) at an orbit node and its derivatives with
-    respect to this phase's parameters (n_p x 8 x 28), in the xi order of
-    :mod:`walkbmi.control.params` (vec of ``H[:, 3:]`` column-major, ``k = c * rows + r``)."""
-    F_x, F_u, W, Eu, extra = pieces
-    if i != 2:
-        H = mats[f"H{i}"]
-        Minv = np.linalg.inv(H @ Eu)
-        Gx = -Minv @ H @ W
-        R = W + Eu @ Gx  # d Gamma_x = -(H E)^-1 dH R
-        dG = -np.einsum("ar,cb->crab", Minv, R[3:]).reshape(N_NT * N_U, N_U, N_X)
-        return Gx, dG
-    H, K2 = mats["H2"], mats["K2"]
-    uA_prime, xd_prime = extra
-    e_th = np.zeros(N_X)
-    e_th[THETA_INDEX] = 1.0
-    P = np.eye(N_X) - np.outer(xd_prime, e_th)
-    duA = uA_prime * e_th - (K2 @ P)[0]  # the ankle law's gain (13)
-    E_rem, E_A = Eu[:, REM], Eu[:, ANKLE_INPUT]
-    Minv = np.linalg.inv(H @ E_rem)
-    Grem = -Minv @ H @ (W + np.outer(E_A, duA))
-    Gx = np.zeros((N_U, N_X))
-    Gx[REM], Gx[ANKLE_INPUT] = Grem, duA
-    R = W + np.outer(E_A, duA) + E_rem @ Grem
-    dG_H = np.zeros((N_NT * (N_U - 1), N_U, N_X))
-    dG_H[:, REM] = -np.einsum("ar,cb->crab", Minv, R[3:]).reshape(N_NT * (N_U - 1), N_U - 1,
-                                                                   N_X)
-    d_duA = -P[list(K2_COLUMNS)]  # row k: d(duA)/d(K2 entry k)
-    dG_K = np.zeros((len(K2_COLUMNS), N_U, N_X))
-    dG_K[:, ANKLE_INPUT] = d_duA
-    dG_K[:, REM] = np.einsum("a,kb->kab", -Minv @ H @ E_A, d_duA)
-    return Gx, np.concatenate([dG_H, dG_K])
+    respect to this phase's parameters (n_p x 8 x 28).
+
+    Parameters
+    ----------
+    i : int
+        Phase.
+    pieces : tuple
+        The node's :meth:`walkbmi.poincare.variational.Linearization.pieces`.
+    mats : dict
+        The unpacked xi matrices.
+
+    Returns
+    -------
+    Gx : numpy.ndarray (8, 28)
+    dG : numpy.ndarray (n_p, 8, 28)
+        In the xi order of :mod:`walkbmi.control.params` (vec of ``H[:, 3:]`` column-major,
+        ``k = c * rows + r``; then K2), from :func:`closed_loop_factors` (a batch of one).
+    """
+    f = closed_loop_factors(i, stack_pieces([pieces]), mats)
+    return f.Gx[0], _expand(i, f.Ug[0], f.Wr[0])
 
 
 def _stage_derivatives(i, pieces, mats):
     """df_cl/dx (28x28) and its derivatives w.r.t. this phase's parameters (n_p x 28 x 28)."""
-    F_x, F_u = pieces[0], pieces[1]
-    Gx, dG = gain_derivatives(i, pieces, mats)
-    return F_x + F_u @ Gx, F_u @ dG
-
-
-def _gain_factors(i, st, mats):
-    """Batched over orbit nodes (leading axis m): the closed-loop ``df_cl/dx`` (m x 28 x 28) and
-    the rank-1 factors of its parameter derivatives, ``U`` (m x 28 x n_u) and ``Wr``
-    (m x n_r x 28): ``dA / dxi_k = U[:, :, r] (x) Wr[c, :]`` for the pairs (r, c) of
-    :func:`gain_derivatives` (phases 1, 3: all r < 8, c < 11, k = c * 8 + r; phase 2: r < 7,
-    c < 11 for H2, k = c * 7 + r, and r = 7 with c = 11 + k' for K2 entry k')."""
-    F_x, F_u, W, Eu = st["F_x"], st["F_u"], st["W"], st["Eu"]
-    if i != 2:
-        H = mats[f"H{i}"]
-        Minv = np.linalg.inv(H @ Eu)
-        Gx = -Minv @ (H @ W)
-        R = W + Eu @ Gx
-        return F_x + F_u @ Gx, -F_u @ Minv, R[:, 3:]
-    H, K2 = mats["H2"], mats["K2"]
-    e_th = np.zeros(N_X)
-    e_th[THETA_INDEX] = 1.0
-    P = np.eye(N_X) - st["xd_prime"][:, :, None] * e_th
-    duA = st["uA_prime"][:, None] * e_th - np.einsum("b,mbc->mc", K2[0], P)
-    E_rem, E_A = Eu[:, :, REM], Eu[:, :, ANKLE_INPUT]
-    Minv = np.linalg.inv(H @ E_rem)
-    Wt = W + E_A[:, :, None] * duA[:, None, :]
-    Grem = -Minv @ (H @ Wt)
-    Gx = np.zeros((F_x.shape[0], N_U, N_X))
-    Gx[:, REM], Gx[:, ANKLE_INPUT] = Grem, duA
-    R = Wt + E_rem @ Grem
-    U_H = -F_u[:, :, REM] @ Minv
-    v = F_u[:, :, ANKLE_INPUT] + np.einsum("mar,mr->ma", U_H, E_A @ H.T)
-    U = np.concatenate([U_H, v[:, :, None]], axis=2)
-    Wr = np.concatenate([R[:, 3:], -P[:, list(K2_COLUMNS)]], axis=1)
-    return F_x + F_u @ Gx, U, Wr
+    f = closed_loop_factors(i, stack_pieces([pieces]), mats)
+    return f.A[0], _expand(i, f.U[0], f.Wr[0])
 
 
 class Sensitivity:
@@ -125,28 +92,14 @@ class Sensitivity:
             raise ValueError("the sensitivity needs the Gauss-Legendre PoincareJacobian")
         self.pj = jacobian
         self.seconds = None  # of the last compute() / compute_forward() call
-        self._stacked = {}
-
-    def _stack(self, i):
-        """The xi-independent node pieces of phase i stacked over (step, stage)."""
-        if i not in self._stacked:
-            nodes = [p for step in self.pj.nodes[i] for p in step]
-            st = {name: np.array([p[k] for p in nodes])
-                  for k, name in enumerate(("F_x", "F_u", "W", "Eu"))}
-            if i == 2:
-                st["uA_prime"] = np.array([float(p[4][0]) for p in nodes])
-                st["xd_prime"] = np.array([p[4][1] for p in nodes])
-            st["h"] = np.asarray(self.pj.steps[i], dtype=float)
-            self._stacked[i] = st
-        return self._stacked[i]
 
     def _phase_steps(self, i, mats):
         """All Gauss steps of phase i at once: the step matrices S (N x 28 x 28) and, per step
         and stage, ``Q_l U_l`` (N x 3 x 28 x n_u) and ``Wr_l Z_l`` (N x 3 x n_r x 28)."""
-        st = self._stack(i)
-        h = st["h"]
+        h = np.asarray(self.pj.steps[i], dtype=float)
         n = h.size
-        A, U, Wr = _gain_factors(i, st, mats)
+        f = closed_loop_factors(i, self.pj.stacked[i], mats)
+        A, U, Wr = f.A, f.U, f.Wr
         A = A.reshape(n, 3, N_X, N_X)
         n_u = U.shape[2]
         U = U.reshape(n, 3, N_X, n_u)
@@ -172,13 +125,6 @@ class Sensitivity:
         WZ = Wr @ Z.reshape(n, 3, N_X, N_X)
         return S, QU, WZ
 
-    def _saltation(self, i, xi):
-        """The saltation projection at phase i's guard (xi-independent on the invariant orbit,
-        where f_cl equals the nominal vector field)."""
-        x_end, g = self.pj.guard[i]
-        f = self.pj.cl.rhs(i)(x_end, xi)[0]
-        return np.eye(N_X) - np.outer(f, g) / (g @ f)
-
     def _chain(self, M):
         """A from the phase maps ``M[i]`` (saltation included) and, per phase, the factors left
         and right of it in the monodromy ``M1 D31 M3 M2 D12``."""
@@ -196,7 +142,7 @@ class Sensitivity:
         pj = self.pj
         Pi, M, steps = {}, {}, {}
         for i in (1, 2, 3):
-            Pi[i] = self._saltation(i, xi)
+            Pi[i] = pj.saltation(i, xi)
             steps[i] = self._phase_steps(i, mats)
             Phi = np.eye(N_X)
             for S in steps[i][0]:
@@ -276,7 +222,7 @@ class Sensitivity:
         pj = self.pj
         Pi, M, dM = {}, {}, {}
         for i in (1, 2, 3):
-            Pi[i] = self._saltation(i, xi)
+            Pi[i] = pj.saltation(i, xi)
             Phi, dPhi = self._phase(i, mats)
             M[i] = Pi[i] @ Phi
             dM[i] = np.einsum("ab,kbc->kac", Pi[i], dPhi)

@@ -21,6 +21,7 @@ coordinates.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from functools import cached_property
 
 import casadi as ca
@@ -30,8 +31,7 @@ from scipy.integrate import solve_ivp
 from walkbmi.compiled import CompiledFunction
 from walkbmi.control.params import ANKLE_INPUT, check_xi, unpack
 from walkbmi.control.phasing import THETA_INDEX
-from walkbmi.coordinates import IDX, N_Q, N_U
-from walkbmi.hybrid.impacts import mirror_matrix
+from walkbmi.coordinates import N_Q, N_U, NON_TRANSLATIONAL
 from walkbmi.model.rnea import inverse_dynamics
 from walkbmi.poincare import section
 from walkbmi.poincare.map import poincare_map
@@ -120,64 +120,92 @@ class Linearization:
         return xi0()
 
     def closed_loop_jacobian(self, i, pieces, mats):
-        """``df_cl/dx`` from the pieces and the unpacked xi matrices."""
-        F_x, F_u, W, Eu, extra = pieces
-        if i != 2:
-            H = mats[f"H{i}"]
-            Gx = -np.linalg.solve(H @ Eu, H @ W)
-        else:
-            H, K2 = mats["H2"], mats["K2"]
-            uA_prime, xd_prime = extra
-            e_th = np.zeros(N_X)
-            e_th[THETA_INDEX] = 1.0
-            duA = uA_prime * e_th - (K2 @ (np.eye(N_X) - np.outer(xd_prime, e_th)))[0]
-            Grem = -np.linalg.solve(H @ Eu[:, REM], H @ (W + np.outer(Eu[:, ANKLE_INPUT], duA)))
-            Gx = np.zeros((N_U, N_X))
-            Gx[REM] = Grem
-            Gx[ANKLE_INPUT] = duA
-        return F_x + F_u @ Gx
+        """``df_cl/dx`` (28x28) at one node from its :meth:`pieces` and the unpacked xi
+        matrices (:func:`closed_loop_factors` for a batch of one)."""
+        return closed_loop_factors(i, stack_pieces([pieces]), mats).A[0]
 
 
-def _guard_gradient(model, i, x):
-    q = x[:N_Q]
-    g = np.zeros(N_X)
-    if i == 1:
-        g[:N_Q] = 0.5 * (model.point_jacobian("st_rt", q)[2] + model.point_jacobian("st_lt", q)[2])
-    elif i == 2:
-        g[:N_Q] = -model.point_jacobian("st_h", q)[1]
-        g[IDX["y"]] += 1.0
+PIECE_NAMES = ("F_x", "F_u", "W", "Eu")
+#: the state columns of K2 that are free parameters (the non-translational angles and rates)
+K2_COLUMNS = tuple(NON_TRANSLATIONAL) + tuple(N_Q + j for j in NON_TRANSLATIONAL)
+
+
+def stack_pieces(nodes) -> dict:
+    """Node pieces (each the tuple of :meth:`Linearization.pieces`) stacked along a leading
+    node axis: ``F_x, F_u, W, Eu`` and, in phase 2, ``uA_prime`` and ``xd_prime``."""
+    st = {name: np.array([p[k] for p in nodes]) for k, name in enumerate(PIECE_NAMES)}
+    if nodes[0][4] is not None:
+        st["uA_prime"] = np.array([float(np.asarray(p[4][0]).item()) for p in nodes])
+        st["xd_prime"] = np.array([p[4][1] for p in nodes])
+    return st
+
+
+@dataclass
+class ClosedLoopFactors:
+    """The closed-loop state matrix at a batch of m orbit nodes and the rank-1 factors of its
+    parameter derivatives (see :func:`closed_loop_factors`)."""
+
+    A: np.ndarray  # m x 28 x 28, df_cl/dx = F_x + F_u Gamma_x
+    Gx: np.ndarray  # m x 8 x 28, Gamma_x
+    Ug: np.ndarray  # m x 8 x n_u, input directions of d Gamma_x
+    U: np.ndarray  # m x 28 x n_u, F_u Ug: state directions of d(df_cl/dx)
+    Wr: np.ndarray  # m x n_r x 28, the rows of the rank-1 terms
+
+
+def closed_loop_factors(i, st, mats) -> ClosedLoopFactors:
+    """Gamma_x, ``df_cl/dx = F_x + F_u Gamma_x`` and the rank-1 factors of their xi-derivatives,
+    batched over orbit nodes (the one source of the feedback's state gain).
+
+    Phases 1, 3 (outputs ``H``, ``Gamma_x = -(H E)^-1 H W``): ``d Gamma_x / dH[r, c] =
+    Ug[:, r] (x) Wr[c]`` with ``Ug = -(H E)^-1`` and ``Wr = R[3:]``, ``R = W + E Gamma_x``
+    (xi index ``k = c * 8 + r``). Phase 2 (``H2`` on the seven inputs other than the stance
+    ankle, the ankle law (13) with gain ``K2``): ``r < 7, c < 11`` for H2 (``k = c * 7 + r``),
+    and ``r = 7`` with row ``Wr[11 + k']`` for K2 entry ``k'`` (column ``K2_COLUMNS[k']``).
+    The derivative of ``df_cl/dx`` is ``U[:, r] (x) Wr[c]`` with ``U = F_u Ug``.
+
+    Parameters
+    ----------
+    i : int
+        Phase.
+    st : dict
+        Node pieces stacked by :func:`stack_pieces` (m nodes).
+    mats : dict
+        The unpacked xi matrices (:func:`walkbmi.control.params.unpack`).
+
+    Returns
+    -------
+    ClosedLoopFactors
+
+    Examples
+    --------
+    >>> f = closed_loop_factors(1, stack_pieces(pj.nodes[1][0]), unpack(xi))  # doctest: +SKIP
+    >>> f.A.shape, f.Gx.shape                                      # doctest: +SKIP
+    ((3, 28, 28), (3, 8, 28))
+    """
+    F_x, F_u, W, Eu = st["F_x"], st["F_u"], st["W"], st["Eu"]
+    m = F_x.shape[0]
+    if i != 2:
+        H = mats[f"H{i}"]
+        Ug = -np.linalg.inv(H @ Eu)
+        Gx = Ug @ (H @ W)
+        Wr = (W + Eu @ Gx)[:, 3:]
     else:
-        g[:N_Q] = model.point_jacobian("sw_h", q)[2]
-    return g
-
-
-class ResetJacobians:
-    """CasADi AD of Delta_{1->2} (impact, whole stance foot stops) and Delta_{3->1} (swing-heel
-    impact, then mirror + swap + re-origin), evaluated by CasADi's VM (twice per map)."""
-
-    def __init__(self, hybrid):
-        m = hybrid.model
-        q, qd = m.q_sx, m.qd_sx
-        x = ca.vertcat(q, qd)
-        D = m.sx("D")
-
-        def impact(J):
-            DinvJT = ca.solve(D, J.T)
-            lam = -ca.solve(J @ DinvJT, J @ qd)
-            return qd + DinvJT @ lam
-
-        J2 = hybrid.domains[2].sx_jacobian()[0]
-        d12 = ca.vertcat(q, impact(J2))
-        S = ca.DM(mirror_matrix())
-        qp = S @ q
-        heel = ca.Function("heel", [m.q_sx], [m.sx("p_st_h")])(qp)
-        qp = qp - ca.vertcat(heel[0], heel[1], ca.SX.zeros(N_Q - 2))
-        d31 = ca.vertcat(qp, S @ impact(m.sx("J_sw_h")))
-        self.d12 = ca.Function("dD12", [x], [ca.jacobian(d12, x)])
-        self.d31 = ca.Function("dD31", [x], [ca.jacobian(d31, x)])
-
-    def __call__(self, i, x):
-        return np.array((self.d12 if i == 1 else self.d31)(x))
+        H, K2 = mats["H2"], mats["K2"]
+        e_th = np.zeros(N_X)
+        e_th[THETA_INDEX] = 1.0
+        P = np.eye(N_X) - st["xd_prime"][:, :, None] * e_th
+        duA = st["uA_prime"][:, None] * e_th - np.einsum("b,mbc->mc", K2[0], P)  # (13)'s gain
+        E_rem, E_A = Eu[:, :, REM], Eu[:, :, ANKLE_INPUT]
+        Minv = np.linalg.inv(H @ E_rem)
+        Wt = W + E_A[:, :, None] * duA[:, None, :]
+        Gx = np.zeros((m, N_U, N_X))
+        Gx[:, REM], Gx[:, ANKLE_INPUT] = -Minv @ (H @ Wt), duA
+        Ug = np.zeros((m, N_U, N_U))
+        Ug[:, REM, :N_U - 1] = -Minv
+        Ug[:, ANKLE_INPUT, N_U - 1] = 1.0  # K2 moves the ankle input, the others follow
+        Ug[:, REM, N_U - 1] = -np.einsum("mab,mb->ma", Minv, E_A @ H.T)
+        Wr = np.concatenate([(Wt + E_rem @ Gx[:, REM])[:, 3:], -P[:, list(K2_COLUMNS)]], axis=1)
+    return ClosedLoopFactors(F_x + F_u @ Gx, Gx, Ug, F_u @ Ug, Wr)
 
 
 _S15 = np.sqrt(15.0)
@@ -194,29 +222,48 @@ class PoincareJacobian:
     The xi-independent pieces are evaluated once, at the nodes of a 3-stage Gauss-Legendre
     (order 6) discretization of each phase that steps exactly onto the breakpoints of the
     desired evolution (where the nominal inputs have kinks); for each xi only the small product
-    ``F_x + F_u Gamma_x(xi)`` and one 84x84 linear solve per step remain. ``substeps`` steps per
-    collocation interval; ``method="adaptive"`` integrates with DOP853 instead (slow; a check).
+    ``F_x + F_u Gamma_x(xi)`` and one 84x84 linear solve per step remain.
+
+    Parameters
+    ----------
+    closed_loop : walkbmi.control.virtual.ClosedLoop
+        The closed loop whose invariant orbit passes through ``x_star``.
+    x_star : array_like (28,)
+        The orbit's state on S_{1->2} (just before toe strike).
+    substeps : int
+        Gauss steps per interval of the desired evolution.
+    method : {"gauss", "adaptive"}
+        ``"adaptive"`` integrates the variational equations with DOP853 instead (slow; a check).
+    rtol : float
+        Tolerance of the adaptive method.
+
+    Examples
+    --------
+    >>> pj = PoincareJacobian(orbit.closed_loop, orbit.x_star)      # doctest: +SKIP
+    >>> pj = PoincareJacobian.from_orbit(orbit)                     # doctest: +SKIP
+    >>> A = pj.jacobian(xi0())                                      # doctest: +SKIP
     """
 
-    def __init__(self, orbit, substeps: int = 4, method: str = "gauss", rtol: float = 1e-9):
+    def __init__(self, closed_loop, x_star, substeps: int = 4, method: str = "gauss",
+                 rtol: float = 1e-9):
         t0 = time.perf_counter()
-        self.orbit = orbit
-        self.cl = orbit.closed_loop
+        self.cl = closed_loop
+        self.x_star = np.asarray(x_star, dtype=float)
         self.model = self.cl.model
+        hybrid = self.cl.hybrid
         self.lin = Linearization(self.cl)
-        self.resets = ResetJacobians(self.cl.hybrid)
         self.method, self.rtol = method, rtol
         self.seconds = None  # of the last jacobian() call
         self._xi0 = self.lin._xi0
-        _, self.record = poincare_map(self.cl, orbit.x_star, self._xi0, record=True)
-        self.T = section.tangent_basis(self.model, orbit.x_star)
-        self.D12 = self.resets(1, orbit.x_star)
-        self.D31 = self.resets(3, self.record["x_minus"][3])
+        _, self.record = poincare_map(self.cl, self.x_star, self._xi0, record=True)
+        self.T = section.tangent_basis(self.model, self.x_star)
+        self.D12 = hybrid.impacts[1].jacobian(self.x_star)
+        self.D31 = hybrid.impacts[3].jacobian(self.record["x_minus"][3])
         self.guard = {}
         for i in (1, 2, 3):
             x_end = self.record["x_minus"][i]
-            self.guard[i] = (x_end, _guard_gradient(self.model, i, x_end))
-        self.steps, self.nodes = {}, {}
+            self.guard[i] = (x_end, hybrid.guards[i].gradient(x_end))
+        self.steps, self.nodes, self.stacked = {}, {}, {}
         if method == "gauss":
             for i in (1, 2, 3):
                 cuts = self._break_times(i)
@@ -227,7 +274,31 @@ class PoincareJacobian:
                 sol = self.record["sol"][i]
                 self.nodes[i] = [[self.lin.pieces(i, sol.sol(t + c * hk)) for c in GAUSS_C]
                                  for t, hk in zip(grid[:-1], h)]
+                self.stacked[i] = stack_pieces([p for step in self.nodes[i] for p in step])
         self.setup_seconds = time.perf_counter() - t0
+
+    @classmethod
+    def from_orbit(cls, orbit, **kw) -> "PoincareJacobian":
+        """The Jacobian on ``orbit`` (an :class:`Orbit`: its closed loop and fixed point).
+
+        Parameters
+        ----------
+        orbit : Orbit
+        **kw
+            ``substeps``, ``method``, ``rtol`` of the constructor.
+
+        Returns
+        -------
+        PoincareJacobian
+        """
+        return cls(orbit.closed_loop, orbit.x_star, **kw)
+
+    def saltation(self, i, xi) -> np.ndarray:
+        """The saltation projection ``I - f^- grad g^T / (grad g . f^-)`` at phase i's guard
+        (xi-independent on the invariant orbit, where f_cl equals the nominal vector field)."""
+        x_end, g = self.guard[i]
+        f = self.cl.rhs(i)(x_end, xi)[0]
+        return np.eye(N_X) - np.outer(f, g) / (g @ f)
 
     def _break_times(self, i):
         """Phase times at which theta crosses the desired evolution's breakpoints."""
@@ -246,8 +317,9 @@ class PoincareJacobian:
     def _transition_gauss(self, i, mats):
         Phi = np.eye(N_X)
         a_kron = np.kron(GAUSS_A, np.eye(N_X))
-        for h, pieces in zip(self.steps[i], self.nodes[i]):
-            As = [self.lin.closed_loop_jacobian(i, p, mats) for p in pieces]
+        A_nodes = closed_loop_factors(i, self.stacked[i], mats).A
+        for n, h in enumerate(self.steps[i]):
+            As = A_nodes[3 * n:3 * n + 3]
             Ablk = np.zeros((3 * N_X, 3 * N_X))
             for j, Aj in enumerate(As):
                 Ablk[j * N_X:(j + 1) * N_X, j * N_X:(j + 1) * N_X] = Aj
@@ -274,9 +346,7 @@ class PoincareJacobian:
     def _phase_map(self, i, mats, xi):
         Phi = (self._transition_gauss if self.method == "gauss"
                else self._transition_adaptive)(i, mats)
-        x_end, g = self.guard[i]
-        f = self.cl.rhs(i)(x_end, xi)[0]
-        return (np.eye(N_X) - np.outer(f, g) / (g @ f)) @ Phi  # saltation projection
+        return self.saltation(i, xi) @ Phi
 
     def monodromy(self, xi):
         """The 28x28 linearization of P in the ambient state space (rank at most 21)."""

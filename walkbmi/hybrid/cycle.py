@@ -1,0 +1,147 @@
+"""The walk-cycle loop shared by both simulators, and the records it returns.
+
+:meth:`walkbmi.hybrid.simulator.HybridModel.simulate` (adaptive DOP853, Python feedback) and
+:meth:`walkbmi.control.rollout.Rollout.simulate` (compiled RK4) differ only in how one phase is
+integrated. Everything else is here, once: step and phase bookkeeping, the transitions
+(:meth:`HybridModel.transition`), the admissibility checks of every phase and every impact, the
+``on_section`` callback on S_{1->2}, the progress bar, the status and reason of a run that ends
+early, and the :class:`Trajectory`.
+
+A phase integrator is a callable ``integrate(phase, step, t0, x) -> (segment, status, reason)``
+with ``status`` one of ``"guard"`` (the segment ends on the phase's guard), ``"fell"`` or
+``"missed guard"``, and ``reason`` the cause (no step/phase prefix, no time).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from walkbmi.hybrid.admissibility import check_segment, merge_extremes
+
+
+@dataclass
+class Segment:
+    """Samples of one phase visit: times, states (N, 28), inputs (N, 8), forces (N, k)."""
+
+    phase: int
+    step: int
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    lam: np.ndarray
+    rhs_evaluations: int = 0
+
+
+@dataclass
+class Event:
+    """A transition: guard crossing at time ``t`` with pre- and post-reset states."""
+
+    kind: str
+    source: int
+    target: int
+    t: float
+    step: int
+    x_minus: np.ndarray
+    x_plus: np.ndarray
+    impulse: np.ndarray | None = None
+    kinetic_energy_loss: float = 0.0
+    residual: float = 0.0
+
+
+@dataclass
+class Trajectory:
+    """Result of a simulation (:meth:`HybridModel.simulate`, :meth:`Rollout.simulate`)."""
+
+    segments: list = field(default_factory=list)
+    events: list = field(default_factory=list)
+    violations: list = field(default_factory=list)
+    extremes: dict = field(default_factory=dict)
+    status: str = "running"  # "completed", "fell", "missed guard"
+    reason: str = ""
+    steps_completed: int = 0
+
+    @property
+    def admissible(self) -> bool:
+        return not self.violations
+
+    def final_state(self) -> np.ndarray:
+        return self.segments[-1].x[-1]
+
+
+def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=None,
+         check_admissibility: bool = True, forces=None, progress: bool = False) -> Trajectory:
+    """Walk ``n_steps`` steps of the hybrid cycle from ``x0`` (a state of ``start_phase``).
+
+    Parameters
+    ----------
+    hybrid : HybridModel
+        Domains, guards, resets and the admissibility rules.
+    x0 : array_like (28,)
+    integrate : callable
+        ``integrate(phase, step, t0, x) -> (Segment, status, reason)`` (see the module doc).
+    n_steps : int
+        A step ends with the swing-heel strike (3 -> 1).
+    start_phase : int
+    on_section : callable, optional
+        ``on_section(step, x)`` with each pre-toe-strike state (the Poincare section S_{1->2}).
+    check_admissibility : bool
+        Check every segment (forces, friction, CoP, clearance) and every impact (normal
+        impulse, old stance toes lifting after the heel strike).
+    forces : callable, optional
+        ``forces(segment)`` fills ``segment.u`` and ``segment.lam`` before the check, for
+        integrators that do not record them.
+    progress : bool
+        Show a tqdm bar of the steps.
+
+    Returns
+    -------
+    Trajectory
+        A fall or a missed guard ends it with ``status`` and ``reason`` set (a result, not an
+        exception).
+
+    Raises
+    ------
+    walkbmi.hybrid.domains.PhaseStateError
+        If ``x0`` is not on the manifold of ``start_phase``.
+    """
+    x = np.asarray(x0, dtype=float).copy()
+    hybrid.domains[start_phase].check_state(x)
+    traj = Trajectory()
+    t0, phase, step = 0.0, start_phase, 0
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=n_steps, desc="simulate", unit="step")
+    while step < n_steps:
+        seg, status, reason = integrate(phase, step, t0, x)
+        traj.segments.append(seg)
+        if check_admissibility:
+            if forces is not None:
+                forces(seg)
+            viol, ext = check_segment(hybrid.model, phase, step, seg.t, seg.x, seg.lam, hybrid.mu)
+            traj.violations += viol
+            merge_extremes(traj.extremes, ext)
+        if status != "guard":
+            traj.status = status
+            traj.reason = f"step {step} phase {phase}: {reason} at t = {seg.t[-1]:.4f} s"
+            break
+        x_minus = seg.x[-1]
+        if phase == 1 and on_section is not None:
+            on_section(step, x_minus)
+        ev, res = hybrid.transition(phase, step, float(seg.t[-1]), x_minus)
+        traj.events.append(ev)
+        if check_admissibility and res is not None:
+            traj.violations += hybrid.impact_violations(phase, step, ev, res)
+        t0, x = float(seg.t[-1]), ev.x_plus
+        if phase == 3:
+            step += 1
+            traj.steps_completed = step
+            if bar is not None:
+                bar.update(1)
+        phase = hybrid.next_phase(phase)
+    else:
+        traj.status = "completed"
+    if bar is not None:
+        bar.close()
+    return traj
