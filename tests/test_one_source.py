@@ -119,7 +119,9 @@ def test_gamma_x_is_the_AD_jacobian_of_the_closed_loop_feedback(orbit, pj, which
             for j in (0, 2):
                 Gx = closed_loop_factors(i, stack_pieces([pj.nodes[i][k][j]]), mats).Gx[0]
                 ref = np.array(ad(states[k][j], xi))
-                np.testing.assert_allclose(Gx, ref, rtol=0, atol=1e-7 * np.abs(ref).max())
+                # measured 1.5e-9 relative at worst (toe roll: the 5-row KKT system of phase 3
+                # is the worst conditioned), otherwise 1e-11 or less
+                np.testing.assert_allclose(Gx, ref, rtol=0, atol=1e-8 * np.abs(ref).max())
 
 
 def test_gain_derivative_factors_are_the_xi_derivative_of_gamma_x(pj):

@@ -57,7 +57,18 @@ def _as_function_of(model, expr, x) -> ca.SX:
 
 
 @dataclass
-class Guard:
+class Transition:
+    """An edge ``source -> target`` of the hybrid model's graph, named by what happens there;
+    a :class:`Guard` (its surface) or an :class:`walkbmi.hybrid.impacts.ImpactMap` (its reset)."""
+
+    name: str
+    source: int
+    target: int
+    model: object = field(repr=False)
+
+
+@dataclass
+class Guard(Transition):
     """A switching surface ``{x : surface(x) - threshold = 0}`` crossed in ``direction``.
 
     Parameters
@@ -66,13 +77,13 @@ class Guard:
         What happens at the crossing (``"toe strike"``, ...).
     source, target : int
         The transition ``source -> target`` it triggers.
+    model : BipedModel
     direction : int
         +1 (value increasing) or -1 (decreasing) at the crossing.
     surface : casadi.SX
         Scalar SX in ``(model.q_sx, model.qd_sx)``: a height (m) or the phasing variable.
     threshold : float
         The surface's level at the guard: ground height for the strikes, theta for heel lift.
-    model : BipedModel
 
     Examples
     --------
@@ -80,13 +91,9 @@ class Guard:
     >>> g.value(x), g.gradient(x), g.threshold                  # doctest: +SKIP
     """
 
-    name: str
-    source: int
-    target: int
-    direction: int
-    surface: ca.SX = field(repr=False)
-    threshold: float
-    model: object = field(repr=False)
+    direction: int = 0
+    surface: ca.SX = field(default=None, repr=False)
+    threshold: float = 0.0
 
     @property
     def _fn(self) -> CompiledFunction:
@@ -117,7 +124,7 @@ def _point_sx(model, name: str) -> ca.SX:
 def toe_strike(model, ground_height: float = 0.0) -> Guard:
     """``1 -> 2``: the stance toe midpoint reaches ``ground_height`` going down."""
     z = 0.5 * (_point_sx(model, "st_rt")[2] + _point_sx(model, "st_lt")[2])
-    return Guard("toe strike", 1, 2, -1, z, float(ground_height), model)
+    return Guard("toe strike", 1, 2, model, -1, z, float(ground_height))
 
 
 def _theta_sx(model) -> ca.SX:
@@ -126,13 +133,13 @@ def _theta_sx(model) -> ca.SX:
 
 def heel_lift(model, theta: float) -> Guard:
     """``2 -> 3``: the phasing variable ``y_hip - y_stance_heel`` reaches ``theta`` going up."""
-    return Guard("heel lift", 2, 3, +1, _theta_sx(model), float(theta), model)
+    return Guard("heel lift", 2, 3, model, +1, _theta_sx(model), float(theta))
 
 
 def swing_heel_strike(model, ground_height: float = 0.0) -> Guard:
     """``3 -> 1``: the swing heel reaches ``ground_height`` going down."""
-    return Guard("swing-heel strike", 3, 1, -1, _point_sx(model, "sw_h")[2],
-                 float(ground_height), model)
+    return Guard("swing-heel strike", 3, 1, model, -1, _point_sx(model, "sw_h")[2],
+                 float(ground_height))
 
 
 def hip_ahead_of_heel(model, x) -> float:
@@ -150,6 +157,7 @@ class FallMargins:
 
     Parameters
     ----------
+    phase : int
     names : tuple of str
         What each entry's crossing means (the reported reason).
     expr : casadi.SX

@@ -24,6 +24,7 @@ import numpy as np
 
 from walkbmi.compiled import CompiledFunction
 from walkbmi.coordinates import IDX, MIRROR_SIGNS, N_Q, N_U, SWAP_LEGS
+from walkbmi.hybrid.guards import Transition
 
 #: an impact Jacobian whose singular values spread more than this is refused
 SINGULAR_RATIO = 1e-9
@@ -134,7 +135,7 @@ def impact(model, q, qd_minus, J) -> ImpactResult:
 
 
 @dataclass
-class ImpactMap:
+class ImpactMap(Transition):
     """A reset ``Delta_{source -> target}``: the impact of the contact rows ``contact_jacobian``
     comes to rest, then (``relabel=True``) the relabeling.
 
@@ -142,10 +143,10 @@ class ImpactMap:
     ----------
     name : str
     source, target : int
+    model : BipedModel
     contact_jacobian : casadi.SX
         ``J(q)`` (k x 14) in ``model.q_sx``.
     relabel : bool
-    model : BipedModel
 
     Examples
     --------
@@ -153,12 +154,8 @@ class ImpactMap:
     >>> x_plus, res = delta(x_minus); dDelta = delta.jacobian(x_minus)  # doctest: +SKIP
     """
 
-    name: str
-    source: int
-    target: int
-    contact_jacobian: ca.SX = field(repr=False)
-    relabel: bool
-    model: object = field(repr=False)
+    contact_jacobian: ca.SX = field(default=None, repr=False)
+    relabel: bool = False
 
     @cached_property
     def _x(self):
@@ -214,12 +211,12 @@ class ImpactMap:
 
 def toe_strike_impact(model, domains) -> ImpactMap:
     """``Delta_{1->2}``: the whole stance foot (the flat-foot rows of ``domains[2]``) stops."""
-    return ImpactMap("toe strike", 1, 2, domains[2].sx_jacobian()[0], False, model)
+    return ImpactMap("toe strike", 1, 2, model, domains[2].sx_jacobian()[0], relabel=False)
 
 
 def heel_strike_impact(model) -> ImpactMap:
     """``Delta_{3->1}``: the swing heel stops, then the legs are relabeled."""
-    return ImpactMap("swing-heel strike", 3, 1, model.sx("J_sw_h"), True, model)
+    return ImpactMap("swing-heel strike", 3, 1, model, model.sx("J_sw_h"), relabel=True)
 
 
 def relabel(model, x) -> np.ndarray:
