@@ -56,7 +56,7 @@ def main() -> dict:
     xi_rand = x0 + 0.1 * np.random.default_rng(0).normal(size=N_XI)
 
     t0 = time.perf_counter()
-    PoincareJacobian.from_orbit(orbit).jacobian(x0)  # warm-up: compiles / loads the cached functions
+    PoincareJacobian.from_orbit(orbit).jacobian(x0)  # warm-up: compiles / loads cached functions
     first = time.perf_counter() - t0
     setup, pj = best_of(lambda: PoincareJacobian.from_orbit(orbit), repeats=2)
     t_a, A = best_of(lambda: pj.jacobian(x0))

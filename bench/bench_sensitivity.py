@@ -75,9 +75,9 @@ def main(quick: bool = False) -> dict:
     xi = xi0() + 0.05 * np.random.default_rng(0).normal(size=N_XI)
 
     t0 = time.perf_counter()
-    PoincareJacobian.from_orbit(orbit).jacobian(xi)  # warm-up: compiles / loads the cached functions
+    PoincareJacobian.from_orbit(orbit).jacobian(xi)  # warm-up: compiles / loads cached functions
     first = time.perf_counter() - t0
-    setup, setup_times, pj = median_of(lambda: PoincareJacobian.from_orbit(orbit), 1 if quick else 2)
+    setup, setup_times, pj = median_of(lambda: PoincareJacobian.from_orbit(orbit), 1 + (not quick))
 
     sens = Sensitivity(pj)
     t0 = time.perf_counter()

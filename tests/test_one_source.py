@@ -39,9 +39,9 @@ def test_guards_value_gradient_and_sx_agree_with_the_point_kinematics(orbit, mod
         z_toe = 0.5 * (model.point("st_rt", q)[2] + model.point("st_lt", q)[2])
         theta = q[IDX["y"]] - model.point("st_h", q)[1]
         expected = {1: z_toe, 2: theta - g[2].threshold, 3: model.point("sw_h", q)[2]}
-        grad = {1: 0.5 * (model.point_jacobian("st_rt", q)[2] + model.point_jacobian("st_lt", q)[2]),
-                2: np.eye(N_Q)[IDX["y"]] - model.point_jacobian("st_h", q)[1],
-                3: model.point_jacobian("sw_h", q)[2]}
+        pj = {p: model.point_jacobian(p, q) for p in ("st_rt", "st_lt", "st_h", "sw_h")}
+        grad = {1: 0.5 * (pj["st_rt"][2] + pj["st_lt"][2]),
+                2: np.eye(N_Q)[IDX["y"]] - pj["st_h"][1], 3: pj["sw_h"][2]}
         for i in (1, 2, 3):
             assert g[i].value(x) == pytest.approx(expected[i], abs=1e-14)
             np.testing.assert_allclose(g[i].gradient(x)[:N_Q], grad[i], atol=1e-13)
