@@ -9,7 +9,9 @@ of a gait can be replayed phase by phase); segment and event times are global.
 
 Integration is ``solve_ivp`` (DOP853) with the guards as terminal events, located by root
 finding on the dense output; each phase's right-hand side calls the compiled constrained
-dynamics of :mod:`walkbmi.hybrid.domains`.
+dynamics of :mod:`walkbmi.hybrid.domains`. The walk-cycle loop itself (transitions,
+admissibility, callbacks, the trajectory) is :func:`walkbmi.hybrid.cycle.walk`, shared with the
+fast rollout; ``Segment``, ``Event`` and ``Trajectory`` live there and are re-exported here.
 """
 from __future__ import annotations
 

@@ -12,8 +12,11 @@ constrained dynamics (2)-(3): recursive Newton-Euler and contact Jacobians, one 
 error ``e = q - q_d(theta)`` (the outputs are ``y = H e``). Phase 2 adds the ankle law (13).
 
 The state-transition matrix of each phase solves ``Phi' = (df_cl/dx) Phi`` along the recorded
-orbit; at each guard the saltation projection ``I - f^- grad g^T / (grad g . f^-)`` and the reset
-Jacobian (CasADi AD of the impact map and relabeling) follow. The 28x28 monodromy
+orbit; at each guard the saltation projection ``I - f^- grad g^T / (grad g . f^-)`` (the
+gradient by AD of the guard's one SX expression, :mod:`walkbmi.hybrid.guards`) and the reset
+Jacobian (AD of the impact map and relabeling, :mod:`walkbmi.hybrid.impacts`) follow.
+``Gamma_x`` and the rank-1 factors of its xi-derivatives come from one batched function,
+:func:`closed_loop_factors`, which the sensitivity uses too. The 28x28 monodromy
 ``M = Pi_1 Phi_1 DDelta_31 Pi_3 Phi_3 Pi_2 Phi_2 DDelta_12`` maps into the section's tangent
 space (rank at most 21; its nonzero spectrum is A's); ``A = E M T`` in the 21 section
 coordinates.
