@@ -1,5 +1,7 @@
 """One source per piece (issue 11): guards, fall margins, impact maps and the feedback gain
 Gamma_x are each written once; these tests check every derived form against an independent one."""
+import dataclasses
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -50,7 +52,7 @@ def test_guards_value_gradient_and_sx_agree_with_the_point_kinematics(orbit, mod
             assert sx == pytest.approx(g[i].value(x), abs=1e-14)
     assert g[2].threshold > 0.1 and g[1].threshold == g[3].threshold == 0.0
     x = _near_orbit(orbit, rng)
-    lifted = type(g[1])(**{**g[1].__dict__, "threshold": 0.01})
+    lifted = dataclasses.replace(g[1], threshold=0.01)
     assert lifted.value(x) == pytest.approx(g[1].value(x) - 0.01, abs=1e-15)
 
 

@@ -27,6 +27,7 @@ at once as a fall (a zero crossing alone would miss it).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -46,7 +47,9 @@ def _compiled(model, name: str, expr) -> CompiledFunction:
     key = (name, str(expr))
     if key not in cache:
         x = _state_sx(model)
-        fn = ca.Function(f"{name}_{model.hash}", [x], [expr, ca.jacobian(expr, x)])
+        # dense outputs: CompiledFunction's fast path (sparse ones go through casadi.DM)
+        fn = ca.Function(f"{name}_{model.hash}", [x],
+                         [ca.densify(expr), ca.densify(ca.jacobian(expr, x))])
         cache[key] = CompiledFunction(fn, compile=model._compile)
     return cache[key]
 
@@ -95,7 +98,7 @@ class Guard(Transition):
     surface: ca.SX = field(default=None, repr=False)
     threshold: float = 0.0
 
-    @property
+    @cached_property
     def _fn(self) -> CompiledFunction:
         return _compiled(self.model, f"guard_{self.name.replace(' ', '_').replace('-', '_')}",
                          self.surface)
@@ -170,7 +173,7 @@ class FallMargins:
     expr: ca.SX = field(repr=False)
     model: object = field(repr=False)
 
-    @property
+    @cached_property
     def _fn(self) -> CompiledFunction:
         return _compiled(self.model, f"fall_margins_{self.phase}", self.expr)
 

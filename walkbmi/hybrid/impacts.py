@@ -172,14 +172,14 @@ class ImpactMap(Transition):
             x_plus = relabel_sx(m, x_plus)
         return x_plus, qd_plus, lam, ke, J
 
-    @property
+    @cached_property
     def _fn(self) -> CompiledFunction:
         m = self.model
         cache = m.__dict__.setdefault("_impact_functions", {})
         key = (self.name, self.relabel)
         if key not in cache:
             fn = ca.Function(f"reset{self.source}{self.target}_{m.hash}", [self._x],
-                             list(self._expr))
+                             [ca.densify(e) for e in self._expr])  # the fast, dense path
             cache[key] = CompiledFunction(fn, compile=m._compile)
         return cache[key]
 
@@ -225,6 +225,6 @@ def relabel(model, x) -> np.ndarray:
     cache = model.__dict__.setdefault("_impact_functions", {})
     if "relabel" not in cache:
         xs = ca.vertcat(model.q_sx, model.qd_sx)
-        fn = ca.Function(f"relabel_{model.hash}", [xs], [relabel_sx(model, xs)])
+        fn = ca.Function(f"relabel_{model.hash}", [xs], [ca.densify(relabel_sx(model, xs))])
         cache["relabel"] = CompiledFunction(fn, compile=model._compile)
     return cache["relabel"](np.asarray(x, dtype=float))[0]
