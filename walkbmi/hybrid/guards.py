@@ -33,7 +33,7 @@ import casadi as ca
 import numpy as np
 
 from walkbmi.compiled import CompiledFunction
-from walkbmi.coordinates import IDX, N_Q
+from walkbmi.coordinates import IDX
 
 
 def _state_sx(model) -> ca.SX:
