@@ -94,9 +94,9 @@ class Guard(Transition):
     >>> g.value(x), g.gradient(x), g.threshold                  # doctest: +SKIP
     """
 
-    direction: int = 0
-    surface: ca.SX = field(default=None, repr=False)
-    threshold: float = 0.0
+    direction: int
+    surface: ca.SX = field(repr=False)
+    threshold: float
 
     @cached_property
     def _fn(self) -> CompiledFunction:

@@ -154,8 +154,8 @@ class ImpactMap(Transition):
     >>> x_plus, res = delta(x_minus); dDelta = delta.jacobian(x_minus)  # doctest: +SKIP
     """
 
-    contact_jacobian: ca.SX = field(default=None, repr=False)
-    relabel: bool = False
+    contact_jacobian: ca.SX = field(repr=False)
+    relabel: bool
 
     @cached_property
     def _x(self):
