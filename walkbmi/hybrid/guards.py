@@ -151,7 +151,10 @@ def hip_ahead_of_heel(model, x) -> float:
     This is the heel-lift guard's surface; its value at the end of a gait's flat-foot phase is
     the guard's ``threshold``.
     """
-    return heel_lift(model, 0.0).measure(np.asarray(x, dtype=float))
+    guard = model.__dict__.get("_theta_guard")
+    if guard is None:  # built once per model: controllers call this at every rhs evaluation
+        guard = model.__dict__["_theta_guard"] = heel_lift(model, 0.0)
+    return guard.measure(np.asarray(x, dtype=float))
 
 
 @dataclass
