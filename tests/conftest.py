@@ -59,7 +59,7 @@ def poincare_jacobian(orbit):
     """A(xi) by variational equations about the default orbit (set up once)."""
     from walkbmi.poincare.variational import PoincareJacobian
 
-    return PoincareJacobian(orbit)  # H2-API: PoincareJacobian.from_orbit(orbit)
+    return PoincareJacobian.from_orbit(orbit)
 
 
 @pytest.fixture(scope="session")

@@ -56,7 +56,7 @@ def test_design_summary(design_run):
     from walkbmi.poincare.variational import PoincareJacobian
 
     orbit = load_orbit(out / "orbit.npz", HybridModel(BipedModel()))
-    A = PoincareJacobian(orbit).jacobian(load_xi(b["xi_file"], orbit))
+    A = PoincareJacobian.from_orbit(orbit).jacobian(load_xi(b["xi_file"], orbit))
     assert np.abs(np.linalg.eigvals(A)).max() == pytest.approx(b["rho"][-1], abs=1e-8)
     v = s["simulate"]
     assert v["status_xi_star"] == "completed" and v["steps_xi_star"] == 100
