@@ -9,14 +9,17 @@ solved as ``lam = (J D^-1 J^T)^-1 (J D^-1 (C qd + G - B u) - dJ/dt qd)`` and
 ``qdd = D^-1 (B u - C qd - G + J^T lam)``, the input-affine form ``xdot = f(x) + g(x) u``, and
 compiled numeric functions.
 
-Phases (``DESIGN.md``):
+Phases of one step (n_q = 14, m = 8). The transitions are 1 -> 2 toe strike (impact),
+2 -> 3 heel lift (identity reset) and 3 -> 1 swing-heel strike (impact, then the relabeling:
+sagittal mirror, stance/swing swap, re-origin at the new stance heel), so one step is one period:
 
-1. heel-roll: stance heel point fixed (3 rows);
+1. heel-roll: stance heel point fixed (3 rows; underactuated by 3, dim X1 = 22);
 2. flat-foot: stance heel point and stance foot orientation fixed (6 rows: heel velocity and the
-   foot's world angular velocity);
+   foot's world angular velocity; fully actuated, since n_q = m + 6; dim X2 = 16);
 3. toe-roll: both stance toe points fixed. The 6 point rows have rank 5 (the toe distance is
    rigid); we keep the right toe's (x, y, z) and the left toe's (y, z), independent while the
-   toe line is not parallel to the walking direction, i.e. for any foot yaw away from +-90 deg.
+   toe line is not parallel to the walking direction, i.e. for any foot yaw away from +-90 deg
+   (underactuated by 1, dim X3 = 18).
 """
 from __future__ import annotations
 

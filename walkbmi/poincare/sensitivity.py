@@ -1,8 +1,13 @@
 """Sensitivity of the Poincare Jacobian to the controller parameters, A-bar(xi) = dA/dxi.
 
-Paper ref. [30], Theorem 2, in the form DESIGN.md explains: on the invariant orbit the states,
-switching times, saltation projections and reset Jacobians do not depend on xi, so only the
-closed-loop state matrix ``df_cl/dx = F_x + F_u Gamma_x(xi)`` does. Its derivative is analytic
+Paper ref. [30], Theorem 2. Why it is cheap: the desired evolution reproduces all 11
+non-translational coordinates of the orbit exactly, so the outputs y_i = H_i (q - q_d,i(theta))
+vanish on it for every xi (Assumption 3, orbit invariance, measured by ``walkbmi orbit``). On
+this invariant orbit the states, switching times, saltation projections and reset Jacobians
+therefore do not depend on xi; only the closed-loop state matrix
+``df_cl/dx = F_x + F_u Gamma_x(xi)`` does, and dA/dxi_k is an integral along the fixed orbit of
+Phi(T, s) d^2 f_cl/dx dxi_k Phi(s, 0), per phase and chained: one variational pass instead of
+275 perturbed Jacobians. Its derivative is analytic
 in the xi-independent pieces (for outputs ``H`` with ``H E`` invertible,
 ``d Gamma_x = -(H E)^-1 dH (W + E Gamma_x)``), and the derivative of the discrete transition
 matrix is propagated through the same Gauss-Legendre steps that give A (the derivative of the
