@@ -81,8 +81,9 @@ def integrate_phase(hybrid, phase, x0, controller, max_time=2.0):
     rhs = make_rhs(hybrid, phase, controller, count)
     guard = hybrid.guards[phase]
     events = [G.as_solve_ivp_event(guard.value, guard.direction)]
-    events += [G.as_solve_ivp_event(fn, -1)
-               for _, fn in G.fall_events(hybrid.model, phase, hybrid.fall_height)]
+    falls = hybrid.fall_margins[phase]
+    events += [G.as_solve_ivp_event(lambda x, k=k: falls.values(x)[k], -1)
+               for k in range(len(falls.names))]
     sol = solve_ivp(rhs, (0.0, max_time), x0, method="DOP853", rtol=RTOL, atol=ATOL,
                     events=events, dense_output=True)
     hit = bool(len(sol.t_events[0]))

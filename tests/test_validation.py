@@ -10,11 +10,9 @@ from walkbmi.control.params import N_XI, XiError, xi0
 def test_guard_expressions_match_the_hybrid_model(orbit, model, rng):
     import casadi as ca
 
-    from walkbmi.control.rollout import guard_sx
-
     cl = orbit.closed_loop
-    for i in (1, 2, 3):
-        fn = ca.Function("g", [cl.x_sx], [guard_sx(model, cl.hybrid, i, cl.x_sx)])
+    for i in (1, 2, 3):  # the expression the rollout's stepper embeds
+        fn = ca.Function("g", [cl.x_sx], [cl.hybrid.guards[i].sx(cl.x_sx)])
         for _ in range(3):
             x = orbit.x_star + 0.05 * rng.normal(size=28)
             assert float(fn(x)) == pytest.approx(float(cl.hybrid.guards[i].value(x)), abs=1e-12)

@@ -30,12 +30,6 @@ from walkbmi.coordinates import N_Q
 from walkbmi.hybrid.cycle import Segment, Trajectory, walk
 
 
-def guard_sx(model, hybrid, i, x):
-    """Phase ``i``'s guard value at the SX state ``x`` (:meth:`walkbmi.hybrid.guards.Guard.sx`,
-    the same expression the reference simulator evaluates)."""
-    return hybrid.guards[i].sx(x)
-
-
 class Rollout:
     """Fixed-step closed-loop simulation of the walking cycle under ``Gamma_i(x, xi)``.
 

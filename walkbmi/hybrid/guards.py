@@ -211,13 +211,6 @@ def fall_margins(model, phase: int, fall_height: float,
     return FallMargins(phase, tuple(names), ca.vertcat(*out), model)
 
 
-def fall_events(model, phase: int, fall_height: float, penetration_tol: float = 1e-4) -> list:
-    """(name, value function) pairs of :func:`fall_margins`, each ending a run when it crosses
-    zero going down."""
-    fm = fall_margins(model, phase, fall_height, penetration_tol)
-    return [(name, lambda x, k=k: fm.values(x)[k]) for k, name in enumerate(fm.names)]
-
-
 def as_solve_ivp_event(fn, direction: int, terminal: bool = True):
     """``fn(x)`` as a solve_ivp event ``event(t, x)`` with ``terminal`` and ``direction``."""
     def event(_t, x):
