@@ -11,8 +11,10 @@ NORMALIZE_WHITESPACE and numpy's legacy scalar printing. ``# doctest: +SKIP`` is
 that take minutes (the gait NLP), each saying so.
 
 Examples may use ``np`` and, to stay under a second each, three objects this test builds once,
-as a reader would with ``model = BipedModel()``, ``hybrid = HybridModel(model)`` and
-``gait = load_gait(default_gait_path(), model)``.
+as a reader would with ``model = BipedModel()``, ``hybrid = HybridModel(model)``,
+``gait = load_gait(default_gait_path(), model)`` and
+``orbit = load_orbit(default_orbit_path(), HybridModel(model))`` (the packaged orbit, on a
+hybrid model of its own: loading it sets the heel-lift guard).
 """
 from __future__ import annotations
 
@@ -31,24 +33,13 @@ import pytest
 
 from numpydoc import docscrape  # the dev extra installs numpydoc
 
-#: subpackages whose exports are checked; TODO(issue 11): add "hybrid", "poincare", "bmi" and
-#: "viz" once the branches that change them are merged and they are documented
-SUBPACKAGES = ["model", "gait", "control"]
-#: modules at the bottom of the layers: all their public functions and classes are checked
-TOP_LEVEL = ["coordinates", "compiled", "jsonable"]
+#: subpackages whose exports are checked; TODO(issue 11): add "hybrid" once the branch that
+#: changes it is merged and it is documented (walkbmi.poincare exports only the orbit so far)
+SUBPACKAGES = ["model", "gait", "control", "poincare", "bmi", "viz"]
+#: top-level modules (the bottom layers and the pipeline's own): all their public functions
+#: and classes are checked
+TOP_LEVEL = ["coordinates", "compiled", "jsonable", "io", "registry", "validation"]
 
-#: exports whose docstrings live in the derivation sources (``DERIVATION_SOURCES`` of
-#: walkbmi/model/codegen.py). Their text, docstrings included, is hashed into the generated
-#: model's ``INPUT_HASH``: editing one makes the default model refuse to load until it is
-#: regenerated, and regenerating changes the hash that the committed gait, orbit and xi* files
-#: record. TODO(issue 11): document them with the next regeneration of the model (or once the
-#: hash ignores docstrings).
-HASHED_SOURCE_EXEMPT = {
-    "walkbmi.model.BipedParameters",
-    "walkbmi.model.ModelDataError",
-    "walkbmi.model.load_parameters",
-    "walkbmi.coordinates.input_matrix",
-}
 
 #: files that still cite the DESIGN.md that is not in the repository; TODO(issue 11): empty
 #: once the branches owning them replace the citations
@@ -74,7 +65,9 @@ def exported():
 
 EXPORTED = [pytest.param(obj, id=name) for name, obj in exported()
             if inspect.isclass(obj) or inspect.isfunction(obj)]
-CHECKED = [p for p in EXPORTED if p.id not in HASHED_SOURCE_EXEMPT]
+#: every export is checked: the model's ``INPUT_HASH`` ignores docstrings (``_code_fingerprint``
+#: in walkbmi/model/codegen.py), so the derivation sources are documented like any other module
+CHECKED = EXPORTED
 
 
 def test_every_subpackage_exports_something():
@@ -92,15 +85,6 @@ def test_checked_modules_have_docstrings():
     for path in files:
         doc = ast.get_docstring(ast.parse(path.read_text()))
         assert doc and doc.strip(), f"{path.relative_to(ROOT)}: no module docstring"
-
-
-def test_exemptions_are_current():
-    """An exemption that is no longer needed (or names nothing) must be dropped."""
-    ids = {p.id for p in EXPORTED}
-    assert HASHED_SOURCE_EXEMPT <= ids
-    for p in EXPORTED:
-        if p.id in HASHED_SOURCE_EXEMPT:
-            assert _problems(p.values[0]), f"{p.id} is documented now: drop its exemption"
 
 
 def _signature_names(fn, drop_first: bool) -> list[str]:
@@ -213,9 +197,11 @@ def test_numpydoc(obj):
 def namespace(model):
     from walkbmi.gait import default_gait_path, load_gait
     from walkbmi.hybrid import HybridModel
+    from walkbmi.poincare import default_orbit_path, load_orbit
 
     return {"np": np, "model": model, "hybrid": HybridModel(model),
-            "gait": load_gait(default_gait_path(), model)}
+            "gait": load_gait(default_gait_path(), model),
+            "orbit": load_orbit(default_orbit_path(), HybridModel(model))}
 
 
 def _run(tests) -> tuple:

@@ -3,10 +3,12 @@ from walkbmi.control.desired import (DesiredEvolution, PiecewiseChebyshev, fit_d
                                      fit_piecewise)
 from walkbmi.control.params import N_XI, XiError, check_xi, pack, phase_slices, unpack, xi0
 from walkbmi.control.phasing import theta, theta_rate
+from walkbmi.control.xifile import (default_bmi_history_path, default_xi_path, load_xi,
+                                    orbit_fingerprint, save_xi, xi_metadata)
 
-# TODO(issue 11): after the merge add the closed loop and its files (ClosedLoop, GainSettings
-# from virtual.py; the rollout; load_xi, save_xi, default_xi_path from xifile.py; and, unless
-# they move to the Poincare layer, Orbit, build_orbit, load_orbit from orbit.py).
+# TODO(issue 11): after the merge add the closed loop (ClosedLoop, GainSettings from
+# virtual.py) and the rollout. The orbit (Orbit, build_orbit, load_orbit) is in walkbmi.poincare.
 __all__ = ["DesiredEvolution", "N_XI", "PiecewiseChebyshev", "XiError", "check_xi",
-           "fit_desired", "fit_piecewise", "pack", "phase_slices", "theta", "theta_rate",
-           "unpack", "xi0"]
+           "default_bmi_history_path", "default_xi_path", "fit_desired", "fit_piecewise",
+           "load_xi", "orbit_fingerprint", "pack", "phase_slices", "save_xi", "theta",
+           "theta_rate", "unpack", "xi0", "xi_metadata"]
