@@ -24,13 +24,56 @@ XI_FORMAT = "walkbmi-xi-1"
 
 
 def orbit_fingerprint(orbit) -> str:
-    """The model hash and the closed loop's fingerprint (desired evolution + gains)."""
+    """The model hash and the closed loop's fingerprint (desired evolution + gains).
+
+    Parameters
+    ----------
+    orbit : walkbmi.poincare.Orbit
+        The orbit a xi is designed for.
+
+    Returns
+    -------
+    str
+        ``"<model hash>:<closed-loop fingerprint>"``, recorded in every xi file.
+
+    Examples
+    --------
+    >>> from walkbmi.control import orbit_fingerprint
+    >>> orbit_fingerprint(orbit) == f"{model.hash}:{orbit.closed_loop._fingerprint}"
+    True
+    """
     cl = orbit.closed_loop
     return f"{cl.model.hash}:{cl._fingerprint}"
 
 
 def save_xi(path, xi, orbit, **meta) -> Path:
-    """Write ``xi`` with provenance (extra ``meta`` entries must be JSON-serializable)."""
+    """Write ``xi`` with provenance, atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.npz`` file to write.
+    xi : array_like, shape (275,)
+        Controller parameters (checked by :func:`walkbmi.control.check_xi`).
+    orbit : walkbmi.poincare.Orbit
+        The orbit ``xi`` was designed for (its :func:`orbit_fingerprint` is recorded).
+    **meta
+        Extra metadata entries (made JSON-serializable by :func:`walkbmi.jsonable.jsonable`).
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from walkbmi.control import load_xi, save_xi, xi0, xi_metadata
+    >>> path = save_xi(Path(tempfile.mkdtemp()) / "xi.npz", xi0(), orbit, made_by="example")
+    >>> bool(np.array_equal(load_xi(path, orbit), xi0())), xi_metadata(path)["made_by"]
+    (True, 'example')
+    """
     xi = check_xi(xi)
     record = {"format": XI_FORMAT, "orbit": orbit_fingerprint(orbit),
               "packing": "(vec H1, vec H2, K2, vec H3), H_i[:, 3:] column-major",
@@ -41,10 +84,31 @@ def save_xi(path, xi, orbit, **meta) -> Path:
 def load_xi(path, orbit=None) -> np.ndarray:
     """Read a xi file; with ``orbit`` given, refuse one designed for another orbit or model.
 
+    Parameters
+    ----------
+    path : str or Path
+        A ``.npz`` written by :func:`save_xi` (:func:`default_xi_path` for the packaged xi*),
+        or a plain ``.npy`` array of 275 numbers (no provenance, so no check).
+    orbit : walkbmi.poincare.Orbit, optional
+        When given, the file's orbit fingerprint must be this orbit's.
+
+    Returns
+    -------
+    ndarray, shape (275,)
+        The controller parameters.
+
     Raises
     ------
     XiError
-        If the file is not a xi file, has the wrong shape, or belongs to another orbit.
+        If the file is missing, is not a xi file, has the wrong shape, or belongs to another
+        orbit.
+
+    Examples
+    --------
+    >>> from walkbmi.control import default_xi_path, load_xi
+    >>> xi_star = load_xi(default_xi_path(), orbit)
+    >>> xi_star.shape
+    (275,)
     """
     path = Path(path)
     if not path.exists():
@@ -65,16 +129,61 @@ def load_xi(path, orbit=None) -> np.ndarray:
 
 
 def xi_metadata(path) -> dict:
-    """The metadata record of a xi file."""
+    """The metadata record of a xi file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``.npz`` written by :func:`save_xi`.
+
+    Returns
+    -------
+    dict
+        ``format``, ``orbit`` (fingerprint), ``packing`` and what the writer added (for the
+        packaged xi*: ``rho``, ``rho_xi0``, ``iterations``, ``made_by``, ...).
+
+    Examples
+    --------
+    >>> from walkbmi.control import default_xi_path, xi_metadata
+    >>> meta = xi_metadata(default_xi_path())
+    >>> round(meta["rho_xi0"], 4), round(meta["rho"], 4), meta["iterations"]
+    (0.9422, 0.7474, 3)
+    """
     with np.load(path, allow_pickle=False) as z:
         return json.loads(str(z["metadata"]))
 
 
 def default_xi_path() -> Path:
+    """The packaged xi* (designed by ``walkbmi design`` for the packaged orbit).
+
+    Returns
+    -------
+    Path
+        ``walkbmi/control/data/xi_star_default.npz``.
+
+    Examples
+    --------
+    >>> from walkbmi.control import default_xi_path
+    >>> default_xi_path().name
+    'xi_star_default.npz'
+    """
     return Path(str(resources.files("walkbmi.control") / "data" / "xi_star_default.npz"))
 
 
 def default_bmi_history_path() -> Path:
     """The packaged checkpoint of the BMI run that made the default xi* (a
-    :class:`walkbmi.bmi.iteration.BMIHistory`: every iterate, rho, predicted rho, Ahat, W)."""
+    :class:`walkbmi.bmi.BMIHistory`: every iterate, rho, predicted rho, Ahat, W).
+
+    Returns
+    -------
+    Path
+        ``walkbmi/control/data/bmi_history_default.npz``.
+
+    Examples
+    --------
+    >>> from walkbmi.bmi import BMIHistory
+    >>> from walkbmi.control import default_bmi_history_path
+    >>> [round(r, 4) for r in BMIHistory.load(default_bmi_history_path()).rho]
+    [0.9422, 0.8933, 0.8287, 0.7474]
+    """
     return Path(str(resources.files("walkbmi.control") / "data" / "bmi_history_default.npz"))

@@ -29,13 +29,47 @@ SAMPLES_PER_INTERVAL = 24
 
 
 class OrbitError(RuntimeError):
-    """The closed-loop fixed point could not be found."""
+    """The closed-loop fixed point could not be found, or an orbit file cannot be used.
+
+    Examples
+    --------
+    >>> from walkbmi.control import default_xi_path
+    >>> from walkbmi.hybrid import HybridModel
+    >>> from walkbmi.poincare import OrbitError, load_orbit
+    >>> try:
+    ...     load_orbit(default_xi_path(), HybridModel(model))
+    ... except OrbitError as exc:
+    ...     print(exc)
+    /.../xi_star_default.npz is not a walkbmi orbit file
+    """
 
 
 @dataclass
 class Orbit:
-    """The invariant orbit: fixed point ``x_star`` (pre-toe-strike, on S_{1->2}), phase
-    durations, the fitted desired evolution, and the closed loop built on it."""
+    """The invariant orbit: fixed point, phase durations, desired evolution and closed loop.
+
+    Parameters
+    ----------
+    x_star : ndarray, shape (28,)
+        The fixed point of the closed-loop Poincare map: the state just before toe strike,
+        on the section S_{1->2}.
+    durations : dict
+        Phase (1, 2, 3) -> its duration on the orbit, in s.
+    desired : walkbmi.control.DesiredEvolution
+        The desired evolution fitted on the orbit (``q = q_d(theta)`` holds on it).
+    closed_loop : walkbmi.control.virtual.ClosedLoop
+        The closed loop built on ``desired``, for any xi.
+    info : dict, optional
+        Provenance (Newton histories, seconds, ...).
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid import HybridModel
+    >>> from walkbmi.poincare import default_orbit_path, load_orbit
+    >>> orbit = load_orbit(default_orbit_path(), HybridModel(model))
+    >>> orbit.x_star.shape, {i: round(T, 3) for i, T in sorted(orbit.durations.items())}
+    ((28,), {1: 0.06, 2: 0.34, 3: 0.1})
+    """
 
     x_star: np.ndarray
     durations: dict
@@ -86,8 +120,38 @@ def desired_from_gait(hybrid, gait) -> tuple[DesiredEvolution, dict]:
 
 
 def fd_section_jacobian(cl, x, xi, h=1e-4, rtol=1e-12):
-    """Central finite differences of P in section coordinates (21 x 21): the reference the
-    variational Jacobian is tested against, and a fallback for Newton."""
+    """Central finite differences of P in section coordinates: the Jacobian's reference.
+
+    The variational Jacobian (:mod:`walkbmi.poincare.variational`) is tested against it, and
+    :func:`fixed_point` falls back to it.
+
+    Parameters
+    ----------
+    cl : walkbmi.control.virtual.ClosedLoop
+        The closed loop.
+    x : ndarray, shape (28,)
+        A state on the section S_{1->2}.
+    xi : ndarray, shape (275,)
+        Controller parameters.
+    h : float
+        Step in each section coordinate.
+    rtol : float
+        Relative tolerance of the integrations of the map.
+
+    Returns
+    -------
+    ndarray, shape (21, 21)
+        ``dP/dz`` in section coordinates (:mod:`walkbmi.poincare.section`).
+
+    Examples
+    --------
+    42 evaluations of the map (about 30 s):
+
+    >>> from walkbmi.control import xi0
+    >>> A = fd_section_jacobian(orbit.closed_loop, orbit.x_star, xi0())   # doctest: +SKIP
+    >>> round(float(np.abs(np.linalg.eigvals(A)).max()), 4)                # doctest: +SKIP
+    0.9422
+    """
     z = section.to_coordinates(x)
     ankle = x[section.ELIMINATED]
     cols = []
@@ -107,7 +171,50 @@ def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter
 
     Iterates towards ``target`` until the residual stops decreasing (the map is computed to
     about 1e-9 by the integrator at rtol 1e-11) and accepts the best iterate if it is below
-    ``tol``."""
+    ``tol``.
+
+    Parameters
+    ----------
+    cl : walkbmi.control.virtual.ClosedLoop
+        The closed loop.
+    x_guess : ndarray, shape (28,)
+        Initial guess (projected onto the section first).
+    xi : ndarray, shape (275,)
+        Controller parameters.
+    jacobian : callable, optional
+        ``jacobian(x, xi) -> (21, 21)`` section Jacobian of P; default
+        :func:`fd_section_jacobian`.
+    tol : float
+        Largest accepted residual ``max |z(P(x)) - z(x)|``.
+    target : float
+        Residual at which Newton stops early.
+    max_iter : int
+        Most Newton steps.
+    log : callable, optional
+        Receives a line per iterate.
+
+    Returns
+    -------
+    x : ndarray, shape (28,)
+        The best iterate.
+    history : list of float
+        The residual of every iterate.
+
+    Raises
+    ------
+    OrbitError
+        If the best residual is above ``tol``.
+
+    Examples
+    --------
+    The packaged orbit's fixed point is one already (one map evaluation, no Newton step):
+
+    >>> from walkbmi.control import xi0
+    >>> from walkbmi.poincare import fixed_point
+    >>> x, history = fixed_point(orbit.closed_loop, orbit.x_star, xi0(), max_iter=0)
+    >>> len(history), history[0] < 1e-7
+    (1, True)
+    """
     model = cl.model
     x = section.from_coordinates(model, section.to_coordinates(x_guess),
                                  x_guess[section.ELIMINATED])
@@ -134,7 +241,40 @@ def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter
 
 def build_orbit(hybrid, gait, gains: GainSettings = GainSettings(), jacobian=None,
                 log=None) -> Orbit:
-    """Steps 1-3 of the module docstring."""
+    """Build the invariant orbit of the closed loop from a gait (steps 1-3 of the module).
+
+    Parameters
+    ----------
+    hybrid : walkbmi.hybrid.HybridModel
+        The hybrid model (its heel-lift guard must be the gait's).
+    gait : walkbmi.gait.Gait
+        An exact periodic gait.
+    gains : walkbmi.control.virtual.GainSettings
+        Output gains of the closed loop.
+    jacobian : callable, optional
+        ``jacobian(cl, x, xi) -> (21, 21)`` for Newton; default finite differences.
+    log : callable, optional
+        Receives a line per Newton iterate.
+
+    Returns
+    -------
+    Orbit
+        The orbit, with ``info`` holding both rounds' Newton histories and the seconds taken.
+
+    Raises
+    ------
+    OrbitError
+        If a closed-loop fixed point is not found (from :func:`fixed_point`).
+
+    Examples
+    --------
+    Newton with finite-difference Jacobians, twice (minutes; ``walkbmi orbit`` runs it):
+
+    >>> from walkbmi.poincare import build_orbit
+    >>> built = build_orbit(hybrid, gait)                                  # doctest: +SKIP
+    >>> bool(np.allclose(built.x_star, orbit.x_star, atol=1e-6))           # doctest: +SKIP
+    True
+    """
     t0 = time.perf_counter()
     desired, t_nodes = desired_from_gait(hybrid, gait)
     x_guess = np.concatenate([gait.phases[1]["q"][-1], gait.phases[1]["qd"][-1]])
@@ -167,8 +307,27 @@ def build_orbit(hybrid, gait, gains: GainSettings = GainSettings(), jacobian=Non
 def invariance_error(orbit: Orbit, xi) -> dict:
     """How far the orbit moves when xi changes (Assumption 3).
 
-    Returns ``fixed_point_error`` = max |P(x*, xi) - x*| and ``control_error`` = max over the
-    orbit samples of |Gamma_i(x, xi) - Gamma_i(x, xi0)|."""
+    Parameters
+    ----------
+    orbit : Orbit
+        The orbit.
+    xi : ndarray, shape (275,)
+        Controller parameters.
+
+    Returns
+    -------
+    dict
+        ``fixed_point_error`` = max |P(x*, xi) - x*| and ``control_error`` = max over 15
+        samples per phase of the orbit of |Gamma_i(x, xi) - Gamma_i(x, xi0)| (N m).
+
+    Examples
+    --------
+    >>> from walkbmi.control import default_xi_path, load_xi
+    >>> from walkbmi.poincare import invariance_error
+    >>> err = invariance_error(orbit, load_xi(default_xi_path(), orbit))
+    >>> err["fixed_point_error"] < 1e-6, err["control_error"] < 1e-4
+    (True, True)
+    """
     cl = orbit.closed_loop
     x_next, rec = poincare_map(cl, orbit.x_star, xi, record=True)
     err_u = 0.0
@@ -185,7 +344,30 @@ ORBIT_FORMAT = "walkbmi-orbit/1"
 
 
 def save_orbit(orbit: Orbit, path, model_hash: str, gait_meta: dict) -> None:
-    """Write ``orbit.npz``: fixed point, durations, desired evolution, gains, provenance."""
+    """Write ``orbit.npz`` atomically: fixed point, durations, desired evolution, gains, provenance.
+
+    Parameters
+    ----------
+    orbit : Orbit
+        The orbit.
+    path : str or Path
+        The ``.npz`` file to write.
+    model_hash : str
+        :attr:`walkbmi.model.BipedModel.hash` of the model it was built for.
+    gait_meta : dict
+        The gait's metadata (``heel_lift_theta`` and ``durations_s`` are recorded).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from walkbmi.hybrid import HybridModel
+    >>> from walkbmi.poincare import load_orbit, save_orbit
+    >>> path = Path(tempfile.mkdtemp()) / "orbit.npz"
+    >>> save_orbit(orbit, path, model.hash, gait.metadata)
+    >>> bool(np.array_equal(load_orbit(path, HybridModel(model)).x_star, orbit.x_star))
+    True
+    """
     import json
 
     meta = {"format": ORBIT_FORMAT, "model_hash": model_hash,
@@ -200,7 +382,35 @@ def save_orbit(orbit: Orbit, path, model_hash: str, gait_meta: dict) -> None:
 
 
 def load_orbit(path, hybrid) -> Orbit:
-    """Read an orbit file made for ``hybrid.model`` (refuses another model's)."""
+    """Read an orbit file made for ``hybrid.model`` (refuses another model's).
+
+    Sets ``hybrid.guards[2]`` to the orbit's heel-lift guard.
+
+    Parameters
+    ----------
+    path : str or Path
+        A file from :func:`save_orbit` (:func:`default_orbit_path` for the packaged one).
+    hybrid : walkbmi.hybrid.HybridModel
+        The hybrid model the closed loop is built on.
+
+    Returns
+    -------
+    Orbit
+        The orbit, with its closed loop.
+
+    Raises
+    ------
+    OrbitError
+        If the file is not an orbit file or was made for another model.
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid import HybridModel
+    >>> from walkbmi.poincare import default_orbit_path, load_orbit
+    >>> orbit = load_orbit(default_orbit_path(), HybridModel(model))
+    >>> orbit.closed_loop.model.hash == model.hash
+    True
+    """
     import json
 
     with np.load(path, allow_pickle=False) as z:
@@ -221,6 +431,19 @@ def load_orbit(path, hybrid) -> Orbit:
 
 
 def default_orbit_path():
+    """The packaged orbit (built by ``walkbmi orbit`` on the packaged gait).
+
+    Returns
+    -------
+    Path
+        ``walkbmi/control/data/orbit_default.npz``.
+
+    Examples
+    --------
+    >>> from walkbmi.poincare import default_orbit_path
+    >>> default_orbit_path().name
+    'orbit_default.npz'
+    """
     from importlib import resources
     from pathlib import Path
 
