@@ -10,11 +10,12 @@ those in the checked modules' own docstrings) then run as doctests, with ELLIPSI
 NORMALIZE_WHITESPACE and numpy's legacy scalar printing. ``# doctest: +SKIP`` is kept for calls
 that take minutes (the gait NLP), each saying so.
 
-Examples may use ``np`` and, to stay under a second each, three objects this test builds once,
+Examples may use ``np`` and, to stay under a second each, five objects this test builds once,
 as a reader would with ``model = BipedModel()``, ``hybrid = HybridModel(model)``,
 ``gait = load_gait(default_gait_path(), model)`` and
 ``orbit = load_orbit(default_orbit_path(), HybridModel(model))`` (the packaged orbit, on a
-hybrid model of its own: loading it sets the heel-lift guard).
+hybrid model of its own: loading it sets the heel-lift guard) and its variational Jacobian
+``pj = PoincareJacobian(orbit)`` (3 s to build).
 """
 from __future__ import annotations
 
@@ -198,10 +199,12 @@ def namespace(model):
     from walkbmi.gait import default_gait_path, load_gait
     from walkbmi.hybrid import HybridModel
     from walkbmi.poincare import default_orbit_path, load_orbit
+    from walkbmi.poincare.variational import PoincareJacobian
 
+    orbit = load_orbit(default_orbit_path(), HybridModel(model))
     return {"np": np, "model": model, "hybrid": HybridModel(model),
             "gait": load_gait(default_gait_path(), model),
-            "orbit": load_orbit(default_orbit_path(), HybridModel(model))}
+            "orbit": orbit, "pj": PoincareJacobian(orbit)}
 
 
 def _run(tests) -> tuple:

@@ -34,7 +34,27 @@ def decoupling_matrices(pj, i, xi, every: int = 1):
 
 
 def conditioning(pj, xi) -> dict:
-    """Phase -> smallest ``sigma_min / sigma_max`` of ``H_i E_i`` over the orbit nodes."""
+    """How well conditioned the decoupling matrices ``H_i E_i`` are along the orbit.
+
+    Parameters
+    ----------
+    pj : walkbmi.poincare.variational.PoincareJacobian
+        The orbit's variational Jacobian (its Gauss nodes ``pj.nodes``).
+    xi : ndarray, shape (275,)
+        Controller parameters.
+
+    Returns
+    -------
+    dict
+        Phase -> smallest ``sigma_min / sigma_max`` of ``H_i E_i`` over the orbit nodes.
+
+    Examples
+    --------
+    >>> from walkbmi.bmi import conditioning
+    >>> from walkbmi.control import xi0
+    >>> {i: round(c, 4) for i, c in conditioning(pj, xi0()).items()}
+    {1: 0.0021, 2: 0.0012, 3: 0.0013}
+    """
     out = {}
     for i in (1, 2, 3):
         H, Es = decoupling_matrices(pj, i, xi)
@@ -44,8 +64,30 @@ def conditioning(pj, xi) -> dict:
 
 
 def relative_gains(pj, xi, every: int = 3) -> list:
-    """For each phase: (xi offset of H_i, rows of H_i, C (n_nodes, 11, rows)) with
-    ``C_s = E(s)[NT] (H E(s))^-1``, so that ``X_s = dH[:, NT] @ C_s``."""
+    """The relative gains of the conditioning cones: ``X_s = dH[:, NT] @ C_s`` at the orbit nodes.
+
+    Parameters
+    ----------
+    pj : walkbmi.poincare.variational.PoincareJacobian
+        The orbit's variational Jacobian (its Gauss nodes ``pj.nodes``).
+    xi : ndarray, shape (275,)
+        Controller parameters.
+    every : int
+        Stride over the Gauss nodes.
+
+    Returns
+    -------
+    list of tuple
+        Per phase: (xi offset of H_i, rows of H_i, C (n_nodes, 11, rows)) with
+        ``C_s = E(s)[NT] (H E(s))^-1`` (NT: the 11 non-translational coordinates).
+
+    Examples
+    --------
+    >>> from walkbmi.bmi import relative_gains
+    >>> from walkbmi.control import xi0
+    >>> [(offset, rows, C.shape) for offset, rows, C in relative_gains(pj, xi0())]
+    [(0, 8, (16, 11, 8)), (88, 7, (40, 11, 7)), (187, 8, (24, 11, 8))]
+    """
     nt = list(NON_TRANSLATIONAL)
     out = []
     for i in (1, 2, 3):
@@ -60,15 +102,41 @@ STATE_SCALE = np.concatenate([np.full(14, 0.01), np.full(14, 0.1)])  # 0.01 rad 
 
 
 def gain_deviation(pj, xi, xi_ref, every: int = 9):
-    """The linearized deviation of the feedback gains from those of ``xi_ref`` along the orbit:
-    ``(c, L)`` with ``c + L dxi ~ vec(Gamma_x(xi + dxi) - Gamma_x(xi_ref)) S / sqrt(n)`` over
-    every ``every``-th Gauss node (``S`` scales the state columns by :data:`STATE_SCALE`, so
-    the entries are torques, N m, for a 0.01 rad, 0.1 rad/s state error; ``n`` nodes, so
-    ``|c + L dxi|^2`` is the mean over the orbit).
+    """The linearized deviation of the feedback gains from those of ``xi_ref`` along the orbit.
 
     The BMI alone only looks at rho(A): it can buy a small spectral radius with large
     feedback gains, which amplify off-orbit transients (contact forces, CoP). Penalizing this
-    deviation keeps xi* close to xi0's gains where rho allows."""
+    deviation keeps xi* close to xi0's gains where rho allows.
+
+    Parameters
+    ----------
+    pj : walkbmi.poincare.variational.PoincareJacobian
+        The orbit's variational Jacobian (its Gauss nodes ``pj.nodes``).
+    xi : ndarray, shape (275,)
+        Controller parameters at which the gains are linearized.
+    xi_ref : ndarray, shape (275,)
+        The reference parameters (xi0 in :func:`walkbmi.bmi.run_bmi`).
+    every : int
+        Stride over the Gauss nodes.
+
+    Returns
+    -------
+    c : ndarray, shape (m,)
+        The deviation at ``dxi = 0``.
+    L : ndarray, shape (m, 275)
+        Its derivative: ``c + L dxi ~ vec(Gamma_x(xi + dxi) - Gamma_x(xi_ref)) S / sqrt(n)``
+        over every ``every``-th Gauss node (``S`` scales the state columns by
+        :data:`STATE_SCALE`, so the entries are torques, N m, for a 0.01 rad, 0.1 rad/s state
+        error; ``n`` nodes, so ``|c + L dxi|^2`` is the mean over the orbit).
+
+    Examples
+    --------
+    >>> from walkbmi.bmi import gain_deviation
+    >>> from walkbmi.control import xi0
+    >>> c, L = gain_deviation(pj, xi0(), xi0())
+    >>> c.shape, L.shape, float(np.abs(c).max())
+    ((6272,), (6272, 275), 0.0)
+    """
     from walkbmi.control.params import N_XI, phase_slices
     from walkbmi.poincare.sensitivity import gain_derivatives
 

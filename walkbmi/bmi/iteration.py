@@ -31,6 +31,46 @@ from walkbmi.io import write_npz
 
 @dataclass
 class BMIHistory:
+    """The record of a BMI run: every iterate, its spectral radius, and each step's certificate.
+
+    Parameters
+    ----------
+    xi : list of ndarray
+        The iterates xi^0, xi^1, ... (shape (275,) each).
+    rho : list of float
+        The true spectral radius rho(A(xi^l)) of every iterate.
+    rho_predicted : list of float
+        rho(Ahat^l) of every accepted step.
+    gamma : list of float
+        Each accepted step's gamma.
+    eta : list of float
+        Each accepted step's ``|dxi|^2`` bound.
+    seconds : list of float
+        Time per accepted iteration.
+    sensitivity_seconds : list of float
+        Of which computing (A, A-bar).
+    sdp_seconds : list of float
+        Of which the SDPs.
+    Ahat : list of ndarray
+        The first-order models ``A + Abar dxi`` in section coordinates (for Theorem 1).
+    W : list of ndarray
+        The Lyapunov matrices, in the balanced coordinates of each step
+        (:func:`walkbmi.bmi.balance`).
+    rejected : list of tuple
+        ``(iteration, eta_max, rho_true)`` of every rejected step.
+    eta_max : float
+        The current trust region.
+    orbit : str
+        Fingerprint of the orbit the run belongs to (:func:`walkbmi.control.orbit_fingerprint`).
+
+    Examples
+    --------
+    >>> from walkbmi.bmi import BMIHistory
+    >>> from walkbmi.control import default_bmi_history_path
+    >>> hist = BMIHistory.load(default_bmi_history_path())
+    >>> [round(r, 4) for r in hist.rho], len(hist.Ahat), hist.Ahat[0].shape
+    ([0.9422, 0.8933, 0.8287, 0.7474], 3, (21, 21))
+    """
     xi: list = field(default_factory=list)  # xi^0, xi^1, ...
     rho: list = field(default_factory=list)  # rho(A(xi^l))
     rho_predicted: list = field(default_factory=list)  # rho(Ahat^l) of accepted steps
@@ -46,6 +86,25 @@ class BMIHistory:
     orbit: str = ""  # fingerprint of the orbit the run belongs to (walkbmi.control.xifile)
 
     def save(self, path: Path) -> None:
+        """Write the history as a checkpoint (``.npz``, atomically).
+
+        Parameters
+        ----------
+        path : Path
+            The file (:func:`run_bmi` uses ``<checkpoint_dir>/bmi_checkpoint.npz``).
+
+        Examples
+        --------
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> from walkbmi.bmi import BMIHistory
+        >>> from walkbmi.control import default_bmi_history_path
+        >>> hist = BMIHistory.load(default_bmi_history_path())
+        >>> path = Path(tempfile.mkdtemp()) / "bmi_checkpoint.npz"
+        >>> hist.save(path)
+        >>> BMIHistory.load(path).rho == hist.rho
+        True
+        """
         arrays = {"xi": np.array(self.xi), "Ahat": np.array(self.Ahat).reshape(-1, 21, 21),
                   "W": np.array(self.W).reshape(-1, 21, 21)}
         meta = {k: getattr(self, k) for k in ("rho", "rho_predicted", "gamma", "eta", "seconds",
@@ -55,6 +114,27 @@ class BMIHistory:
 
     @classmethod
     def load(cls, path: Path) -> "BMIHistory":
+        """Read a history written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : Path
+            The checkpoint (:func:`walkbmi.control.default_bmi_history_path` for the run
+            that made the packaged xi*).
+
+        Returns
+        -------
+        BMIHistory
+            The history.
+
+        Examples
+        --------
+        >>> from walkbmi.bmi import BMIHistory
+        >>> from walkbmi.control import default_bmi_history_path, orbit_fingerprint
+        >>> hist = BMIHistory.load(default_bmi_history_path())
+        >>> len(hist.xi), hist.orbit == orbit_fingerprint(orbit)
+        (4, True)
+        """
         with np.load(path) as z:
             meta = json.loads(str(z["meta"]))
             h = cls(xi=list(z["xi"]), Ahat=list(z["Ahat"]), W=list(z["W"]))
@@ -64,8 +144,35 @@ class BMIHistory:
 
 
 def theorem1_check(Ahats, A_final) -> dict:
-    """Is A(xi^N) in the convex hull of the Ahat^l (Theorem 1)? LP in the weights alpha:
-    minimize the entrywise 1-norm distance ``|sum alpha_l Ahat^l - A(xi^N)|_1``."""
+    """Is A(xi^N) in the convex hull of the Ahat^l (Theorem 1)?
+
+    An LP in the weights alpha minimizes the entrywise 1-norm distance
+    ``|sum alpha_l Ahat^l - A(xi^N)|_1``.
+
+    Parameters
+    ----------
+    Ahats : list of ndarray
+        The first-order models Ahat^l of the accepted steps (:attr:`BMIHistory.Ahat`).
+    A_final : ndarray
+        The true Jacobian at the last iterate.
+
+    Returns
+    -------
+    dict
+        ``in_hull`` (distance at most 1e-6 relative), ``distance``, ``relative_distance`` (to
+        ``max(1, |A_final|_1)``) and the weights ``alpha``; with no Ahat, ``in_hull`` False and an
+        infinite distance.
+
+    Examples
+    --------
+    >>> from walkbmi.bmi import theorem1_check
+    >>> A = np.array([[1.1, 0.2], [0.0, 0.5]])
+    >>> check = theorem1_check([A, 0.5 * A], 0.75 * A)
+    >>> check["in_hull"], np.round(check["alpha"], 3)
+    (True, array([0.5, 0.5]))
+    >>> theorem1_check([A], 0.5 * A)["in_hull"]
+    False
+    """
     from scipy.optimize import linprog
 
     if not Ahats:
@@ -97,12 +204,69 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
     (``kappa``) and the gain penalty (``mu > 0``) need an orbit's Gauss nodes
     (``sensitivity.pj.nodes``); pass ``kappa=None, mu=0.0`` for an abstract family.
 
+    Parameters
+    ----------
+    sensitivity : walkbmi.poincare.sensitivity.Sensitivity
+        ``sensitivity.compute(xi) -> (A, Abar)`` and ``sensitivity.pj.jacobian(xi) -> A``
+        (any object with these, e.g. an abstract linear family).
+    xi_start : ndarray, shape (275,), optional
+        The first iterate (default xi0).
+    rho_target : float
+        Stop when the true spectral radius is at most this.
+    max_iterations : int
+        Most accepted iterations.
+    w : float
+        Weight of -gamma against eta in the cost (19).
+    eta_max : float
+        Initial trust region ``|dxi|^2 <= eta_max``.
+    eta_cap : float
+        Largest trust region.
+    kappa : float or None
+        Bound of the conditioning cones; None drops them.
+    mu : float
+        Weight of the gain penalty; 0 drops it.
+    checkpoint_dir : str or Path, optional
+        Where ``bmi_checkpoint.npz`` is written after each accepted iteration and resumed from.
+    progress : callable, optional
+        Receives a line per iteration.
+    fingerprint : str
+        The orbit's fingerprint, recorded in the checkpoint: a checkpoint of another orbit is
+        not resumed.
+
+    Returns
+    -------
+    BMIHistory
+        Every iterate, rho, the predicted rho, the Ahat^l and W^l, and the rejected steps.
+
     Raises
     ------
     BMIError
         If a BMI step's SDP fails even at the smallest trust region.
     TypeError
         If ``kappa`` or ``mu`` asks for orbit data that ``sensitivity.pj`` does not have.
+
+    Examples
+    --------
+    A family whose first-order model is exact; one parameter moves the eigenvalue 1.2:
+
+    >>> from types import SimpleNamespace
+    >>> from walkbmi.bmi import run_bmi
+    >>> from walkbmi.control import xi0
+    >>> A0, Abar = np.diag([1.2, 0.5]), np.zeros((2, 2, 275))
+    >>> Abar[0, 0, 0] = -1.0
+    >>> jacobian = lambda xi: A0 + Abar @ (xi - xi0())
+    >>> family = SimpleNamespace(jacobian=jacobian, compute=lambda xi: (jacobian(xi), Abar))
+    >>> family.pj = family
+    >>> hist = run_bmi(family, kappa=None, mu=0.0)
+    >>> [round(r, 3) for r in hist.rho], hist.rejected
+    ([1.2, 0.5], [])
+
+    On the packaged orbit (``walkbmi bmi``; about a minute):
+
+    >>> from walkbmi.poincare.sensitivity import Sensitivity
+    >>> hist = run_bmi(Sensitivity(pj))                                   # doctest: +SKIP
+    >>> round(hist.rho[-1], 4)                                             # doctest: +SKIP
+    0.7474
     """
     pj = sensitivity.pj
     path = Path(checkpoint_dir) / "bmi_checkpoint.npz" if checkpoint_dir else None

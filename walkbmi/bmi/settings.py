@@ -41,6 +41,7 @@ class BMISettings:
 
     Examples
     --------
+    >>> from walkbmi.bmi import BMI_DEFAULTS, BMISettings
     >>> BMI_DEFAULTS.rho_target, BMI_DEFAULTS.w, BMI_DEFAULTS.mu
     (0.75, 1000.0, 0.0001)
     >>> BMISettings(mu=0.0).mu  # the paper's cost

@@ -45,11 +45,48 @@ from walkbmi.bmi.settings import BMI_DEFAULTS as D
 
 
 class BMIError(RuntimeError):
-    """An SDP of the BMI step failed or was infeasible."""
+    """An SDP of the BMI step failed or was infeasible (the message has the solvers' statuses).
+
+    Examples
+    --------
+    >>> from walkbmi.bmi import BMIError
+    >>> issubclass(BMIError, RuntimeError)
+    True
+    """
 
 
 @dataclass
 class StepResult:
+    """The result of one BMI step (:func:`bmi_step`).
+
+    Parameters
+    ----------
+    dxi : ndarray, shape (p,)
+        The step in the controller parameters.
+    gamma : float
+        The certified decrease: ``rho(Ahat)^2 <= 1 - gamma`` for ``Ahat = A + Abar dxi``.
+    eta : float
+        The bound ``|dxi|^2 <= eta`` (at most ``eta_max``).
+    W : ndarray, shape (n, n)
+        The Lyapunov matrix of the last alternation, in the balanced coordinates of
+        :func:`balance`.
+    rho_predicted : float
+        The spectral radius of the first-order model ``A + Abar dxi``.
+    sdp_seconds : float
+        Time spent in the SDP solvers.
+    alternations : int
+        W/dxi alternations done.
+    status : str
+        The last SDP's solver status.
+
+    Examples
+    --------
+    >>> from walkbmi.bmi import bmi_step
+    >>> step = bmi_step(np.diag([1.2, 0.5]), np.eye(2)[:, :, None] * [[-1.0], [0.0]],
+    ...                 eta_max=0.25, kappa=None, mu=0.0)
+    >>> step.dxi.round(3), round(step.rho_predicted, 3), step.status
+    (array([0.5]), 0.7, 'optimal')
+    """
     dxi: np.ndarray
     gamma: float
     eta: float
@@ -61,8 +98,32 @@ class StepResult:
 
 
 def lyapunov_W(A, delta=D.delta):
-    """W > 0, scaled to ``lambda_max(W) = 1``, with ``A W A^T <= (rho(A) + delta)^2 W``
-    (discrete Lyapunov)."""
+    """The W-block: W > 0 with ``A W A^T <= (rho(A) + delta)^2 W`` (discrete Lyapunov).
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        The (predicted) Jacobian.
+    delta : float
+        Margin over the spectral radius (the LMI (20) needs a strict inequality).
+
+    Returns
+    -------
+    W : ndarray, shape (n, n)
+        Symmetric positive definite, scaled to ``lambda_max(W) = 1``.
+    rho : float
+        The spectral radius of ``A``.
+
+    Examples
+    --------
+    >>> from walkbmi.bmi import lyapunov_W
+    >>> A = np.array([[0.9, 0.5], [0.0, 0.3]])
+    >>> W, rho = lyapunov_W(A, delta=1e-3)
+    >>> rho, round(float(np.linalg.eigvalsh(W).max()), 6)
+    (0.9, 1.0)
+    >>> bool(np.all(np.linalg.eigvalsh((0.901 ** 2) * W - A @ W @ A.T) >= -1e-12))
+    True
+    """
     rho = float(np.max(np.abs(np.linalg.eigvals(A))))
     As = A / (rho + delta)
     W = sla.solve_discrete_lyapunov(As, np.eye(A.shape[0]))
@@ -72,9 +133,36 @@ def lyapunov_W(A, delta=D.delta):
 
 
 def balance(A, Abar):
-    """Diagonal similarity ``D^-1 A D`` (and the same for every A-bar_k) that balances the rows
-    and columns of A: the section coordinates mix angles and rates, and an unbalanced A makes
-    the LMIs badly conditioned. Eigenvalues, and so the BMI's meaning, are unchanged."""
+    """Diagonal similarity ``D^-1 A D`` (and the same for every A-bar_k) balancing A's rows and columns.
+
+    The section coordinates mix angles and rates, and an unbalanced A makes the LMIs badly
+    conditioned. Eigenvalues, and so the BMI's meaning, are unchanged.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        The Jacobian.
+    Abar : ndarray, shape (n, n, p)
+        Its sensitivity to the parameters.
+
+    Returns
+    -------
+    A : ndarray, shape (n, n)
+        ``D^-1 A D``.
+    Abar : ndarray, shape (n, n, p)
+        ``D^-1 Abar_k D`` for every k.
+
+    Examples
+    --------
+    >>> from walkbmi.bmi import balance
+    >>> A = np.array([[1.0, 100.0], [0.01, 1.0]])
+    >>> Ab, Abar_b = balance(A, np.ones((2, 2, 1)))
+    >>> Ab.round(4)
+    array([[1.    , 1.5625],
+           [0.64  , 1.    ]])
+    >>> bool(np.allclose(np.linalg.eigvals(Ab), np.linalg.eigvals(A)))
+    True
+    """
     _, (scale, _) = sla.matrix_balance(A, permute=False, separate=True)
     Di = 1.0 / scale
     return (Di[:, None] * A * scale[None, :],
@@ -160,6 +248,55 @@ def bmi_step(A, Abar, w=D.w, eta_max=D.eta_max, max_alternations=D.max_alternati
     The defaults are :data:`walkbmi.bmi.settings.BMI_DEFAULTS`. The gain penalty acts only
     when ``gains`` (:func:`walkbmi.bmi.conditioning.gain_deviation`) is given, the
     conditioning cones only when ``decoupling`` is.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        The Jacobian A(xi) of the Poincare map at the current xi.
+    Abar : ndarray, shape (n, n, p)
+        Its sensitivity: the first-order model (18) is ``Ahat = A + Abar @ dxi``.
+    w : float
+        Weight of -gamma against eta in the cost (19); must be positive.
+    eta_max : float
+        Trust region ``|dxi|^2 <= eta_max``.
+    max_alternations : int
+        Most W/dxi alternations.
+    tol : float
+        Stop when the objective improves by less than this.
+    delta : float
+        Margin of the W-block (:func:`lyapunov_W`).
+    decoupling : list, optional
+        Per-phase relative gains (:func:`walkbmi.bmi.conditioning.relative_gains`) for the
+        conditioning cones.
+    kappa : float or None
+        Bound of the conditioning cones.
+    gains : tuple, optional
+        ``(c, L)`` of :func:`walkbmi.bmi.conditioning.gain_deviation` for the gain penalty.
+    mu : float
+        Weight of the gain penalty.
+
+    Returns
+    -------
+    StepResult
+        The step, its certificate (gamma, W) and the predicted spectral radius.
+
+    Raises
+    ------
+    ValueError
+        If ``w`` is not positive or ``Abar`` has non-finite entries.
+    BMIError
+        If an SDP fails with every solver.
+
+    Examples
+    --------
+    One parameter lowers the unstable eigenvalue 1.2; the trust region allows a step of 0.5:
+
+    >>> from walkbmi.bmi import bmi_step
+    >>> Abar = np.zeros((2, 2, 1))
+    >>> Abar[0, 0, 0] = -1.0
+    >>> step = bmi_step(np.diag([1.2, 0.5]), Abar, eta_max=0.25, kappa=None, mu=0.0)
+    >>> step.dxi.round(3), round(step.rho_predicted, 3), round(step.eta, 3)
+    (array([0.5]), 0.7, 0.25)
     """
     if not w > 0:
         raise ValueError(f"weight w must be positive, got {w}")

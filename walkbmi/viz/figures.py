@@ -35,6 +35,17 @@ def save_figure(fig, path, dpi: int = DPI, **kwargs) -> Path:
     -------
     Path
         The file written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from matplotlib.figure import Figure
+    >>> from walkbmi.viz import save_figure
+    >>> fig = Figure(figsize=(2, 2))
+    >>> _ = fig.add_subplot().plot([0, 1], [1, 0])
+    >>> save_figure(fig, Path(tempfile.mkdtemp()) / "line.png").stat().st_size > 0
+    True
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -62,7 +73,9 @@ def model_figure(params, path) -> Path:
     Examples
     --------
     >>> import tempfile
-    >>> from walkbmi.model.anthropometry import load_parameters
+    >>> from pathlib import Path
+    >>> from walkbmi.model import load_parameters
+    >>> from walkbmi.viz import model_figure
     >>> model_figure(load_parameters(), Path(tempfile.mkdtemp()) / "model.png").exists()
     True
     """
@@ -96,8 +109,10 @@ def bmi_history_figure(hist, path) -> Path:
     Examples
     --------
     >>> import tempfile
-    >>> from walkbmi.bmi.iteration import BMIHistory
-    >>> from walkbmi.control.xifile import default_bmi_history_path
+    >>> from pathlib import Path
+    >>> from walkbmi.bmi import BMIHistory
+    >>> from walkbmi.control import default_bmi_history_path
+    >>> from walkbmi.viz import bmi_history_figure
     >>> hist = BMIHistory.load(default_bmi_history_path())
     >>> bmi_history_figure(hist, Path(tempfile.mkdtemp()) / "bmi.png").exists()
     True
@@ -139,8 +154,9 @@ def gait_figure(gait, path, title: str | None = None) -> Path:
     Examples
     --------
     >>> import tempfile
-    >>> from walkbmi.gait.gaitfile import default_gait_path, load_gait
-    >>> gait_figure(load_gait(default_gait_path()), Path(tempfile.mkdtemp()) / "g.png").exists()
+    >>> from pathlib import Path
+    >>> from walkbmi.viz import gait_figure
+    >>> gait_figure(gait, Path(tempfile.mkdtemp()) / "gait.png").exists()
     True
     """
     from matplotlib.figure import Figure

@@ -14,6 +14,7 @@ web server. So the scene tree follows meshcat's update rules and the page is mes
 not a copy of them (``tests/test_replay.py`` checks it byte for byte against a real server).
 
 >>> import meshcat
+>>> from walkbmi.viz import StaticWindow
 >>> vis = meshcat.Visualizer(window=StaticWindow())
 >>> vis["box"].set_object(meshcat.geometry.Box([0.1, 0.2, 0.3]))
 >>> html = vis.static_html()          # or write_page("box.html", vis)
@@ -49,6 +50,7 @@ class StaticWindow:
     Examples
     --------
     >>> import meshcat
+    >>> from walkbmi.viz import StaticWindow
     >>> vis = meshcat.Visualizer(window=StaticWindow())
     >>> vis["a/b"].set_property("visible", False)
     >>> len(vis.window.commands())
@@ -74,7 +76,27 @@ class StaticWindow:
         return self._bridge.zmq_socket.last
 
     def send(self, command) -> None:
-        """Apply one meshcat command to the scene tree (as ``ViewerWindow.send`` would)."""
+        """Apply one meshcat command to the scene tree (as ``ViewerWindow.send`` would).
+
+        Parameters
+        ----------
+        command : meshcat.commands.SetObject, SetTransform, SetProperty, ...
+            Any command a ``meshcat.Visualizer`` sends to its window.
+
+        Raises
+        ------
+        ValueError
+            If meshcat's server object refuses the command.
+
+        Examples
+        --------
+        >>> import meshcat.commands
+        >>> from walkbmi.viz import StaticWindow
+        >>> window = StaticWindow()
+        >>> window.send(meshcat.commands.SetProperty("visible", False, "/meshcat/a"))
+        >>> len(window.commands())
+        1
+        """
         import umsgpack
 
         data = command.lower()
@@ -84,7 +106,23 @@ class StaticWindow:
             raise ValueError(f"meshcat refused a {data['type']!r} command: {reply!r}")
 
     def commands(self) -> list[bytes]:
-        """The stored msgpack commands, in the order the page replays them."""
+        """The stored msgpack commands, in the order the page replays them.
+
+        Returns
+        -------
+        list of bytes
+            One msgpack blob per object, property, transform and animation of the scene tree.
+
+        Examples
+        --------
+        >>> import meshcat
+        >>> from walkbmi.viz import StaticWindow
+        >>> vis = meshcat.Visualizer(window=StaticWindow())
+        >>> vis["box"].set_object(meshcat.geometry.Box([0.1, 0.2, 0.3]))
+        >>> vis["box"].set_transform(np.eye(4))
+        >>> len(vis.window.commands())
+        2
+        """
         from meshcat.servers.tree import walk
 
         out = []
@@ -96,16 +134,63 @@ class StaticWindow:
         return out
 
     def get_scene(self) -> str:
-        """The self-contained HTML of ``static_html()`` (viewer JS inlined)."""
+        """The self-contained HTML of ``static_html()`` (viewer JS inlined).
+
+        Returns
+        -------
+        str
+            meshcat's page, with one base64 msgpack blob per stored command.
+
+        Examples
+        --------
+        >>> from walkbmi.viz import StaticWindow
+        >>> "new MeshCat.Viewer(" in StaticWindow().get_scene()
+        True
+        """
         return self._request([b"get_scene"]).decode("utf-8")
 
     def _no_browser(self, *args, **kwargs):
+        """Refuse: a static window has no server or browser to open, wait for or capture.
+
+        This is ``open``, ``wait``, ``get_image`` and ``request_web_url``.
+
+        Parameters
+        ----------
+        *args, **kwargs
+            Whatever meshcat passes; ignored.
+
+        Returns
+        -------
+        NoReturn
+            It always raises.
+
+        Raises
+        ------
+        RuntimeError
+            Always: use ``static_html()`` (or :func:`write_page`) instead.
+
+        Examples
+        --------
+        >>> from walkbmi.viz import StaticWindow
+        >>> try:
+        ...     StaticWindow().open()
+        ... except RuntimeError as exc:
+        ...     print(exc)
+        StaticWindow has no server or browser; use static_html()
+        """
         raise RuntimeError("StaticWindow has no server or browser; use static_html()")
 
     open = wait = get_image = request_web_url = _no_browser
 
     def close(self) -> None:
-        """Nothing to close (``Visualizer.close()`` calls this)."""
+        """Nothing to close (``Visualizer.close()`` calls this).
+
+        Examples
+        --------
+        >>> import meshcat
+        >>> from walkbmi.viz import StaticWindow
+        >>> meshcat.Visualizer(window=StaticWindow()).close()
+        """
 
 
 def with_caption(html: str, caption: str) -> str:
@@ -124,8 +209,10 @@ def with_caption(html: str, caption: str) -> str:
 
     Examples
     --------
-    >>> "<title>a &lt; b</title>" in with_caption("<head><title>MeshCat</title></head><body>", "a < b")
-    True
+    >>> from walkbmi.viz import with_caption
+    >>> page = with_caption("<head><title>MeshCat</title></head><body>", "a < b")
+    >>> "<title>a &lt; b</title>" in page, '<div style=' in page
+    (True, True)
     """
     import html as html_lib
 
@@ -155,6 +242,8 @@ def write_page(path, vis, caption: str | None = None) -> Path:
     Examples
     --------
     >>> import meshcat, tempfile
+    >>> from pathlib import Path
+    >>> from walkbmi.viz import StaticWindow, write_page
     >>> vis = meshcat.Visualizer(window=StaticWindow())
     >>> out = write_page(Path(tempfile.mkdtemp()) / "empty.html", vis)
     >>> out.stat().st_size > 500_000

@@ -74,6 +74,7 @@ def admissibility_note(violations, steps_limit: int | None = None) -> str:
 
     Examples
     --------
+    >>> from walkbmi.viz import admissibility_note
     >>> admissibility_note([])
     'bilateral contacts, every step admissible'
     """
@@ -132,9 +133,22 @@ def write_reference_figures(out: Path, replay_steps: int = 10, progress=None) ->
 
     Examples
     --------
+    Two 100-step walks and the figures (about 40 s):
+
+    >>> from pathlib import Path
+    >>> from walkbmi.viz import write_reference_figures
     >>> s = write_reference_figures(Path("figures"))             # doctest: +SKIP
     >>> s["rho_bmi"][-1] < 0.75 < s["rho_bmi"][0]                # doctest: +SKIP
     True
+
+    The replay's length is checked before anything is computed:
+
+    >>> import tempfile
+    >>> try:
+    ...     write_reference_figures(Path(tempfile.mkdtemp()), replay_steps=0)
+    ... except ValueError as exc:
+    ...     print(exc)
+    replay_steps must be in 1..100, got 0
     """
     from matplotlib.figure import Figure
 

@@ -49,6 +49,16 @@ def load_replay(vis, params, times, q_world, follow: bool | None = None,
         walk.
     repetitions : int
         How many times the animation plays on opening.
+
+    Examples
+    --------
+    >>> import meshcat
+    >>> from walkbmi.viz import StaticWindow, load_replay
+    >>> vis = meshcat.Visualizer(window=StaticWindow())
+    >>> q = np.tile(gait.phases[1]["q"][0], (3, 1))
+    >>> load_replay(vis, model.params, np.arange(3) / 30, q)
+    >>> "new MeshCat.Viewer(" in vis.static_html()
+    True
     """
     p = parameter_values(params)
     times, q_world = np.asarray(times, dtype=float), np.asarray(q_world, dtype=float)
@@ -91,10 +101,12 @@ def write_html(path, params, times, q_world, follow: bool | None = None,
     Three frames of a robot standing still:
 
     >>> import tempfile
-    >>> from walkbmi.model.anthropometry import load_parameters
+    >>> from pathlib import Path
+    >>> from walkbmi.model import load_parameters
+    >>> from walkbmi.viz import write_html
     >>> from walkbmi.viz.stick import standing_configuration
     >>> q = np.tile(standing_configuration(load_parameters()), (3, 1))
-    >>> page = write_html(FilePath(tempfile.mkdtemp()) / "walk.html", None, np.arange(3) / 30, q)
+    >>> page = write_html(Path(tempfile.mkdtemp()) / "walk.html", None, np.arange(3) / 30, q)
     >>> "new MeshCat.Viewer(" in page.read_text()
     True
     """
@@ -126,8 +138,15 @@ def replay_html(trajectory, path, model=None, fps: float = 30.0, **kwargs) -> Fi
 
     Examples
     --------
-    >>> replay_html(traj, "walk.html", model=hybrid.model)       # doctest: +SKIP
-    PosixPath('walk.html')
+    One step of the gait's open-loop inputs:
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from walkbmi.viz import replay_html
+    >>> traj = hybrid.simulate(gait.x_start, gait.open_loop_controller(), n_steps=1)
+    >>> page = replay_html(traj, Path(tempfile.mkdtemp()) / "walk.html", model=model)
+    >>> page.name, "new MeshCat.Viewer(" in page.read_text()
+    ('walk.html', True)
     """
     times, q_world = world_configurations(trajectory, fps=fps, model=model)
     return write_html(path, model, times, q_world, **kwargs)

@@ -44,6 +44,7 @@ def body_paths(params) -> dict[str, str]:
 
     Examples
     --------
+    >>> from walkbmi.viz import body_paths
     >>> body_paths(None)["base_y"]
     'walkbmi/base_x/base_y'
     """
@@ -79,6 +80,7 @@ def joint_transforms(params, q) -> dict[str, np.ndarray]:
 
     Examples
     --------
+    >>> from walkbmi.viz import joint_transforms
     >>> T = joint_transforms(None, np.zeros(14))
     >>> bool(T["st_hip"][0, 3] > 0)          # the model's st hip is at +x
     True
@@ -127,6 +129,15 @@ def set_camera(vis, position, target=(0.0, 0.0, 0.0)) -> None:
     vis : meshcat.Visualizer
     position, target : (3,) array_like
         World coordinates (z up).
+
+    Examples
+    --------
+    >>> import meshcat
+    >>> from walkbmi.viz import StaticWindow, set_camera
+    >>> vis = meshcat.Visualizer(window=StaticWindow())
+    >>> set_camera(vis, (2.0, -1.0, 0.5))
+    >>> len(vis.window.commands())
+    1
     """
     x, y, z = np.asarray(position, dtype=float) - np.asarray(target, dtype=float)
     vis["/Cameras/default/rotated/<object>"].set_property("position", [x, z, -y])
@@ -151,6 +162,15 @@ def build_scene(vis, params, extent=None) -> None:
     in ``<body>/visual``: a box torso from the hips up to twice its COM height, an axle
     between the hips, cylinders for thighs and shanks (Meshcat cylinders run along local y, so
     they are turned onto -z), a tetrahedron foot whose sole is the contact triangle.
+
+    Examples
+    --------
+    >>> import meshcat
+    >>> from walkbmi.viz import StaticWindow, build_scene
+    >>> vis = meshcat.Visualizer(window=StaticWindow())
+    >>> build_scene(vis, model.params)
+    >>> len(vis.window.commands()) > 20
+    True
     """
     import meshcat.geometry as g
 
@@ -238,6 +258,16 @@ def animation(params, times, q_world, follow: bool | None = False):
     ------
     ValueError
         If ``times`` and ``q_world`` do not have shapes (F,) and (F, 14).
+
+    Examples
+    --------
+    Two frames of the gait's first pose, 1/30 s apart:
+
+    >>> from walkbmi.viz import animation
+    >>> q = np.tile(gait.phases[1]["q"][0], (2, 1))
+    >>> anim = animation(model.params, np.array([0.0, 1 / 30]), q)
+    >>> anim.default_framerate
+    30.0
     """
     from meshcat.animation import Animation, js_position, js_quaternion
     from meshcat.path import Path
