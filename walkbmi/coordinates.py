@@ -54,7 +54,20 @@ SWAP_LEGS = np.array(list(range(N_BASE))
 
 
 def input_matrix() -> np.ndarray:
-    """Input distribution matrix ``B = [0_{6x8}; I_8]`` of equation (2)."""
+    """Input distribution matrix ``B = [0_{6x8}; I_8]`` of equation (2).
+
+    Returns
+    -------
+    ndarray, shape (14, 8)
+        Zero rows for the six base coordinates, the identity for the eight actuated joints.
+
+    Examples
+    --------
+    >>> from walkbmi.coordinates import input_matrix
+    >>> B = input_matrix()
+    >>> B.shape, bool(np.all(B[:6] == 0)), bool(np.array_equal(B[6:], np.eye(8)))
+    ((14, 8), True, True)
+    """
     B = np.zeros((N_Q, N_U))
     B[N_BASE:, :] = np.eye(N_U)
     return B

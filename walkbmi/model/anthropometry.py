@@ -34,7 +34,17 @@ PARAMETER_NAMES = (
 
 
 class ModelDataError(ValueError):
-    """A model data file is missing a field or holds a physically impossible value."""
+    """A model data file is missing a field or holds a physically impossible value.
+
+    Examples
+    --------
+    >>> from walkbmi.model import ModelDataError, load_parameters
+    >>> try:
+    ...     load_parameters("no-such-data.json")
+    ... except ModelDataError as exc:
+    ...     print(exc)
+    data file not found: no-such-data.json
+    """
 
 
 def default_data_path() -> Path:
@@ -46,7 +56,9 @@ def default_data_path() -> Path:
 class BipedParameters:
     """Validated SI parameters of the 14-DOF biped.
 
-    Attributes
+    Made by :func:`load_parameters`; ``params[name]`` is ``params.values[name]``.
+
+    Parameters
     ----------
     values : dict
         Parameter name -> value in SI units, ordered as :data:`PARAMETER_NAMES`.
@@ -54,6 +66,13 @@ class BipedParameters:
         The subject's height and body mass from the data file.
     data : dict
         The raw data file contents (for provenance).
+
+    Examples
+    --------
+    >>> from walkbmi.model import load_parameters
+    >>> params = load_parameters()
+    >>> params.height_m, params.mass_kg, round(params["l_thigh"], 4)
+    (1.75, 75.0, 0.4287)
     """
 
     values: dict
@@ -65,17 +84,55 @@ class BipedParameters:
         return self.values[name]
 
     def data_hash(self) -> str:
-        """SHA-256 of the canonical JSON of the data file contents."""
+        """SHA-256 of the canonical JSON of the data file contents.
+
+        Returns
+        -------
+        str
+            64 hexadecimal digits; equal for files that differ only in formatting or key order.
+
+        Examples
+        --------
+        >>> from walkbmi.model import load_parameters
+        >>> load_parameters().data_hash()[:16]
+        'ba8d8b94dcf787b7'
+        """
         return hashlib.sha256(canonical_json(self.data).encode()).hexdigest()
 
     def segment_masses(self) -> dict:
-        """Mass of each body in kg (both legs counted), summing to the body mass."""
+        """Mass of each body in kg (both legs counted), summing to the body mass.
+
+        Returns
+        -------
+        dict
+            ``torso``, ``thighs``, ``shanks``, ``feet`` -> kg.
+
+        Examples
+        --------
+        >>> from walkbmi.model import load_parameters
+        >>> masses = load_parameters().segment_masses()
+        >>> {k: round(m, 2) for k, m in masses.items()}, round(sum(masses.values()), 6)
+        ({'torso': 50.85, 'thighs': 15.0, 'shanks': 6.97, 'feet': 2.18}, 75.0)
+        """
         v = self.values
         return {"torso": v["m_torso"], "thighs": 2 * v["m_thigh"],
                 "shanks": 2 * v["m_shank"], "feet": 2 * v["m_foot"]}
 
     def table(self) -> list[tuple[str, float, str]]:
-        """Rows (name, value, unit) for display."""
+        """Rows (name, value, unit) for display.
+
+        Returns
+        -------
+        list of tuple
+            ``(name, value, unit)`` for every parameter, in the order of :data:`PARAMETER_NAMES`.
+
+        Examples
+        --------
+        >>> from walkbmi.model import load_parameters
+        >>> rows = load_parameters().table()
+        >>> len(rows), rows[:2]
+        (29, [('g', 9.81, 'm/s^2'), ('m_torso', 50.85, 'kg')])
+        """
         def unit(n):
             if n == "g":
                 return "m/s^2"
@@ -193,7 +250,30 @@ def parameters_from_data(data: dict) -> BipedParameters:
 
 
 def load_parameters(path: str | Path | None = None) -> BipedParameters:
-    """Load and validate a model data file (the packaged default when ``path`` is None)."""
+    """Load and validate a model data file (the packaged default when ``path`` is None).
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A JSON data file (see the module docstring); default :func:`default_data_path`.
+
+    Returns
+    -------
+    BipedParameters
+        The SI parameters.
+
+    Raises
+    ------
+    ModelDataError
+        If the file is missing, is not valid JSON, lacks a field or holds an impossible value.
+
+    Examples
+    --------
+    >>> from walkbmi.model import load_parameters
+    >>> params = load_parameters()
+    >>> len(params.values), params.values["g"]
+    (29, 9.81)
+    """
     path = Path(path) if path is not None else default_data_path()
     try:
         data = json.loads(path.read_text())
