@@ -32,9 +32,15 @@ def atomic_write(path, mode: str = "wb"):
         The open temporary file. If the ``with`` block raises, it is removed and ``path`` is
         left as it was.
 
+    Raises
+    ------
+    ValueError
+        If ``mode`` is neither ``"wb"`` nor ``"w"``.
+
     Examples
     --------
     >>> import tempfile, pathlib
+    >>> from walkbmi.io import atomic_write
     >>> target = pathlib.Path(tempfile.mkdtemp()) / "a.txt"
     >>> with atomic_write(target, "w") as f:
     ...     _ = f.write("done")
@@ -74,6 +80,7 @@ def write_text(path, text: str) -> Path:
     Examples
     --------
     >>> import tempfile, pathlib
+    >>> from walkbmi.io import write_text
     >>> p = write_text(pathlib.Path(tempfile.mkdtemp()) / "note.txt", "hello")
     >>> p.read_text()
     'hello'
@@ -84,7 +91,27 @@ def write_text(path, text: str) -> Path:
 
 
 def write_bytes(path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically; returns ``path`` (see :func:`write_text`)."""
+    """Write ``data`` to ``path`` atomically (see :func:`atomic_write`).
+
+    Parameters
+    ----------
+    path : str or Path
+        Target file (its folder must exist).
+    data : bytes
+        The content.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from walkbmi.io import write_bytes
+    >>> write_bytes(pathlib.Path(tempfile.mkdtemp()) / "blob.bin", b"ok").read_bytes()
+    b'ok'
+    """
     with atomic_write(path, "wb") as f:
         f.write(data)
     return Path(path)
@@ -110,6 +137,7 @@ def write_json(path, obj, indent: int | None = 2) -> Path:
     Examples
     --------
     >>> import json, tempfile, pathlib
+    >>> from walkbmi.io import write_json
     >>> p = write_json(pathlib.Path(tempfile.mkdtemp()) / "s.json", {"rho": 0.5})
     >>> json.loads(p.read_text())
     {'rho': 0.5}
@@ -135,6 +163,7 @@ def write_npy(path, array) -> Path:
     Examples
     --------
     >>> import tempfile, pathlib
+    >>> from walkbmi.io import write_npy
     >>> p = write_npy(pathlib.Path(tempfile.mkdtemp()) / "A.npy", np.eye(2))
     >>> np.load(p).tolist()
     [[1.0, 0.0], [0.0, 1.0]]
@@ -164,6 +193,7 @@ def write_npz(path, compressed: bool = False, **arrays) -> Path:
     Examples
     --------
     >>> import tempfile, pathlib
+    >>> from walkbmi.io import write_npz
     >>> p = write_npz(pathlib.Path(tempfile.mkdtemp()) / "x.npz", x=np.arange(3))
     >>> np.load(p)["x"].tolist()
     [0, 1, 2]

@@ -39,6 +39,14 @@ class Option:
         ``"store_true"`` or ``"store_false"`` for flags.
     default : object
         :data:`FROM_SIGNATURE` (the stage function's default for ``dest``) or a value.
+
+    Examples
+    --------
+    >>> from walkbmi.registry import FROM_SIGNATURE, Option
+    >>> option = Option("--rho-target", "rho_target", "stop at this rho (default %(default)s)",
+    ...                 type=float)
+    >>> option.default is FROM_SIGNATURE
+    True
     """
 
     flag: str
@@ -51,10 +59,30 @@ class Option:
     def default_for(self, run: Callable) -> Any:
         """The option's default: its own, or that of ``run``'s parameter ``dest``.
 
+        Parameters
+        ----------
+        run : callable
+            The stage function.
+
+        Returns
+        -------
+        object
+            ``default`` unless it is :data:`FROM_SIGNATURE`, else ``run``'s default for ``dest``.
+
         Raises
         ------
         TypeError
             If the default comes from the signature and ``run`` has no such parameter.
+
+        Examples
+        --------
+        >>> from walkbmi.registry import Option
+        >>> def count(out, data=None, n=3):
+        ...     return {"n": n}
+        >>> Option("--n", "n", "how far").default_for(count)
+        3
+        >>> Option("--n", "n", "how far", default=5).default_for(count)
+        5
         """
         if self.default is not FROM_SIGNATURE:
             return self.default
@@ -98,6 +126,15 @@ class Stage:
         Whether ``walkbmi design`` runs it.
     adapt : callable or None
         Turns the parsed option values (a dict by ``dest``) into ``run``'s keywords.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from walkbmi.registry import Option, Stage
+    >>> stage = Stage("count", "count to n", lambda out, data=None, n=3: {"n": n},
+    ...               options=(Option("--n", "n", "how far", type=int),))
+    >>> stage(tempfile.mkdtemp(), n=5)
+    {'n': 5}
     """
 
     name: str
@@ -124,8 +161,37 @@ class Stage:
         return self.run(Path(out), **kwargs)
 
     def finished(self, out: Path, data=None) -> dict | None:
-        """The saved summary of this stage in ``out`` if it is finished and its artifacts are
-        usable for the model of ``data`` (see ``check``), else None."""
+        """The saved summary of this stage in ``out`` if it is finished and usable, else None.
+
+        Finished means that the ``done`` output and the summary exist in ``out`` and that ``check``
+        accepts the artifacts for the model of ``data``.
+
+        Parameters
+        ----------
+        out : Path
+            The output folder.
+        data : str or Path, optional
+            The model data file (None: the packaged one), passed to ``check``.
+
+        Returns
+        -------
+        dict or None
+            The summary read from ``<out>/<name>.json``, or None when the stage must run.
+
+        Examples
+        --------
+        >>> import json, tempfile
+        >>> from pathlib import Path
+        >>> from walkbmi.registry import Stage
+        >>> stage = Stage("count", "count to n", lambda out, data=None, n=3: {"n": n},
+        ...               outputs=("count.json",), done="count.json")
+        >>> out = Path(tempfile.mkdtemp())
+        >>> print(stage.finished(out))
+        None
+        >>> _ = (out / "count.json").write_text(json.dumps(stage(out, n=4)))
+        >>> stage.finished(out)
+        {'n': 4}
+        """
         out = Path(out)
         summary = out / summary_file(self.name)
         if self.done is None or not (out / self.done).exists() or not summary.exists():
@@ -138,7 +204,27 @@ class Stage:
         return json.loads(summary.read_text())
 
     def keywords(self, values: dict) -> dict:
-        """``run``'s keywords from the parsed option values (by ``Option.dest``)."""
+        """``run``'s keywords from the parsed option values (by ``Option.dest``).
+
+        Parameters
+        ----------
+        values : dict
+            Parsed values by ``dest`` (entries for other options are ignored).
+
+        Returns
+        -------
+        dict
+            The keywords, after ``adapt`` when the stage has one.
+
+        Examples
+        --------
+        >>> from walkbmi.registry import Option, Stage
+        >>> stage = Stage("count", "count to n", lambda out, data=None, n=3: {"n": n},
+        ...               options=(Option("--n", "n", "how far", type=int),),
+        ...               adapt=lambda v: {"n": 2 * v["n"]})
+        >>> stage.keywords({"n": 4, "out": "elsewhere"})
+        {'n': 8}
+        """
         values = {o.dest: values[o.dest] for o in self.options}
         return self.adapt(values) if self.adapt is not None else values
 
@@ -146,8 +232,19 @@ class Stage:
 def summary_file(name: str) -> str:
     """The file name of stage ``name``'s JSON summary in the output folder.
 
+    Parameters
+    ----------
+    name : str
+        The stage's name.
+
+    Returns
+    -------
+    str
+        ``"<name>.json"``.
+
     Examples
     --------
+    >>> from walkbmi.registry import summary_file
     >>> summary_file("bmi")
     'bmi.json'
     """
@@ -155,5 +252,23 @@ def summary_file(name: str) -> str:
 
 
 def design_order(stages: dict) -> tuple:
-    """The names of the stages ``walkbmi design`` runs, in registry order."""
+    """The names of the stages ``walkbmi design`` runs, in registry order.
+
+    Parameters
+    ----------
+    stages : dict
+        Name -> :class:`Stage` (:data:`walkbmi.stages.STAGES`).
+
+    Returns
+    -------
+    tuple of str
+        The names of the stages with ``in_design``.
+
+    Examples
+    --------
+    >>> from walkbmi.stages import STAGES
+    >>> from walkbmi.registry import design_order
+    >>> design_order(STAGES)
+    ('model', 'gait', 'orbit', 'poincare', 'bmi', 'simulate', 'replay')
+    """
     return tuple(name for name, s in stages.items() if s.in_design)
