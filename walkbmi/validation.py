@@ -32,7 +32,23 @@ from walkbmi.poincare import section
 
 @dataclass(frozen=True)
 class Perturbation:
-    """The documented off-orbit start (see the module docstring)."""
+    """The documented off-orbit start (see the module docstring).
+
+    Parameters
+    ----------
+    yaw_deg, roll_deg, pitch_deg : float
+        Rotation of the whole robot about the stance heel, in degrees.
+    torso_rate : float
+        Added to the yaw, roll and pitch rates (signs +, -, +), in rad/s.
+    joint_rate : float
+        Added to the eight joint rates (+ stance leg, - swing leg), in rad/s.
+
+    Examples
+    --------
+    >>> from walkbmi.validation import Perturbation
+    >>> Perturbation()
+    Perturbation(yaw_deg=0.3, roll_deg=0.05, pitch_deg=0.1, torso_rate=0.01, joint_rate=0.01)
+    """
 
     yaw_deg: float = 0.3
     roll_deg: float = 0.05
@@ -42,13 +58,56 @@ class Perturbation:
 
 
 def euler_zyx(R) -> tuple[float, float, float]:
-    """(yaw, roll, pitch) with ``R = Rz(yaw) Ry(roll) Rx(pitch)`` (the torso convention)."""
+    """(yaw, roll, pitch) with ``R = Rz(yaw) Ry(roll) Rx(pitch)`` (the torso convention).
+
+    Parameters
+    ----------
+    R : ndarray, shape (3, 3)
+        A rotation matrix.
+
+    Returns
+    -------
+    tuple of float
+        ``(yaw, roll, pitch)`` in rad.
+
+    Examples
+    --------
+    >>> from walkbmi.model.kinematics import rotation
+    >>> from walkbmi.validation import euler_zyx
+    >>> R = rotation("z", 0.3) @ rotation("y", 0.2) @ rotation("x", 0.1)
+    >>> np.round(euler_zyx(R), 6)
+    array([0.3, 0.2, 0.1])
+    """
     return (float(np.arctan2(R[1, 0], R[0, 0])), float(np.arcsin(-R[2, 0])),
             float(np.arctan2(R[2, 1], R[2, 2])))
 
 
 def rotate_about_stance_heel(model, q, R_delta) -> np.ndarray:
-    """The configuration with the whole robot rotated by ``R_delta`` about the stance heel."""
+    """The configuration with the whole robot rotated by ``R_delta`` about the stance heel.
+
+    Parameters
+    ----------
+    model : BipedModel
+        The model.
+    q : array_like, shape (14,)
+        A configuration.
+    R_delta : ndarray, shape (3, 3)
+        The rotation, in world coordinates.
+
+    Returns
+    -------
+    ndarray, shape (14,)
+        The rotated configuration (joint angles unchanged; the stance heel stays where it was).
+
+    Examples
+    --------
+    >>> from walkbmi.model.kinematics import rotation
+    >>> from walkbmi.validation import rotate_about_stance_heel
+    >>> q0 = gait.x_start[:14]
+    >>> q = rotate_about_stance_heel(model, q0, rotation("z", 0.1))
+    >>> bool(np.allclose(model.point("st_h", q), model.point("st_h", q0))), round(q[3] - q0[3], 6)
+    (True, 0.1)
+    """
     q = np.array(q, dtype=float)
     heel = model.point("st_h", q)
     o, R = model.torso_frame(q)
@@ -63,7 +122,32 @@ def _swing_height(model, q) -> float:
 
 
 def perturbed_start(hybrid, x_start, perturbation: Perturbation = Perturbation()) -> np.ndarray:
-    """The perturbed phase-1 state from the orbit's phase-1 start ``x_start``."""
+    """The perturbed phase-1 state from the orbit's phase-1 start ``x_start``.
+
+    Of the four sign choices of roll and pitch the one that lifts the swing foot highest is
+    taken; the velocity is projected onto phase 1's admissible velocities.
+
+    Parameters
+    ----------
+    hybrid : walkbmi.hybrid.HybridModel
+        The hybrid model (its phase-1 domain).
+    x_start : ndarray, shape (28,)
+        The orbit's state at the start of phase 1.
+    perturbation : Perturbation
+        The perturbation.
+
+    Returns
+    -------
+    ndarray, shape (28,)
+        The perturbed state.
+
+    Examples
+    --------
+    >>> from walkbmi.validation import perturbed_start
+    >>> x = perturbed_start(hybrid, gait.x_start)
+    >>> np.degrees(x[3:6] - gait.x_start[3:6]).round(3)    # yaw, roll, pitch
+    array([ 0.3  ,  0.049, -0.1  ])
+    """
     model = hybrid.model
     p = perturbation
     q0, qd0 = np.asarray(x_start[:N_Q]), np.asarray(x_start[N_Q:])
@@ -86,7 +170,43 @@ def perturbed_start(hybrid, x_start, perturbation: Perturbation = Perturbation()
 
 @dataclass
 class ValidationResult:
-    """A closed-loop run: status, section distances per step, and the admissibility report."""
+    """A closed-loop run: status, section distances per step, and the admissibility report.
+
+    Parameters
+    ----------
+    status : str
+        ``"completed"`` or ``"fell"`` (the rollout's status).
+    reason : str
+        Why a fall ended the run (empty otherwise).
+    steps : int
+        Steps completed.
+    distances : list of float
+        ``|sigma(x_k) - sigma(x*)|`` at every crossing of S_{1->2}.
+    rate : float or None
+        :func:`decay_rate` of the distances.
+    final_distance : float or None
+        The last distance.
+    admissible : bool
+        Whether no admissibility condition was violated.
+    violations : list of walkbmi.hybrid.admissibility.Violation
+        The violations (the simulators hold contacts bilaterally and carry on).
+    extremes : dict
+        Worst value of each admissibility quantity.
+    seconds : float
+        Time of the rollout.
+    perturbation : dict
+        The :class:`Perturbation` as a dict.
+    trajectory : walkbmi.hybrid.simulator.Trajectory, optional
+        The walk.
+
+    Examples
+    --------
+    >>> from walkbmi.control import default_xi_path, load_xi
+    >>> from walkbmi.validation import validate
+    >>> result = validate(orbit, load_xi(default_xi_path(), orbit), n_steps=1)
+    >>> result.status, result.steps, round(result.distances[0], 4)
+    ('completed', 1, 0.0876)
+    """
 
     status: str
     reason: str
@@ -102,7 +222,28 @@ class ValidationResult:
     trajectory: object = field(repr=False, default=None)
 
     def summary(self, suffix: str = "") -> dict:
-        """The figures as a flat dict, each key with ``suffix`` appended."""
+        """The figures as a flat dict, each key with ``suffix`` appended.
+
+        Parameters
+        ----------
+        suffix : str
+            Appended to every key (e.g. ``"_xi0"`` for the comparison run).
+
+        Returns
+        -------
+        dict
+            ``status``, ``reason``, ``steps``, ``rate``, ``final_distance``, ``admissible``,
+            ``extremes``, ``seconds``, ``distances``, the first ten ``violations`` as text and the
+            ``violating_steps``.
+
+        Examples
+        --------
+        >>> from walkbmi.control import xi0
+        >>> from walkbmi.validation import validate
+        >>> summary = validate(orbit, xi0(), n_steps=1).summary("_xi0")
+        >>> summary["steps_xi0"], summary["violating_steps_xi0"]
+        (1, [0])
+        """
         keys = ("status", "reason", "steps", "rate", "final_distance", "admissible", "extremes",
                 "seconds", "distances")
         out = {k + suffix: getattr(self, k) for k in keys}
@@ -112,8 +253,29 @@ class ValidationResult:
 
 
 def decay_rate(distances, floor: float = 1e-7) -> float | None:
-    """Geometric decay rate per step: least-squares slope of ``log d_k`` over the steps before
-    the distance reaches ``floor`` (the integration error), skipping the first 3 (transient)."""
+    """Geometric decay rate per step of the section distances.
+
+    The least-squares slope of ``log d_k`` over the steps before the distance reaches
+    ``floor`` (the integration error), skipping the first 3 (transient).
+
+    Parameters
+    ----------
+    distances : array_like
+        Section distances per step.
+    floor : float
+        Distances at or below it are not used.
+
+    Returns
+    -------
+    float or None
+        ``exp(slope)``; None with fewer than 3 usable distances.
+
+    Examples
+    --------
+    >>> from walkbmi.validation import decay_rate
+    >>> round(decay_rate([0.5 ** k for k in range(10)]), 12), decay_rate([1.0, 0.5])
+    (0.5, None)
+    """
     d = np.asarray(distances, dtype=float)
     k = np.arange(len(d))
     keep = (k >= 3) & (d > floor) & np.isfinite(d)
@@ -128,6 +290,40 @@ def validate(orbit, xi, n_steps: int = 100, perturbation: Perturbation = Perturb
     """Walk ``n_steps`` steps under ``Gamma(., xi)`` from :func:`perturbed_start`.
 
     A fall is a result (``status == "fell"`` with the reason and step), not an exception.
+
+    Parameters
+    ----------
+    orbit : walkbmi.poincare.Orbit
+        The orbit (its closed loop and fixed point).
+    xi : ndarray, shape (275,)
+        Controller parameters.
+    n_steps : int
+        Steps to walk.
+    perturbation : Perturbation
+        The off-orbit start.
+    h : float
+        Step of the rollout's integrator, in s (when ``rollout`` is not given).
+    progress : bool
+        Show a progress bar.
+    rollout : walkbmi.control.rollout.Rollout, optional
+        A rollout of ``orbit.closed_loop`` to reuse (its compiled functions).
+
+    Returns
+    -------
+    ValidationResult
+        Status, distances, decay rate and the admissibility report.
+
+    Examples
+    --------
+    >>> from walkbmi.control import default_xi_path, load_xi
+    >>> from walkbmi.validation import validate
+    >>> result = validate(orbit, load_xi(default_xi_path(), orbit), n_steps=1)
+    >>> result.status, round(result.distances[0], 4), result.admissible
+    ('completed', 0.0876, False)
+
+    The paper's 100 steps (``walkbmi simulate``; about a minute):
+
+    >>> result = validate(orbit, load_xi(default_xi_path(), orbit))    # doctest: +SKIP
     """
     from walkbmi.control.rollout import Rollout
     from walkbmi.poincare.map import poincare_map
@@ -152,7 +348,27 @@ def validate(orbit, xi, n_steps: int = 100, perturbation: Perturbation = Perturb
 
 
 def save_trajectory(path, trajectory) -> None:
-    """The segments (phase, step, t, x) and events of a walk, for the replay."""
+    """Write the segments (phase, step, t, x) and events of a walk, for the replay.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.npz`` file (written atomically).
+    trajectory : walkbmi.hybrid.simulator.Trajectory
+        The walk (inputs and forces are not kept).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from walkbmi.validation import load_trajectory, save_trajectory
+    >>> traj = hybrid.simulate(gait.x_start, gait.open_loop_controller(), n_steps=1)
+    >>> path = Path(tempfile.mkdtemp()) / "walk.npz"
+    >>> save_trajectory(path, traj)
+    >>> again = load_trajectory(path)
+    >>> len(again.segments) == len(traj.segments), again.status == traj.status
+    (True, True)
+    """
     arrays = {}
     for k, seg in enumerate(trajectory.segments):
         arrays[f"t{k}"], arrays[f"x{k}"] = seg.t, seg.x
@@ -167,7 +383,29 @@ def save_trajectory(path, trajectory) -> None:
 
 
 def load_trajectory(path):
-    """Inverse of :func:`save_trajectory` (inputs and forces are not kept)."""
+    """Inverse of :func:`save_trajectory` (inputs and forces are not kept).
+
+    Parameters
+    ----------
+    path : str or Path
+        A file written by :func:`save_trajectory`.
+
+    Returns
+    -------
+    walkbmi.hybrid.simulator.Trajectory
+        Segments (without inputs and forces), events, status and steps.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from walkbmi.validation import load_trajectory, save_trajectory
+    >>> traj = hybrid.simulate(gait.x_start, gait.open_loop_controller(), n_steps=1)
+    >>> path = Path(tempfile.mkdtemp()) / "walk.npz"
+    >>> save_trajectory(path, traj)
+    >>> bool(np.array_equal(load_trajectory(path).segments[0].x, traj.segments[0].x))
+    True
+    """
     from walkbmi.hybrid.simulator import Event, Segment, Trajectory
 
     with np.load(path, allow_pickle=False) as z:
