@@ -39,7 +39,7 @@ from numpydoc import docscrape  # the dev extra installs numpydoc
 SUBPACKAGES = ["model", "gait", "control", "poincare", "bmi", "viz"]
 #: top-level modules (the bottom layers and the pipeline's own): all their public functions
 #: and classes are checked
-TOP_LEVEL = ["coordinates", "compiled", "jsonable", "io", "registry", "validation"]
+TOP_LEVEL = ["coordinates", "compiled", "jsonable", "io", "registry", "validation", "stages"]
 
 
 #: files that still cite the DESIGN.md that is not in the repository; TODO(issue 11): empty

@@ -36,7 +36,31 @@ def _file_pyplot():
 
 
 def check_writable(out: Path) -> Path:
-    """Create the output folder and make sure it is writable, with a clear error if not."""
+    """Create the output folder and make sure it is writable, with a clear error if not.
+
+    Parameters
+    ----------
+    out : Path
+        The output folder (parents are created).
+
+    Returns
+    -------
+    Path
+        ``out``.
+
+    Raises
+    ------
+    OSError
+        If the folder cannot be created or written to.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from walkbmi.stages import check_writable
+    >>> check_writable(Path(tempfile.mkdtemp()) / "out" / "deeper").is_dir()
+    True
+    """
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -53,8 +77,43 @@ def model_stage(out: Path, data=None, regenerate: bool = False, urdf=None,
     """Build (or regenerate) the model, export the URDF, cross-check against Pinocchio.
 
     Writes ``model.json`` (this summary), ``walkbmi_biped.urdf`` and ``figures/model.png`` to
-    ``out``. Returns the summary: ``n_q``, ``m``, ``mass_kg``, ``height_m``, ``generated_hash``,
-    ``crosscheck`` (or None without Pinocchio), ``derive_seconds`` when it derived.
+    ``out``.
+
+    Parameters
+    ----------
+    out : Path
+        The output folder.
+    data : str or Path, optional
+        The model data file (default: the packaged one).
+    regenerate : bool
+        Derive and generate the model code again (minutes) instead of loading it.
+    urdf : str or Path, optional
+        Where to write the URDF (default ``out/walkbmi_biped.urdf``).
+    n_states : int
+        Random states of the Pinocchio cross-check.
+    seed : int, optional
+        Seed of those states.
+    progress : optional
+        Accepted for the command line; unused.
+
+    Returns
+    -------
+    dict
+        ``n_q``, ``m``, ``mass_kg``, ``height_m``, ``total_mass_kg``, ``generated_hash``,
+        ``urdf``, ``load_seconds``, ``crosscheck`` (or None without Pinocchio, with a
+        ``crosscheck_note``), and the derivation's seconds when it regenerated.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from walkbmi.stages import model_stage
+    >>> out = Path(tempfile.mkdtemp())
+    >>> summary = model_stage(out, n_states=2, seed=0)
+    >>> summary["generated_hash"] == model.hash, summary["mass_kg"]
+    (True, 75.0)
+    >>> sorted(p.name for p in out.iterdir())
+    ['figures', 'model.json', 'walkbmi_biped.urdf']
     """
     from walkbmi.model.anthropometry import load_parameters
     from walkbmi.model.codegen import write_module
@@ -93,7 +152,29 @@ def model_stage(out: Path, data=None, regenerate: bool = False, urdf=None,
 
 
 def gait_summary(gait, path) -> dict:
-    """The ``walkbmi gait --json`` figures of a gait."""
+    """The ``walkbmi gait --json`` figures of a gait.
+
+    Parameters
+    ----------
+    gait : walkbmi.gait.Gait
+        A gait made by :func:`walkbmi.gait.make_gait` (its metadata has the solver's and the
+        verification's records).
+    path : str or Path
+        Where the gait file is (recorded as ``gait_file``).
+
+    Returns
+    -------
+    dict
+        IPOPT's status, iterations and time split, the speed, step length and durations, the
+        periodicity errors and the admissibility figures of the verification.
+
+    Examples
+    --------
+    >>> from walkbmi.stages import gait_summary
+    >>> summary = gait_summary(gait, "gait.npz")
+    >>> summary["status"], summary["speed_mps"], round(summary["step_length_m"], 3)
+    ('Solve_Succeeded', 0.8, 0.4)
+    """
     md = gait.metadata
     s, v = md["solver"], md["verification"]
     evaluations = sum(s[k] for k in ("t_wall_nlp_f", "t_wall_nlp_g", "t_wall_nlp_grad_f",
@@ -125,10 +206,35 @@ def gait_summary(gait, path) -> dict:
 
 def gait_stage(out: Path, speed: float | None = None, data=None, progress: bool = True) -> dict:
     """Optimize, polish and verify a gait; write ``gait.npz`` and ``gait.json`` to ``out``.
-    ``speed`` (m/s) defaults to that of :class:`walkbmi.gait.nlp.GaitOptions`.
 
     Nothing is written unless the gait passed its verification, so a failed or interrupted run
     never replaces a good gait file.
+
+    Parameters
+    ----------
+    out : Path
+        The output folder.
+    speed : float, optional
+        Walking speed in m/s (default that of :class:`walkbmi.gait.GaitOptions`).
+    data : str or Path, optional
+        The model data file (default: the packaged one).
+    progress : bool
+        Show IPOPT's iterations as a progress bar.
+
+    Returns
+    -------
+    dict
+        :func:`gait_summary` of the new gait.
+
+    Examples
+    --------
+    The NLP takes minutes (``walkbmi gait``):
+
+    >>> from pathlib import Path
+    >>> from walkbmi.stages import STAGES, gait_stage
+    >>> summary = gait_stage(Path("out"))                                 # doctest: +SKIP
+    >>> STAGES["gait"].outputs
+    ('gait.json', 'gait.npz')
     """
     from walkbmi.gait.generate import make_gait
     from walkbmi.gait.gaitfile import save_gait
@@ -177,8 +283,33 @@ def _load_gait_for(model, out: Path):
 def orbit_stage(out: Path, data=None, log=None) -> dict:
     """Build the invariant closed-loop orbit from the gait; write ``orbit.npz``, ``orbit.json``.
 
-    Keys: ``fixed_point_residual``, ``invariance_error`` (largest fixed-point displacement over
-    three random xi near xi0), ``control_invariance_error``, ``periods_s``, ``seconds``.
+    The gait is ``out/gait.npz`` if there is one, else the packaged gait.
+
+    Parameters
+    ----------
+    out : Path
+        The output folder.
+    data : str or Path, optional
+        The model data file (default: the packaged one).
+    log : callable, optional
+        Receives a line per Newton iterate.
+
+    Returns
+    -------
+    dict
+        ``fixed_point_residual``, ``newton_history``, ``invariance_error`` (largest fixed-point
+        displacement over three random xi near xi0), ``control_invariance_error``,
+        ``periods_s``, ``seconds``, ``orbit_file``.
+
+    Examples
+    --------
+    Newton on the closed-loop map takes minutes (``walkbmi orbit``):
+
+    >>> from pathlib import Path
+    >>> from walkbmi.stages import STAGES, orbit_stage
+    >>> summary = orbit_stage(Path("out"))                                # doctest: +SKIP
+    >>> STAGES["orbit"].outputs
+    ('orbit.json', 'orbit.npz')
     """
     import numpy as np
 
@@ -224,9 +355,37 @@ def _load_orbit_for(model, out: Path):
 def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool = True) -> dict:
     """A(xi) (xi0 unless ``xi_file``) by variational equations, checked by finite differences.
 
-    Keys: ``section_dim``, ``spectral_radius``, ``eigenvalues`` ([re, im] pairs),
-    ``fd_relative_error``, ``jacobian_seconds`` (including the once-per-orbit setup),
-    ``jacobian_seconds_per_xi``, ``finite_difference_seconds``.
+    The orbit is ``out/orbit.npz`` if there is one, else the packaged orbit. Writes ``A.npy``
+    and ``poincare.json``.
+
+    Parameters
+    ----------
+    out : Path
+        The output folder.
+    data : str or Path, optional
+        The model data file (default: the packaged one).
+    xi_file : str or Path, optional
+        A xi file (:func:`walkbmi.control.load_xi`); default xi0.
+    finite_differences : bool
+        Also compute A by finite differences (about 30 s) and report the relative error.
+
+    Returns
+    -------
+    dict
+        ``section_dim``, ``spectral_radius``, ``eigenvalues`` ([re, im] pairs, largest modulus
+        first), ``jacobian_seconds`` (including the once-per-orbit setup),
+        ``jacobian_seconds_per_xi``; with finite differences also ``fd_relative_error``,
+        ``finite_difference_seconds`` and ``speedup_vs_finite_differences``.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> from walkbmi.stages import STAGES, poincare_stage
+    >>> summary = poincare_stage(Path("out"))                             # doctest: +SKIP
+    >>> round(summary["spectral_radius"], 4)                               # doctest: +SKIP
+    0.9422
+    >>> STAGES["poincare"].outputs
+    ('poincare.json', 'A.npy')
     """
     import numpy as np
 
@@ -264,18 +423,63 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
 def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
               max_iterations: int = BMI_DEFAULTS.max_iterations, w: float = BMI_DEFAULTS.w,
               mu: float = BMI_DEFAULTS.mu, log=None) -> dict:
-    """The iterative BMI from xi0 on the orbit in ``out`` (or the packaged one); resumes from
-    ``out/bmi_checkpoint.npz``. The defaults are :data:`walkbmi.bmi.settings.BMI_DEFAULTS`
-    (the other settings of :func:`walkbmi.bmi.iteration.run_bmi` keep theirs). Writes ``xi_star.npz`` (:mod:`walkbmi.control.xifile`),
-    ``bmi.json`` and ``figures/bmi_rho.png``.
+    """The iterative BMI from xi0 on the orbit in ``out`` (or the packaged one).
 
-    Keys: ``iterations``, ``rho`` (one per iterate, xi0 first), ``rho_predicted``,
-    ``converged``, ``seconds_per_iteration``, ``sensitivity_seconds``, ``sdp_seconds``,
-    ``theorem1_in_hull``, ``theorem1_distance``, ``rejected_steps``, ``xi_file``,
-    ``gain_deviation_Nm`` (rms feedback-gain change from xi0 along the orbit, per iterate),
-    ``decoupling_conditioning`` (smallest sigma_min/sigma_max of H_i E_i per phase at xi*),
-    ``orbit_drift`` (max |P(x*, xi*) - x*|: the orbit's invariance, Assumption 3) and
-    ``orbit_control_error_Nm`` (largest |Gamma(x, xi*) - Gamma(x, xi0)| along the orbit).
+    It resumes from ``out/bmi_checkpoint.npz``. The defaults are
+    :data:`walkbmi.bmi.BMI_DEFAULTS` (the other settings of :func:`walkbmi.bmi.run_bmi` keep
+    theirs). Writes ``xi_star.npz`` (:mod:`walkbmi.control.xifile`), ``bmi.json`` and
+    ``figures/bmi_rho.png``.
+
+    Parameters
+    ----------
+    out : Path
+        The output folder.
+    data : str or Path, optional
+        The model data file (default: the packaged one).
+    rho_target : float
+        Stop when the true spectral radius is at most this.
+    max_iterations : int
+        Most accepted BMI iterations.
+    w : float
+        Weight of -gamma against the step size in the cost (19); must be positive.
+    mu : float
+        Weight of the feedback-gain penalty.
+    log : callable, optional
+        Receives a line per iteration.
+
+    Returns
+    -------
+    dict
+        ``iterations``, ``rho`` (one per iterate, xi0 first), ``rho_predicted``,
+        ``converged``, ``rho_target``, ``gamma``, ``eta``, ``seconds_per_iteration``,
+        ``sensitivity_seconds``, ``sdp_seconds``, ``bmi_seconds``, ``theorem1_in_hull``,
+        ``theorem1_distance``, ``theorem1_relative_distance``, ``rejected_steps``,
+        ``gain_deviation_Nm`` (rms feedback-gain change from xi0 along the orbit, per iterate),
+        ``decoupling_conditioning`` (smallest sigma_min/sigma_max of H_i E_i per phase at xi*),
+        ``orbit_drift`` (max |P(x*, xi*) - x*|: the orbit's invariance, Assumption 3),
+        ``orbit_control_error_Nm`` (largest |Gamma(x, xi*) - Gamma(x, xi0)| along the orbit) and
+        ``xi_file``.
+
+    Raises
+    ------
+    ValueError
+        If ``w`` is not positive.
+
+    Examples
+    --------
+    The packaged design (``walkbmi bmi``; about a minute):
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from walkbmi.stages import bmi_stage
+    >>> summary = bmi_stage(Path("out"))                                  # doctest: +SKIP
+    >>> [round(r, 4) for r in summary["rho"]]                              # doctest: +SKIP
+    [0.9422, 0.8933, 0.8287, 0.7474]
+    >>> try:
+    ...     bmi_stage(Path(tempfile.mkdtemp()), w=0.0)
+    ... except ValueError as exc:
+    ...     print(exc)
+    weight w must be positive, got 0.0
     """
     import numpy as np
 
@@ -338,16 +542,47 @@ def _load_xi_for(orbit, out: Path, xi_file=None):
 
 def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
                    perturbation=None, compare_xi0: bool = True, progress: bool = True) -> dict:
-    """The closed-loop validation of :mod:`walkbmi.validation` with xi* (and xi0 for
-    comparison) from the same perturbed start. Writes ``simulate.json``, ``closed_loop.npz``
-    (the xi* walk, for ``walkbmi replay``), ``figures/phase_portraits.png`` (the paper's Fig. 2),
-    ``figures/phase_portraits_xi0.png`` and ``figures/poincare_distance.png``.
+    """The closed-loop validation of :mod:`walkbmi.validation` with xi* (and xi0) from one start.
 
-    Keys: ``steps``, ``status_xi_star``, ``reason_xi_star``, ``final_distance_xi_star``,
-    ``rate_xi_star``, ``rho_xi_star``, ``admissible_xi_star``, ``violations_xi_star``,
-    ``extremes_xi_star``, ``fell_with_xi0``, ``status_xi0``, ``reason_xi0``, ``steps_xi0``,
-    ``final_distance_xi0``, ``rate_xi0``, ``rho_xi0``, ``perturbation``, ``simulate_seconds``
-    (the xi* run), ``xi_file``.
+    xi* is ``xi_file``, else ``out/xi_star.npz``, else the packaged design. Writes
+    ``simulate.json``, ``closed_loop.npz`` (the xi* walk, for ``walkbmi replay``),
+    ``figures/phase_portraits.png`` (the paper's Fig. 2), ``figures/phase_portraits_xi0.png``
+    and ``figures/poincare_distance.png``.
+
+    Parameters
+    ----------
+    out : Path
+        The output folder.
+    data : str or Path, optional
+        The model data file (default: the packaged one).
+    xi_file : str or Path, optional
+        The xi* to validate.
+    n_steps : int
+        Steps of each walk.
+    perturbation : walkbmi.validation.Perturbation, optional
+        The off-orbit start (default ``Perturbation()``).
+    compare_xi0 : bool
+        Also walk with xi0.
+    progress : bool
+        Show progress bars.
+
+    Returns
+    -------
+    dict
+        ``steps``, ``perturbation``, ``xi_file``, the :meth:`ValidationResult.summary
+        <walkbmi.validation.ValidationResult.summary>` of each run with the suffix ``_xi_star``
+        (and ``_xi0``), ``rho_xi_star`` (and ``rho_xi0``), ``simulate_seconds`` (the xi* run)
+        and, with xi0, ``fell_with_xi0``.
+
+    Examples
+    --------
+    Two 100-step walks (``walkbmi simulate``; about two minutes):
+
+    >>> from pathlib import Path
+    >>> from walkbmi.stages import STAGES, simulate_stage
+    >>> summary = simulate_stage(Path("out"))                             # doctest: +SKIP
+    >>> STAGES["simulate"].outputs[:2]
+    ('simulate.json', 'closed_loop.npz')
     """
     import numpy as np
 
@@ -394,8 +629,42 @@ def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
 
 
 def replay_stage(out: Path, data=None, fps: float = 30.0) -> dict:
-    """Meshcat replay of the walk in ``out/closed_loop.npz`` (from ``walkbmi simulate``) as the
-    offline page ``figures/walk.html``. Keys: ``replay_file``, ``frames``, ``bytes``."""
+    """Meshcat replay of the walk in ``out/closed_loop.npz`` as the offline page ``figures/walk.html``.
+
+    Parameters
+    ----------
+    out : Path
+        The output folder (``walkbmi simulate`` writes the walk there).
+    data : str or Path, optional
+        The model data file (default: the packaged one).
+    fps : float
+        Frame rate of the replay.
+
+    Returns
+    -------
+    dict
+        ``replay_file``, ``frames``, ``bytes``.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``out`` has no ``closed_loop.npz``.
+
+    Examples
+    --------
+    One open-loop step of the gait, saved as ``simulate_stage`` would:
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from walkbmi.stages import replay_stage
+    >>> from walkbmi.validation import save_trajectory
+    >>> out = Path(tempfile.mkdtemp())
+    >>> traj = hybrid.simulate(gait.x_start, gait.open_loop_controller(), n_steps=1)
+    >>> save_trajectory(out / "closed_loop.npz", traj)
+    >>> summary = replay_stage(out, fps=15.0)
+    >>> Path(summary["replay_file"]).name, summary["frames"] > 5
+    ('walk.html', True)
+    """
     from walkbmi.model.numeric import BipedModel
     from walkbmi.validation import load_trajectory
     from walkbmi.viz.replay import world_configurations, write_html
@@ -413,9 +682,36 @@ def replay_stage(out: Path, data=None, fps: float = 30.0) -> dict:
 
 
 def figures_stage(out: Path = Path("figures"), replay_steps: int = 10, progress=None) -> dict:
-    """The reference figures of README from the packaged artifacts, and a short replay page
-    (``replay_steps`` steps), into ``out`` (:func:`walkbmi.viz.reference.write_reference_figures`).
-    Returns its summary."""
+    """The reference figures of README and a short replay page, into ``out``.
+
+    From the packaged artifacts (:func:`walkbmi.viz.write_reference_figures`).
+
+    Parameters
+    ----------
+    out : Path
+        The output folder (the repository's copy is ``figures/``).
+    replay_steps : int
+        Steps of the xi* walk in the replay page.
+    progress : None, bool or callable
+        True prints a line per figure; a callable receives each line.
+
+    Returns
+    -------
+    dict
+        The summary of :func:`walkbmi.viz.write_reference_figures`.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from walkbmi.stages import figures_stage
+    >>> summary = figures_stage(Path("figures"))                          # doctest: +SKIP
+    >>> try:
+    ...     figures_stage(Path(tempfile.mkdtemp()), replay_steps=0)
+    ... except ValueError as exc:
+    ...     print(exc)
+    replay_steps must be in 1..100, got 0
+    """
     from walkbmi.viz.reference import write_reference_figures
 
     out = check_writable(out)
