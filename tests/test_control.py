@@ -4,23 +4,12 @@ import pytest
 
 from walkbmi.control.desired import fit_piecewise
 from walkbmi.control.params import N_XI, XiError, check_xi, pack, unpack, xi0
-from walkbmi.coordinates import N_Q
 from walkbmi.poincare import section
 
 
-@pytest.fixture(scope="module")
-def orbit(model):
-    from walkbmi.poincare.orbit import default_orbit_path, load_orbit
-    from walkbmi.hybrid import HybridModel
-
-    return load_orbit(default_orbit_path(), HybridModel(model))
-
-
-@pytest.fixture(scope="module")
-def jac(orbit):
-    from walkbmi.poincare.variational import PoincareJacobian
-
-    return PoincareJacobian(orbit)
+@pytest.fixture
+def jac(poincare_jacobian):  # the shared one (conftest)
+    return poincare_jacobian
 
 
 def test_xi_packing_roundtrip_and_xi0():
@@ -76,6 +65,7 @@ def test_orbit_lies_on_the_section(orbit, model):
     np.testing.assert_allclose(x, orbit.x_star, atol=1e-10)
 
 
+@pytest.mark.slow
 def test_jacobian_matches_finite_differences(orbit, jac):
     from walkbmi.poincare.orbit import fd_section_jacobian
 

@@ -1,22 +1,15 @@
 """The gait: the committed default re-simulates as a periodic, admissible orbit of the hybrid
 model; files from other models are refused; bad requests fail clearly; the full optimization
 (run once here, through the CLI) reproduces the committed gait."""
-import json
 import shutil
 
 import numpy as np
 import pytest
 
-from walkbmi.coordinates import N_Q
 from walkbmi.gait.gaitfile import GaitFileError, default_gait_path, load_gait, save_gait
 from walkbmi.gait.generate import verify_exact
 from walkbmi.gait.nlp import GaitOptions, GaitSolveError, solve_gait
 from walkbmi.gait.verify import input_interpolant
-
-
-@pytest.fixture(scope="module")
-def gait(model):
-    return load_gait(default_gait_path(), model)
 
 
 @pytest.fixture(scope="module")

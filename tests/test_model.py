@@ -1,7 +1,5 @@
 """The biped model against independent references: Pinocchio, finite differences, energy."""
 import json
-import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -190,7 +190,7 @@ def write_reference_figures(out: Path, replay_steps: int = 10, progress=None) ->
     say("orbit, xi*, rho(A)")
     orbit = load_orbit(default_orbit_path(), HybridModel(model))
     xi_star = load_xi(default_xi_path(), orbit)
-    pj = PoincareJacobian(orbit)
+    pj = PoincareJacobian.from_orbit(orbit)
     xis = {"xi_star": xi_star, "xi0": xi0()}
     names = {"xi_star": "xi*", "xi0": "xi0"}
     rollout = Rollout(orbit.closed_loop)
