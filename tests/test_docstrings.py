@@ -15,7 +15,8 @@ as a reader would with ``model = BipedModel()``, ``hybrid = HybridModel(model)``
 ``gait = load_gait(default_gait_path(), model)`` and
 ``orbit = load_orbit(default_orbit_path(), HybridModel(model))`` (the packaged orbit, on a
 hybrid model of its own: loading it sets the heel-lift guard) and its variational Jacobian
-``pj = PoincareJacobian(orbit)`` (3 s to build).
+``pj = PoincareJacobian.from_orbit(orbit)`` (seconds to set up): the session's fixtures of
+tests/conftest.py.
 """
 from __future__ import annotations
 
@@ -41,10 +42,6 @@ SUBPACKAGES = ["model", "gait", "control", "poincare", "bmi", "viz"]
 #: and classes are checked
 TOP_LEVEL = ["coordinates", "compiled", "jsonable", "io", "registry", "validation", "stages"]
 
-
-#: files that still cite the DESIGN.md that is not in the repository; TODO(issue 11): empty
-#: once the branches owning them replace the citations
-CITES_DESIGN_MD_PENDING = {"walkbmi/hybrid/domains.py", "walkbmi/poincare/sensitivity.py"}
 
 ROOT = Path(__file__).resolve().parents[1]
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
@@ -195,16 +192,10 @@ def test_numpydoc(obj):
 
 
 @pytest.fixture(scope="module")
-def namespace(model):
-    from walkbmi.gait import default_gait_path, load_gait
-    from walkbmi.hybrid import HybridModel
-    from walkbmi.poincare import default_orbit_path, load_orbit
-    from walkbmi.poincare.variational import PoincareJacobian
-
-    orbit = load_orbit(default_orbit_path(), HybridModel(model))
-    return {"np": np, "model": model, "hybrid": HybridModel(model),
-            "gait": load_gait(default_gait_path(), model),
-            "orbit": orbit, "pj": PoincareJacobian(orbit)}
+def namespace(model, hybrid, gait, orbit, poincare_jacobian):
+    """The objects the examples may use (the session's shared fixtures of conftest.py)."""
+    return {"np": np, "model": model, "hybrid": hybrid, "gait": gait, "orbit": orbit,
+            "pj": poincare_jacobian}
 
 
 def _run(tests) -> tuple:
@@ -255,4 +246,4 @@ def test_no_module_cites_the_missing_design_md():
     for path in sorted((ROOT / "walkbmi").rglob("*.py")):
         if re.search(r"DESIGN\.md", path.read_text()):
             citing.add(path.relative_to(ROOT).as_posix())
-    assert citing == CITES_DESIGN_MD_PENDING
+    assert not citing, sorted(citing)
