@@ -627,7 +627,9 @@ def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
 
 
 def replay_stage(out: Path, data=None, fps: float = 30.0) -> dict:
-    """Meshcat replay of the walk in ``out/closed_loop.npz`` as the offline page ``figures/walk.html``.
+    """Meshcat replay of the walk in ``out/closed_loop.npz`` as the page ``figures/walk.html``.
+
+    The page plays offline (:func:`walkbmi.viz.write_html`).
 
     Parameters
     ----------

@@ -133,7 +133,7 @@ def lyapunov_W(A, delta=D.delta):
 
 
 def balance(A, Abar):
-    """Diagonal similarity ``D^-1 A D`` (and the same for every A-bar_k) balancing A's rows and columns.
+    """Diagonal similarity ``D^-1 A D`` (and ``D^-1 Abar_k D``) that balances A's rows and columns.
 
     The section coordinates mix angles and rates, and an unbalanced A makes the LMIs badly
     conditioned. Eigenvalues, and so the BMI's meaning, are unchanged.
