@@ -10,9 +10,13 @@ those in the checked modules' own docstrings) then run as doctests, with ELLIPSI
 NORMALIZE_WHITESPACE and numpy's legacy scalar printing. ``# doctest: +SKIP`` is kept for calls
 that take minutes (the gait NLP), each saying so.
 
-Examples may use ``np`` and, to stay under a second each, three objects this test builds once,
-as a reader would with ``model = BipedModel()``, ``hybrid = HybridModel(model)`` and
-``gait = load_gait(default_gait_path(), model)``.
+Examples may use ``np`` and, to stay under a second each, five objects this test builds once,
+as a reader would with ``model = BipedModel()``, ``hybrid = HybridModel(model)``,
+``gait = load_gait(default_gait_path(), model)`` and
+``orbit = load_orbit(default_orbit_path(), HybridModel(model))`` (the packaged orbit, on a
+hybrid model of its own: loading it sets the heel-lift guard) and its variational Jacobian
+``pj = PoincareJacobian.from_orbit(orbit)`` (seconds to set up): the session's fixtures of
+tests/conftest.py.
 """
 from __future__ import annotations
 
@@ -31,28 +35,13 @@ import pytest
 
 from numpydoc import docscrape  # the dev extra installs numpydoc
 
-#: subpackages whose exports are checked; TODO(issue 11): add "hybrid", "poincare", "bmi" and
-#: "viz" once the branches that change them are merged and they are documented
-SUBPACKAGES = ["model", "gait", "control"]
-#: modules at the bottom of the layers: all their public functions and classes are checked
-TOP_LEVEL = ["coordinates", "compiled", "jsonable"]
+#: subpackages whose exports are checked; TODO(issue 11): add "hybrid" once the branch that
+#: changes it is merged and it is documented (walkbmi.poincare exports only the orbit so far)
+SUBPACKAGES = ["model", "gait", "control", "poincare", "bmi", "viz"]
+#: top-level modules (the bottom layers and the pipeline's own): all their public functions
+#: and classes are checked
+TOP_LEVEL = ["coordinates", "compiled", "jsonable", "io", "registry", "validation", "stages"]
 
-#: exports whose docstrings live in the derivation sources (``DERIVATION_SOURCES`` of
-#: walkbmi/model/codegen.py). Their text, docstrings included, is hashed into the generated
-#: model's ``INPUT_HASH``: editing one makes the default model refuse to load until it is
-#: regenerated, and regenerating changes the hash that the committed gait, orbit and xi* files
-#: record. TODO(issue 11): document them with the next regeneration of the model (or once the
-#: hash ignores docstrings).
-HASHED_SOURCE_EXEMPT = {
-    "walkbmi.model.BipedParameters",
-    "walkbmi.model.ModelDataError",
-    "walkbmi.model.load_parameters",
-    "walkbmi.coordinates.input_matrix",
-}
-
-#: files that still cite the DESIGN.md that is not in the repository; TODO(issue 11): empty
-#: once the branches owning them replace the citations
-CITES_DESIGN_MD_PENDING = {"walkbmi/hybrid/domains.py", "walkbmi/poincare/sensitivity.py"}
 
 ROOT = Path(__file__).resolve().parents[1]
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
@@ -74,7 +63,9 @@ def exported():
 
 EXPORTED = [pytest.param(obj, id=name) for name, obj in exported()
             if inspect.isclass(obj) or inspect.isfunction(obj)]
-CHECKED = [p for p in EXPORTED if p.id not in HASHED_SOURCE_EXEMPT]
+#: every export is checked: the model's ``INPUT_HASH`` ignores docstrings (``_code_fingerprint``
+#: in walkbmi/model/codegen.py), so the derivation sources are documented like any other module
+CHECKED = EXPORTED
 
 
 def test_every_subpackage_exports_something():
@@ -92,15 +83,6 @@ def test_checked_modules_have_docstrings():
     for path in files:
         doc = ast.get_docstring(ast.parse(path.read_text()))
         assert doc and doc.strip(), f"{path.relative_to(ROOT)}: no module docstring"
-
-
-def test_exemptions_are_current():
-    """An exemption that is no longer needed (or names nothing) must be dropped."""
-    ids = {p.id for p in EXPORTED}
-    assert HASHED_SOURCE_EXEMPT <= ids
-    for p in EXPORTED:
-        if p.id in HASHED_SOURCE_EXEMPT:
-            assert _problems(p.values[0]), f"{p.id} is documented now: drop its exemption"
 
 
 def _signature_names(fn, drop_first: bool) -> list[str]:
@@ -210,12 +192,10 @@ def test_numpydoc(obj):
 
 
 @pytest.fixture(scope="module")
-def namespace(model):
-    from walkbmi.gait import default_gait_path, load_gait
-    from walkbmi.hybrid import HybridModel
-
-    return {"np": np, "model": model, "hybrid": HybridModel(model),
-            "gait": load_gait(default_gait_path(), model)}
+def namespace(model, hybrid, gait, orbit, poincare_jacobian):
+    """The objects the examples may use (the session's shared fixtures of conftest.py)."""
+    return {"np": np, "model": model, "hybrid": hybrid, "gait": gait, "orbit": orbit,
+            "pj": poincare_jacobian}
 
 
 def _run(tests) -> tuple:
@@ -266,4 +246,4 @@ def test_no_module_cites_the_missing_design_md():
     for path in sorted((ROOT / "walkbmi").rglob("*.py")):
         if re.search(r"DESIGN\.md", path.read_text()):
             citing.add(path.relative_to(ROOT).as_posix())
-    assert citing == CITES_DESIGN_MD_PENDING
+    assert not citing, sorted(citing)
