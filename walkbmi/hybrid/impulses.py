@@ -73,7 +73,11 @@ class ImpactMargins:
 class ImpulsiveWrench:
     """One impact's impulse as a wrench on its post-impact support (SI: N s, m, m/s, world).
 
-    Attributes
+    Built by :func:`impulsive_wrench`; ``normal_impulse`` (``F_z``), ``tangential_impulse``
+    (``|F_xy|``), ``friction_ratio`` (``|F_xy| / F_z``, inf when ``F_z <= 0``),
+    ``landing_normal_velocity`` and ``landing_tangential_speed`` are derived properties.
+
+    Parameters
     ----------
     kind : str
         The impact's name (``"toe strike"``, ``"swing-heel strike"``).
@@ -93,26 +97,28 @@ class ImpulsiveWrench:
         Total linear impulse the ground gives (N s).
     moment : ndarray (3,)
         Angular impulse about the first support point (N m s).
-    normal_impulse, tangential_impulse : float
-        ``F_z`` and ``|F_xy|`` of ``net_impulse``.
-    friction_ratio : float
-        ``|F_xy| / F_z`` (inf when ``F_z <= 0``).
     cop : ndarray (2,) or None
         Ground (x, y) of the impulse's centre of pressure (flat-foot support; nan when
-        ``F_z <= 0``).
+        ``F_z <= 0``; None for a point support).
     cop_margin : float or None
         Signed distance of ``cop`` inside the support triangle (m; -inf when ``F_z <= 0``;
         None for a point support).
     point_impulses : ndarray (k, 3)
         The wrench split on the support points (:func:`decompose_on_points`).
     landing_point : str
-        The striking point (``"st_toe_mid"`` or ``"sw_h"``).
+        The striking point (``"st_toe_mid"``, the toe-strike guard's point, or ``"sw_h"``).
     landing_velocity : ndarray (3,)
         Its velocity just before the impact (m/s).
     released_velocity_z : dict
         Released point -> its vertical velocity just after the impact (m/s).
     kinetic_energy_loss : float
         ``KE(qd-) - KE(qd+)`` (J).
+
+    Examples
+    --------
+    >>> w = impulsive_wrench(model, orbit.closed_loop.hybrid.impacts[1], orbit.x_star)
+    >>> w.kind, w.phase, w.landing_point, w.cop.shape
+    ('toe strike', 1, 'st_toe_mid', (2,))
     """
 
     kind: str
