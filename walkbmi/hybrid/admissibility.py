@@ -29,7 +29,27 @@ GROUND_TOL = 1e-5
 
 @dataclass
 class Violation:
-    """One admissibility violation (the worst value of a quantity within one phase visit)."""
+    """One admissibility violation (the worst value of a quantity within one phase visit).
+
+    Parameters
+    ----------
+    t : float
+        Time (s) of the worst sample.
+    phase, step : int
+        The phase visit.
+    quantity : str
+        What is violated (``"friction_ratio"``, ``"min_normal_force_N"``, ...).
+    value : float
+        Its worst value in the visit.
+    limit : float
+        The bound it breaks.
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid.admissibility import Violation
+    >>> print(Violation(0.25, 2, 0, "friction_ratio", 0.8, 0.6))
+    step 0 phase 2 t=0.2500 s: friction_ratio = 0.8 (limit 0.6)
+    """
 
     t: float
     phase: int
@@ -107,7 +127,41 @@ def merge_extremes(into: dict, new: dict) -> dict:
 
 
 def check_segment(model, phase, step, ts, xs, lams, mu) -> tuple[list, dict]:
-    """Check samples of one phase visit; return violations and the extreme values."""
+    """Check samples of one phase visit; return violations and the extreme values.
+
+    Parameters
+    ----------
+    model : BipedModel
+    phase, step : int
+        The phase visit.
+    ts : array_like (N,)
+        Sample times (s).
+    xs : array_like (N, 28)
+        Sample states.
+    lams : array_like (N, k)
+        Constraint forces of equation (4) at the samples.
+    mu : float
+        Friction coefficient.
+
+    Returns
+    -------
+    violations : list of Violation
+        One per violated quantity, at its worst sample.
+    extremes : dict
+        The least admissible value of each quantity over the samples.
+
+    Examples
+    --------
+    The unactuated heel-roll at the orbit's section state: the heel force points up and into
+    the friction cone, and a friction coefficient of 0.01 is too small for it.
+
+    >>> from walkbmi.hybrid.admissibility import check_segment
+    >>> x = orbit.x_star
+    >>> _, lam = hybrid.domains[1].dynamics(x[:14], x[14:], np.zeros(8))
+    >>> viol, ext = check_segment(model, 1, 0, [0.0], [x], [lam], mu=0.01)
+    >>> [v.quantity for v in viol], round(ext["friction_ratio"], 3)
+    (['friction_ratio'], 0.393)
+    """
     worst: dict = {}
     extremes: dict = {}
     for t, x, lam in zip(ts, xs, lams):

@@ -22,7 +22,30 @@ from walkbmi.hybrid.admissibility import check_segment, merge_extremes
 
 @dataclass
 class Segment:
-    """Samples of one phase visit: times, states (N, 28), inputs (N, 8), forces (N, k)."""
+    """Samples of one phase visit: times, states (N, 28), inputs (N, 8), forces (N, k).
+
+    Parameters
+    ----------
+    phase : int
+    step : int
+    t : numpy.ndarray (N,)
+        Global times (s); the last sample is the guard crossing.
+    x : numpy.ndarray (N, 28)
+        States, in the relabeled coordinates of the step.
+    u : numpy.ndarray (N, 8) or None
+        Inputs (None until an integrator that does not record them fills them in).
+    lam : numpy.ndarray (N, k) or None
+        Constraint forces of equation (4).
+    rhs_evaluations : int
+        Right-hand-side evaluations the integrator spent.
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid import Segment
+    >>> seg = Segment(1, 0, np.array([0.0, 0.06]), np.zeros((2, 28)), None, None)
+    >>> seg.phase, seg.x.shape, seg.rhs_evaluations
+    (1, (2, 28), 0)
+    """
 
     phase: int
     step: int
@@ -35,7 +58,32 @@ class Segment:
 
 @dataclass
 class Event:
-    """A transition: guard crossing at time ``t`` with pre- and post-reset states."""
+    """A transition: guard crossing at time ``t`` with pre- and post-reset states.
+
+    Parameters
+    ----------
+    kind : str
+        The guard's name (``"toe strike"``, ``"heel lift"``, ``"swing-heel strike"``).
+    source, target : int
+        The phases before and after.
+    t : float
+        Global time (s).
+    step : int
+    x_minus, x_plus : numpy.ndarray (28,)
+        The states before and after the reset.
+    impulse : numpy.ndarray, optional
+        The impact's contact impulse (N s); None for the identity reset.
+    kinetic_energy_loss : float
+        Energy (J) the impact dissipates.
+    residual : float
+        ``max |J qd+|`` after the impact.
+
+    Examples
+    --------
+    >>> ev, _ = hybrid.transition(1, 0, 0.06, orbit.x_star)
+    >>> ev.kind, ev.t, ev.impulse.shape
+    ('toe strike', 0.06, (6,))
+    """
 
     kind: str
     source: int
@@ -51,7 +99,32 @@ class Event:
 
 @dataclass
 class Trajectory:
-    """Result of a simulation (:meth:`HybridModel.simulate`, :meth:`Rollout.simulate`)."""
+    """Result of a simulation (:meth:`HybridModel.simulate`, :meth:`Rollout.simulate`).
+
+    Parameters
+    ----------
+    segments : list of Segment
+        The phase visits, in order.
+    events : list of Event
+        The transitions between them.
+    violations : list of walkbmi.hybrid.admissibility.Violation
+        The admissibility violations found (empty if none, or if not checked).
+    extremes : dict
+        The least admissible value of each checked quantity over the run.
+    status : str
+        ``"running"``, then ``"completed"``, ``"fell"`` or ``"missed guard"``.
+    reason : str
+        Why a run ended early (step, phase, cause and time).
+    steps_completed : int
+        Swing-heel strikes reached.
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid import Segment, Trajectory
+    >>> traj = Trajectory([Segment(1, 0, np.zeros(1), np.ones((1, 28)), None, None)])
+    >>> traj.status, traj.admissible, float(traj.final_state()[0])
+    ('running', True, 1.0)
+    """
 
     segments: list = field(default_factory=list)
     events: list = field(default_factory=list)
@@ -63,9 +136,25 @@ class Trajectory:
 
     @property
     def admissible(self) -> bool:
+        """Whether no admissibility violation was found."""
         return not self.violations
 
     def final_state(self) -> np.ndarray:
+        """The last state of the last segment.
+
+        Returns
+        -------
+        numpy.ndarray (28,)
+            On the guard that ended the last phase (before its reset), or where a run that
+            ended early stopped.
+
+        Examples
+        --------
+        >>> from walkbmi.hybrid import Segment, Trajectory
+        >>> x = np.arange(56.0).reshape(2, 28)
+        >>> Trajectory([Segment(2, 0, np.zeros(2), x, None, None)]).final_state()[:3]
+        array([28., 29., 30.])
+        """
         return self.segments[-1].x[-1]
 
 
@@ -104,6 +193,18 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
     ------
     walkbmi.hybrid.domains.PhaseStateError
         If ``x0`` is not on the manifold of ``start_phase``.
+
+    Examples
+    --------
+    A phase integrator that ends every phase at once, on its guard (a stand-in for a real
+    one): one step visits the three phases and crosses their three guards.
+
+    >>> from walkbmi.hybrid import Segment, walk
+    >>> def integrate(phase, step, t0, x):
+    ...     return Segment(phase, step, np.array([t0]), x[None, :], None, None), "guard", ""
+    >>> traj = walk(hybrid, orbit.x_star, integrate, n_steps=1, check_admissibility=False)
+    >>> traj.status, traj.steps_completed, [e.kind for e in traj.events]
+    ('completed', 1, ['toe strike', 'heel lift', 'swing-heel strike'])
     """
     x = np.asarray(x0, dtype=float).copy()
     hybrid.domains[start_phase].check_state(x)

@@ -90,8 +90,14 @@ class Guard(Transition):
 
     Examples
     --------
-    >>> g = heel_lift(model, 0.2)                               # doctest: +SKIP
-    >>> g.value(x), g.gradient(x), g.threshold                  # doctest: +SKIP
+    The hybrid model's heel-lift guard, at the orbit's section state (the hips 7.4 cm behind
+    the stance heel, below its threshold: not crossed yet):
+
+    >>> g = hybrid.guards[2]
+    >>> g.name, (g.source, g.target), g.direction, g.threshold
+    ('heel lift', (2, 3), 1, 0.05)
+    >>> round(g.measure(orbit.x_star), 4), round(g.value(orbit.x_star), 4)
+    (-0.0739, -0.1239)
     """
 
     direction: int
@@ -104,19 +110,85 @@ class Guard(Transition):
                          self.surface)
 
     def measure(self, x) -> float:
-        """``surface(x)``: the guard's quantity at ``x`` (without the threshold)."""
+        """``surface(x)``: the guard's quantity at ``x`` (without the threshold).
+
+        Parameters
+        ----------
+        x : array_like (28,)
+
+        Returns
+        -------
+        float
+            A height (m) or the phasing variable (m).
+
+        Examples
+        --------
+        >>> round(hybrid.guards[3].measure(orbit.x_star), 4)   # swing heel height (m)
+        0.0643
+        """
         return float(self._fn(x)[0][0])
 
     def value(self, x) -> float:
-        """``surface(x) - threshold``; the guard is crossed where this changes sign."""
+        """``surface(x) - threshold``; the guard is crossed where this changes sign.
+
+        Parameters
+        ----------
+        x : array_like (28,)
+
+        Returns
+        -------
+        float
+
+        Examples
+        --------
+        The section state is on the toe-strike guard:
+
+        >>> abs(hybrid.guards[1].value(orbit.x_star)) < 1e-12
+        True
+        """
         return self.measure(x) - self.threshold
 
     def gradient(self, x) -> np.ndarray:
-        """``d value / dx`` (28,), by AD of the same expression."""
+        """``d value / dx`` (28,), by AD of the same expression.
+
+        Parameters
+        ----------
+        x : array_like (28,)
+
+        Returns
+        -------
+        numpy.ndarray (28,)
+
+        Examples
+        --------
+        A height guard depends on the configuration only; its z entry is 1:
+
+        >>> grad = hybrid.guards[1].gradient(orbit.x_star)
+        >>> grad.shape, float(grad[2]), bool(np.all(grad[14:] == 0))
+        ((28,), 1.0, True)
+        """
         return self._fn(x)[1].ravel()
 
     def sx(self, x) -> ca.SX:
-        """``value`` at the SX (or MX) state ``x`` (the same expression, for compiled code)."""
+        """``value`` at the SX (or MX) state ``x`` (the same expression, for compiled code).
+
+        Parameters
+        ----------
+        x : casadi.SX or casadi.MX (28,)
+
+        Returns
+        -------
+        casadi.SX or casadi.MX
+            The scalar ``surface(x) - threshold``.
+
+        Examples
+        --------
+        >>> import casadi as ca
+        >>> x = ca.MX.sym("x", 28)
+        >>> f = ca.Function("g", [x], [hybrid.guards[3].sx(x)])
+        >>> bool(np.isclose(float(f(orbit.x_star)), hybrid.guards[3].value(orbit.x_star)))
+        True
+        """
         return _as_function_of(self.model, self.surface, x) - self.threshold
 
 
@@ -125,7 +197,25 @@ def _point_sx(model, name: str) -> ca.SX:
 
 
 def toe_strike(model, ground_height: float = 0.0) -> Guard:
-    """``1 -> 2``: the stance toe midpoint reaches ``ground_height`` going down."""
+    """``1 -> 2``: the stance toe midpoint reaches ``ground_height`` going down.
+
+    Parameters
+    ----------
+    model : BipedModel
+    ground_height : float
+        Height (m) of the ground, the guard's threshold.
+
+    Returns
+    -------
+    Guard
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid.guards import toe_strike
+    >>> g = toe_strike(model)
+    >>> g.name, g.direction, abs(g.value(orbit.x_star)) < 1e-12
+    ('toe strike', -1, True)
+    """
     z = 0.5 * (_point_sx(model, "st_rt")[2] + _point_sx(model, "st_lt")[2])
     return Guard("toe strike", 1, 2, model, -1, z, float(ground_height))
 
@@ -135,12 +225,48 @@ def _theta_sx(model) -> ca.SX:
 
 
 def heel_lift(model, theta: float) -> Guard:
-    """``2 -> 3``: the phasing variable ``y_hip - y_stance_heel`` reaches ``theta`` going up."""
+    """``2 -> 3``: the phasing variable ``y_hip - y_stance_heel`` reaches ``theta`` going up.
+
+    Parameters
+    ----------
+    model : BipedModel
+    theta : float
+        The threshold (m of hip lead over the stance heel).
+
+    Returns
+    -------
+    Guard
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid.guards import heel_lift
+    >>> g = heel_lift(model, 0.2)
+    >>> g.name, g.direction, round(g.value(orbit.x_star), 4)
+    ('heel lift', 1, -0.2739)
+    """
     return Guard("heel lift", 2, 3, model, +1, _theta_sx(model), float(theta))
 
 
 def swing_heel_strike(model, ground_height: float = 0.0) -> Guard:
-    """``3 -> 1``: the swing heel reaches ``ground_height`` going down."""
+    """``3 -> 1``: the swing heel reaches ``ground_height`` going down.
+
+    Parameters
+    ----------
+    model : BipedModel
+    ground_height : float
+        Height (m) of the ground, the guard's threshold.
+
+    Returns
+    -------
+    Guard
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid.guards import swing_heel_strike
+    >>> g = swing_heel_strike(model, ground_height=0.01)
+    >>> g.name, g.direction, round(g.value(orbit.x_star), 4)
+    ('swing-heel strike', -1, 0.0543)
+    """
     return Guard("swing-heel strike", 3, 1, model, -1, _point_sx(model, "sw_h")[2],
                  float(ground_height))
 
@@ -150,6 +276,21 @@ def hip_ahead_of_heel(model, x) -> float:
 
     This is the heel-lift guard's surface; its value at the end of a gait's flat-foot phase is
     the guard's ``threshold``.
+
+    Parameters
+    ----------
+    model : BipedModel
+    x : array_like (28,)
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid.guards import hip_ahead_of_heel
+    >>> round(hip_ahead_of_heel(model, orbit.x_star), 4)     # at toe strike: hips behind
+    -0.0739
     """
     guard = model.__dict__.get("_theta_guard")
     if guard is None:  # built once per model: controllers call this at every rhs evaluation
@@ -169,6 +310,14 @@ class FallMargins:
     expr : casadi.SX
         The margins (len(names),) as SX in ``(model.q_sx, model.qd_sx)``.
     model : BipedModel
+
+    Examples
+    --------
+    >>> fm = hybrid.fall_margins[1]
+    >>> fm.names[:2]
+    ('torso below fall height', 'swing point sw_h hit the ground')
+    >>> print(fm.first_negative(orbit.x_star))
+    None
     """
 
     phase: int
@@ -181,15 +330,62 @@ class FallMargins:
         return _compiled(self.model, f"fall_margins_{self.phase}", self.expr)
 
     def values(self, x) -> np.ndarray:
-        """The margins at ``x`` (len(names),)."""
+        """The margins at ``x`` (len(names),).
+
+        Parameters
+        ----------
+        x : array_like (28,)
+
+        Returns
+        -------
+        numpy.ndarray (len(names),)
+            Heights (m) above the fall levels; negative is a fall.
+
+        Examples
+        --------
+        >>> v = hybrid.fall_margins[1].values(orbit.x_star)
+        >>> v.shape, bool(np.all(v > 0))
+        ((4,), True)
+        """
         return self._fn(x)[0].ravel()
 
     def sx(self, x) -> ca.SX:
-        """The margins at the SX (or MX) state ``x``."""
+        """The margins at the SX (or MX) state ``x``.
+
+        Parameters
+        ----------
+        x : casadi.SX or casadi.MX (28,)
+
+        Returns
+        -------
+        casadi.SX or casadi.MX (len(names),)
+
+        Examples
+        --------
+        >>> import casadi as ca
+        >>> hybrid.fall_margins[3].sx(ca.SX.sym("x", 28)).shape
+        (4, 1)
+        """
         return _as_function_of(self.model, self.expr, x)
 
     def first_negative(self, x) -> str | None:
-        """The name of the first negative margin at ``x`` (None if none is)."""
+        """The name of the first negative margin at ``x`` (None if none is).
+
+        Parameters
+        ----------
+        x : array_like (28,)
+
+        Returns
+        -------
+        str or None
+
+        Examples
+        --------
+        >>> x = orbit.x_star.copy()
+        >>> x[2] = 0.3                          # torso origin 30 cm above the ground
+        >>> hybrid.fall_margins[1].first_negative(x)
+        'torso below fall height'
+        """
         v = self.values(x)
         bad = np.flatnonzero(v < 0)
         return self.names[bad[0]] if bad.size else None
@@ -197,7 +393,30 @@ class FallMargins:
 
 def fall_margins(model, phase: int, fall_height: float,
                  penetration_tol: float = 1e-4) -> FallMargins:
-    """The fall events of ``phase`` (see the module docstring) as a :class:`FallMargins`."""
+    """The fall events of ``phase`` (see the module docstring) as a :class:`FallMargins`.
+
+    Parameters
+    ----------
+    model : BipedModel
+    phase : int
+        1, 2 or 3; in toe-roll (3) the lifted stance heel must stay up and the swing heel is the
+        guard's own point, not a fall.
+    fall_height : float
+        Torso-origin height (m) below which the robot has fallen.
+    penetration_tol : float
+        How far (m) a foot point may go below the ground before it counts.
+
+    Returns
+    -------
+    FallMargins
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid.guards import fall_margins
+    >>> fall_margins(model, 3, fall_height=0.5).names
+    ('torso below fall height', 'stance heel st_h went through the ground',
+     'swing point sw_rt hit the ground', 'swing point sw_lt hit the ground')
+    """
     names = ["torso below fall height"]
     out = [model.q_sx[IDX["z"]] - fall_height]
     if phase == 3:  # the lifted stance heel rotates about the toe line and must stay up

@@ -31,7 +31,21 @@ SINGULAR_RATIO = 1e-9
 
 
 def mirror_matrix() -> np.ndarray:
-    """The orthogonal matrix ``S`` with ``q_mirrored = S q`` (sagittal mirror + leg swap)."""
+    """The orthogonal matrix ``S`` with ``q_mirrored = S q`` (sagittal mirror + leg swap).
+
+    Returns
+    -------
+    numpy.ndarray (14, 14)
+        A signed permutation: x, yaw, roll and both hip rolls change sign, and the stance and
+        swing leg joints swap. ``S @ S = I``.
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid import mirror_matrix
+    >>> S = mirror_matrix()
+    >>> bool(np.array_equal(S @ S, np.eye(14))), int(np.trace(S))
+    (True, 0)
+    """
     S = np.zeros((N_Q, N_Q))
     S[np.arange(N_Q), SWAP_LEGS] = MIRROR_SIGNS  # hip-roll signs are equal for both legs
     return S
@@ -44,7 +58,25 @@ def mirror_input_matrix() -> np.ndarray:
 
 @dataclass
 class ImpactResult:
-    """Result of one impact: post-impact velocity, impulse and diagnostics."""
+    """Result of one impact: post-impact velocity, impulse and diagnostics.
+
+    Parameters
+    ----------
+    qd_plus : numpy.ndarray (14,)
+        Post-impact velocity.
+    impulse : numpy.ndarray (k,)
+        The contact impulse ``Lam`` (N s) of the rows that come to rest.
+    kinetic_energy_loss : float
+        ``KE(qd-) - KE(qd+)`` (J), >= 0 for an inelastic impact.
+    residual : float
+        ``max |J qd+|`` (m/s): how well the contact rows are at rest afterwards.
+
+    Examples
+    --------
+    >>> x_plus, res = hybrid.impacts[1](orbit.x_star)
+    >>> res.impulse.shape, round(res.kinetic_energy_loss, 3), res.residual < 1e-12
+    ((6,), 8.707, True)
+    """
 
     qd_plus: np.ndarray
     impulse: np.ndarray
@@ -112,7 +144,9 @@ def impact(model, q, qd_minus, J) -> ImpactResult:
     ----------
     model : BipedModel
     q, qd_minus : array_like (14,)
+        Configuration and pre-impact velocity.
     J : array_like (k, 14)
+        Jacobian of the contact rows that come to rest.
 
     Returns
     -------
@@ -122,6 +156,18 @@ def impact(model, q, qd_minus, J) -> ImpactResult:
     ------
     walkbmi.hybrid.domains.SingularConstraintError
         If ``J`` is (numerically) rank deficient.
+
+    Examples
+    --------
+    The toe strike of the orbit: the flat-foot rows (stance heel and foot rotation) stop,
+    as in the hybrid model's reset ``Delta_{1->2}``.
+
+    >>> from walkbmi.hybrid import impact
+    >>> x = orbit.x_star
+    >>> J, _ = hybrid.domains[2].jacobian(x[:14])
+    >>> res = impact(model, x[:14], x[14:], J)
+    >>> bool(np.allclose(res.qd_plus, hybrid.reset(1, x)[0][14:])), res.residual < 1e-12
+    (True, True)
     """
     J = np.atleast_2d(np.asarray(J, dtype=float))
     _check_rank(J)
@@ -147,11 +193,17 @@ class ImpactMap(Transition):
     contact_jacobian : casadi.SX
         ``J(q)`` (k x 14) in ``model.q_sx``.
     relabel : bool
+        Apply the relabeling (:func:`relabel_sx`) after the impact.
 
     Examples
     --------
-    >>> delta = heel_strike_impact(model)                        # doctest: +SKIP
-    >>> x_plus, res = delta(x_minus); dDelta = delta.jacobian(x_minus)  # doctest: +SKIP
+    Calling the map gives the post-reset state and the :class:`ImpactResult`; configurations
+    do not jump at an impact without relabeling:
+
+    >>> delta = hybrid.impacts[1]                     # Delta_{1->2}, the toe strike
+    >>> x_plus, res = delta(orbit.x_star)
+    >>> bool(np.array_equal(x_plus[:14], orbit.x_star[:14])), delta.relabel
+    (True, False)
     """
 
     contact_jacobian: ca.SX = field(repr=False)
@@ -184,7 +236,24 @@ class ImpactMap(Transition):
         return cache[key]
 
     def sx(self, x):
-        """``Delta(x)`` at the SX (or MX) state ``x``."""
+        """``Delta(x)`` at the SX (or MX) state ``x``.
+
+        Parameters
+        ----------
+        x : casadi.SX or casadi.MX (28,)
+            Pre-impact state.
+
+        Returns
+        -------
+        casadi.SX or casadi.MX (28,)
+            Post-reset state.
+
+        Examples
+        --------
+        >>> import casadi as ca
+        >>> hybrid.impacts[3].sx(ca.SX.sym("x", 28)).shape
+        (28, 1)
+        """
         return ca.Function("delta", [self._x], [self._expr[0]])(x)
 
     def __call__(self, x) -> tuple[np.ndarray, ImpactResult]:
@@ -205,23 +274,93 @@ class ImpactMap(Transition):
                            [ca.jacobian(self._expr[0], self._x)])
 
     def jacobian(self, x) -> np.ndarray:
-        """``d Delta / dx`` (28x28) at ``x`` by AD (CasADi's VM; used once per orbit)."""
+        """``d Delta / dx`` (28x28) at ``x`` by AD (CasADi's VM; used once per orbit).
+
+        Parameters
+        ----------
+        x : array_like (28,)
+            Pre-impact state.
+
+        Returns
+        -------
+        numpy.ndarray (28, 28)
+
+        Examples
+        --------
+        Without relabeling the configuration block is the identity:
+
+        >>> D = hybrid.impacts[1].jacobian(orbit.x_star)
+        >>> D.shape, bool(np.allclose(D[:14, :14], np.eye(14)))
+        ((28, 28), True)
+        """
         return np.array(self._jac(np.asarray(x, dtype=float)))
 
 
 def toe_strike_impact(model, domains) -> ImpactMap:
-    """``Delta_{1->2}``: the whole stance foot (the flat-foot rows of ``domains[2]``) stops."""
+    """``Delta_{1->2}``: the whole stance foot (the flat-foot rows of ``domains[2]``) stops.
+
+    Parameters
+    ----------
+    model : BipedModel
+    domains : dict
+        The domains of :func:`walkbmi.hybrid.domains.walking_domains`.
+
+    Returns
+    -------
+    ImpactMap
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid.impacts import toe_strike_impact
+    >>> delta = toe_strike_impact(model, hybrid.domains)
+    >>> delta.name, (delta.source, delta.target), delta.contact_jacobian.shape
+    ('toe strike', (1, 2), (6, 14))
+    """
     return ImpactMap("toe strike", 1, 2, model, domains[2].sx_jacobian()[0], relabel=False)
 
 
 def heel_strike_impact(model) -> ImpactMap:
-    """``Delta_{3->1}``: the swing heel stops, then the legs are relabeled."""
+    """``Delta_{3->1}``: the swing heel stops, then the legs are relabeled.
+
+    Parameters
+    ----------
+    model : BipedModel
+
+    Returns
+    -------
+    ImpactMap
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid.impacts import heel_strike_impact
+    >>> delta = heel_strike_impact(model)
+    >>> delta.name, (delta.source, delta.target), delta.relabel
+    ('swing-heel strike', (3, 1), True)
+    """
     return ImpactMap("swing-heel strike", 3, 1, model, model.sx("J_sw_h"), relabel=True)
 
 
 def relabel(model, x) -> np.ndarray:
     """Mirror + swap legs, then put the new stance heel at the (x, y) origin (numeric
-    :func:`relabel_sx`)."""
+    :func:`relabel_sx`).
+
+    Parameters
+    ----------
+    model : BipedModel
+    x : array_like (28,)
+
+    Returns
+    -------
+    numpy.ndarray (28,)
+        The relabeled state: the old swing leg is the new stance leg.
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid import relabel
+    >>> x = relabel(model, orbit.x_star)
+    >>> bool(np.allclose(model.point("st_h", x[:14])[:2], 0.0))
+    True
+    """
     cache = model.__dict__.setdefault("_impact_functions", {})
     if "relabel" not in cache:
         xs = ca.vertcat(model.q_sx, model.qd_sx)

@@ -1,11 +1,11 @@
-"""The hybrid model of walking (1) as a graph of domains and guards, and its simulator.
+"""The hybrid model of walking (1) as a graph of domains and guards, and its simulator::
 
->>> hybrid = HybridModel(BipedModel(), heel_lift_theta=0.05)
->>> traj = hybrid.simulate(x0, controller, n_steps=3)   # controller(phase, t, x) -> u (8,)
+    hybrid = HybridModel(BipedModel(), heel_lift_theta=0.05)
+    traj = hybrid.simulate(x0, controller, n_steps=3)   # controller(phase, t, x) -> u (8,)
+    traj.status, traj.reason, traj.events, traj.violations
 
 ``t`` passed to the controller is the time since the current phase began (so open-loop inputs
 of a gait can be replayed phase by phase); segment and event times are global.
->>> traj.status, traj.reason, traj.events, traj.violations
 
 Integration is ``solve_ivp`` (DOP853) with the guards as terminal events, located by root
 finding on the dense output; each phase's right-hand side calls the compiled constrained
@@ -30,7 +30,17 @@ __all__ = ["ControllerError", "Event", "HybridModel", "MissedGuardError", "Phase
 
 
 class ControllerError(ValueError):
-    """A feedback law returned an input of the wrong shape or a non-finite value."""
+    """A feedback law returned an input of the wrong shape or a non-finite value.
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid import ControllerError
+    >>> try:
+    ...     hybrid.simulate(orbit.x_star, lambda phase, t, x: np.zeros(7))
+    ... except ControllerError as err:
+    ...     print(err)
+    phase 1: controller returned shape (7,), expected (8,)
+    """
 
 
 class HybridModel:
@@ -45,6 +55,15 @@ class HybridModel:
         Friction coefficient for the admissibility report (default 0.6).
     fall_height : float, optional
         Torso-origin height that ends a run as a fall (default 60 % of the standing hip height).
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid import HybridModel
+    >>> h = HybridModel(model, heel_lift_theta=0.1)
+    >>> sorted(h.domains), sorted(h.guards), sorted(h.impacts)
+    ([1, 2, 3], [1, 2, 3], [1, 3])
+    >>> h.guards[2].threshold, round(h.fall_height, 4)
+    (0.1, 0.5565)
     """
 
     def __init__(self, model, heel_lift_theta: float = 0.05, mu: float = 0.6,
@@ -61,21 +80,78 @@ class HybridModel:
         self.fall_margins = {i: G.fall_margins(model, i, self.fall_height) for i in (1, 2, 3)}
 
     def next_phase(self, i: int) -> int:
-        """``mu(i) = mod(i, 3) + 1``."""
+        """``mu(i) = mod(i, 3) + 1``.
+
+        Parameters
+        ----------
+        i : int
+            A phase, 1, 2 or 3.
+
+        Returns
+        -------
+        int
+
+        Examples
+        --------
+        >>> [hybrid.next_phase(i) for i in (1, 2, 3)]
+        [2, 3, 1]
+        """
         return i % 3 + 1
 
     def reset(self, i: int, x) -> tuple[np.ndarray, object]:
         """Reset map of the transition ``i -> mu(i)``: impact (and relabel) or identity.
 
-        Returns the post-reset state and the :class:`walkbmi.hybrid.impacts.ImpactResult`
-        (None for the identity reset ``2 -> 3``)."""
+        Parameters
+        ----------
+        i : int
+            The phase that ends.
+        x : array_like (28,)
+            The state on its guard.
+
+        Returns
+        -------
+        x_plus : numpy.ndarray (28,)
+            The post-reset state.
+        result : walkbmi.hybrid.impacts.ImpactResult or None
+            None for the identity reset ``2 -> 3``.
+
+        Examples
+        --------
+        >>> x_plus, res = hybrid.reset(1, orbit.x_star)     # toe strike: the foot stops
+        >>> hybrid.domains[2].check_state(x_plus)            # a flat-foot state
+        >>> hybrid.reset(2, x_plus)[1] is None
+        True
+        """
         if i == 2:
             return np.array(x, dtype=float), None
         return self.impacts[i](x)
 
     def transition(self, phase: int, step: int, t: float, x_minus):
         """The reset at the end of ``phase`` as an :class:`Event` (with the impact's impulse and
-        energy loss), and the :class:`ImpactResult` (None for the identity reset)."""
+        energy loss), and the :class:`ImpactResult` (None for the identity reset).
+
+        Parameters
+        ----------
+        phase : int
+            The phase that ends.
+        step : int
+            The step it belongs to.
+        t : float
+            Time of the guard crossing (s).
+        x_minus : array_like (28,)
+            The state on the guard.
+
+        Returns
+        -------
+        event : Event
+        result : walkbmi.hybrid.impacts.ImpactResult or None
+
+        Examples
+        --------
+        >>> ev, res = hybrid.transition(1, 0, 0.06, orbit.x_star)
+        >>> ev.kind, (ev.source, ev.target), round(ev.kinetic_energy_loss, 3)
+        ('toe strike', (1, 2), 8.707)
+        """
         x_plus, res = self.reset(phase, x_minus)
         ev = Event(self.guards[phase].name, phase, self.next_phase(phase), t, step, x_minus,
                    x_plus)
@@ -86,7 +162,29 @@ class HybridModel:
 
     def impact_violations(self, phase, step, ev, res) -> list:
         """An impact must push (normal impulse >= 0); at the swing-heel strike the old stance
-        toes must leave the ground (upward velocity), else double support was skipped."""
+        toes must leave the ground (upward velocity), else double support was skipped.
+
+        Parameters
+        ----------
+        phase : int
+            The phase the impact ends (1 or 3).
+        step : int
+        ev : Event
+            The transition (:meth:`transition`).
+        res : walkbmi.hybrid.impacts.ImpactResult
+            Its impact.
+
+        Returns
+        -------
+        list of walkbmi.hybrid.admissibility.Violation
+            Empty when the impact is admissible.
+
+        Examples
+        --------
+        >>> ev, res = hybrid.transition(1, 0, 0.06, orbit.x_star)
+        >>> hybrid.impact_violations(1, 0, ev, res)
+        []
+        """
         from walkbmi.hybrid.admissibility import Violation
 
         out = []
@@ -147,6 +245,21 @@ class HybridModel:
             For an ``x0`` off the phase's manifold.
         ControllerError
             For a bad feedback law.
+
+        Examples
+        --------
+        One step of the orbit's closed loop from its section state. That state is on the
+        toe-strike guard already, so the first heel-roll segment has zero length; the step ends
+        with the swing-heel strike 0.44 s later.
+
+        >>> from walkbmi.control.params import xi0
+        >>> cl = orbit.closed_loop
+        >>> traj = cl.hybrid.simulate(orbit.x_star, cl.controller(xi0()), n_steps=1,
+        ...                           samples_per_phase=10)
+        >>> traj.status, [s.phase for s in traj.segments], traj.admissible
+        ('completed', [1, 2, 3], True)
+        >>> [e.kind for e in traj.events], round(traj.events[-1].t, 3)
+        (['toe strike', 'heel lift', 'swing-heel strike'], 0.44)
         """
         def integrate(phase, step, t0, x):
             return self._integrate_phase(phase, step, t0, x, controller, rtol, atol,
@@ -201,7 +314,18 @@ class HybridModel:
 
 
 class MissedGuardError(RuntimeError):
-    """A flow did not reach its guard within the allowed time."""
+    """A flow did not reach its guard within the allowed time.
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid import MissedGuardError, flow_to_guard
+    >>> try:
+    ...     flow_to_guard(lambda t, x: np.zeros(28), orbit.x_star, hybrid.guards[2],
+    ...                   max_time=0.1)
+    ... except MissedGuardError as err:
+    ...     print(str(err)[:35])
+    heel lift not reached within 0.1 s
+    """
 
 
 def flow_to_guard(rhs, x0, guard=None, duration=None, rtol=1e-11, dense=False,
@@ -209,9 +333,52 @@ def flow_to_guard(rhs, x0, guard=None, duration=None, rtol=1e-11, dense=False,
     """Integrate ``x' = rhs(t, x)`` (phase time from 0) until ``guard`` is crossed in its
     direction, or for a fixed ``duration`` when ``guard`` is None.
 
-    Returns (end state, end time, solve_ivp solution); raises ``error`` if the guard is not
-    reached within ``max_time``. The stripped-down flow of the orbit and Poincare machinery,
-    without the simulator's fall events and admissibility bookkeeping."""
+    The stripped-down flow of the orbit and Poincare machinery (DOP853), without the
+    simulator's fall events and admissibility bookkeeping.
+
+    Parameters
+    ----------
+    rhs : callable
+        ``rhs(t, x) -> xdot`` (28,).
+    x0 : array_like (28,)
+    guard : walkbmi.hybrid.guards.Guard, optional
+        The guard that ends the flow (its ``value`` as a terminal event in its ``direction``).
+    duration : float, optional
+        The flow's length (s) when ``guard`` is None.
+    rtol : float
+        Relative and absolute tolerance of DOP853.
+    dense : bool
+        Keep the dense output (``sol.sol``).
+    max_time : float
+        The guard must be crossed within this time (s).
+    error : callable
+        ``error(message)`` makes the exception raised for a missed guard.
+
+    Returns
+    -------
+    x_end : numpy.ndarray (28,)
+        The state on the guard (or at ``duration``).
+    t_end : float
+    sol : scipy.integrate.OdeResult
+        The solve_ivp solution.
+
+    Raises
+    ------
+    error
+        ``error(message)``, a :class:`MissedGuardError` by default, if the guard is not
+        reached within ``max_time``.
+
+    Examples
+    --------
+    The whole robot sinking at 1 m/s: the swing heel, 6.43 cm up, strikes after 0.0643 s.
+
+    >>> from walkbmi.hybrid import flow_to_guard
+    >>> xdot = np.zeros(28)
+    >>> xdot[2] = -1.0                                  # base height z
+    >>> x_end, t_end, _ = flow_to_guard(lambda t, x: xdot, orbit.x_star, hybrid.guards[3])
+    >>> round(t_end, 4), abs(hybrid.guards[3].value(x_end)) < 1e-12
+    (0.0643, True)
+    """
     events = None
     if guard is not None:
         def event(_t, x):
@@ -229,7 +396,30 @@ def flow_to_guard(rhs, x0, guard=None, duration=None, rtol=1e-11, dense=False,
 
 
 def pd_controller(q_ref, kp: float = 400.0, kd: float = 40.0):
-    """A joint-space PD law ``u = -kp (q_a - q_ref) - kd qd_a`` for tests and demos."""
+    """A joint-space PD law ``u = -kp (q_a - q_ref) - kd qd_a`` for tests and demos.
+
+    Parameters
+    ----------
+    q_ref : array_like (14,)
+        Reference configuration; only its 8 actuated joints (the last 8) are used.
+    kp, kd : float
+        Proportional (N m / rad) and derivative (N m s / rad) gains.
+
+    Returns
+    -------
+    callable
+        ``controller(phase, t, x) -> u`` (8,) for :meth:`HybridModel.simulate`.
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid import pd_controller
+    >>> ctl = pd_controller(np.zeros(14), kp=100.0, kd=0.0)
+    >>> x = np.zeros(28)
+    >>> x[13] = 0.1                                     # the last joint 0.1 rad off
+    >>> u = ctl(1, 0.0, x)
+    >>> u.shape, float(u[-1])
+    ((8,), -10.0)
+    """
     q_ref = np.asarray(q_ref, dtype=float)
 
     def control(_phase, _t, x):
@@ -239,7 +429,27 @@ def pd_controller(q_ref, kp: float = 400.0, kd: float = 40.0):
 
 
 def place_on_ground(model, q, point: str = "st_h") -> np.ndarray:
-    """Translate configuration ``q`` so that ``point`` is at the world origin (on the ground)."""
+    """Translate configuration ``q`` so that ``point`` is at the world origin (on the ground).
+
+    Parameters
+    ----------
+    model : BipedModel
+    q : array_like (14,)
+    point : str
+        A contact point of the model (``st_h``, ``st_rt``, ...).
+
+    Returns
+    -------
+    numpy.ndarray (14,)
+        ``q`` with the base position (x, y, z) shifted.
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid import place_on_ground
+    >>> q = place_on_ground(model, np.zeros(14), "st_rt")
+    >>> bool(np.allclose(model.point("st_rt", q), 0.0))
+    True
+    """
     q = np.array(q, dtype=float)
     p = model.point(point, q)
     q[[IDX["x"], IDX["y"], IDX["z"]]] -= p
@@ -247,6 +457,26 @@ def place_on_ground(model, q, point: str = "st_h") -> np.ndarray:
 
 
 def project_velocity(domain, q, qd) -> np.ndarray:
-    """Project ``qd`` onto the null space of ``J_i(q)`` (the phase's admissible velocities)."""
+    """Project ``qd`` onto the null space of ``J_i(q)`` (the phase's admissible velocities).
+
+    Parameters
+    ----------
+    domain : walkbmi.hybrid.domains.Domain
+    q, qd : array_like (14,)
+
+    Returns
+    -------
+    numpy.ndarray (14,)
+        The velocity closest to ``qd`` with ``J_i(q) qd = 0``.
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid import project_velocity
+    >>> q = orbit.x_star[:14]
+    >>> qd = project_velocity(hybrid.domains[2], q, np.ones(14))
+    >>> J, _ = hybrid.domains[2].jacobian(q)
+    >>> bool(np.max(np.abs(J @ qd)) < 1e-12)
+    True
+    """
     J, _ = domain.jacobian(q)
     return qd - np.linalg.pinv(J) @ (J @ qd)

@@ -59,7 +59,8 @@ def world_segments(trajectory, model=None) -> list[WorldSegment]:
     roll and hip rolls change sign, legs swap) and shifted so its stance heel is where the
     first step's swing heel was.
 
-    >>> from walkbmi.hybrid.simulator import Segment
+    >>> from walkbmi.coordinates import IDX
+    >>> from walkbmi.hybrid import Segment, world_segments
     >>> x = np.zeros(28)
     >>> x[IDX["x"]], x[IDX["st_hip_pitch"]] = 0.01, 0.3
     >>> steps = [Segment(3, k, np.array([k, k + 0.5]), np.array([x, x]), None, None)
@@ -121,7 +122,8 @@ def world_configurations(trajectory, fps: float = 30.0, model=None):
 
     Examples
     --------
-    >>> from walkbmi.hybrid.simulator import Segment
+    >>> from walkbmi.coordinates import IDX
+    >>> from walkbmi.hybrid import Segment, world_configurations
     >>> x = np.zeros((2, 28))
     >>> x[:, IDX["y"]] = [0.0, 0.1]       # the torso moves 0.1 m forward in 0.1 s
     >>> times, q = world_configurations([Segment(1, 0, np.array([0.0, 0.1]), x, None, None)])
