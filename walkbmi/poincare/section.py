@@ -20,11 +20,39 @@ COORDS = POS + VEL  # indices into the 28-state
 
 
 class SectionError(ValueError):
-    """A state that is not on the section S_{1->2}."""
+    """A state that is not on the section S_{1->2}.
+
+    Examples
+    --------
+    >>> from walkbmi.poincare import SectionError, check_on_section
+    >>> try:
+    ...     check_on_section(model, np.zeros(27))
+    ... except SectionError as err:
+    ...     print(err)
+    a section state must be 28 finite numbers, got shape (27,)
+    """
 
 
 def to_coordinates(x) -> np.ndarray:
-    """28-state on the section -> 21 coordinates."""
+    """28-state on the section -> 21 coordinates.
+
+    Parameters
+    ----------
+    x : array_like (28,)
+        A state on S_{1->2}.
+
+    Returns
+    -------
+    numpy.ndarray (21,)
+        The 10 non-translational angles other than the stance ankle, then the 11
+        non-translational rates.
+
+    Examples
+    --------
+    >>> from walkbmi.poincare import to_coordinates
+    >>> to_coordinates(orbit.x_star).shape
+    (21,)
+    """
     return np.asarray(x)[list(COORDS)]
 
 
@@ -39,7 +67,37 @@ def _pin_heel(model, q):
 
 
 def from_coordinates(model, z, ankle_guess: float = 0.0, tol: float = 1e-13) -> np.ndarray:
-    """21 coordinates -> 28-state on the section (Newton on the stance ankle angle)."""
+    """21 coordinates -> 28-state on the section (Newton on the stance ankle angle).
+
+    Parameters
+    ----------
+    model : BipedModel
+    z : array_like (21,)
+        Section coordinates (:func:`to_coordinates`).
+    ankle_guess : float
+        Start of the Newton iteration for the stance ankle angle (rad).
+    tol : float
+        Toe-midpoint height (m) accepted as on the ground.
+
+    Returns
+    -------
+    numpy.ndarray (28,)
+        The state: stance heel at the origin, toes on the ground, ``J_1 qd = 0``.
+
+    Raises
+    ------
+    SectionError
+        For ``z`` of the wrong shape, or if no stance ankle angle puts the toes on the ground.
+
+    Examples
+    --------
+    The chart inverts :func:`to_coordinates` on the section:
+
+    >>> from walkbmi.poincare import from_coordinates, to_coordinates
+    >>> x = from_coordinates(model, to_coordinates(orbit.x_star))
+    >>> bool(np.allclose(x, orbit.x_star, rtol=0, atol=1e-12))
+    True
+    """
     z = np.asarray(z, dtype=float)
     if z.shape != (DIM,):
         raise SectionError(f"section coordinates must have shape ({DIM},), got {z.shape}")
@@ -66,7 +124,34 @@ def from_coordinates(model, z, ankle_guess: float = 0.0, tol: float = 1e-13) -> 
 
 
 def check_on_section(model, x, tol: float = 1e-8) -> None:
-    """Raise :class:`SectionError` unless x is a heel-roll state at toe strike."""
+    """Raise :class:`SectionError` unless x is a heel-roll state at toe strike.
+
+    Parameters
+    ----------
+    model : BipedModel
+    x : array_like (28,)
+    tol : float
+        Bound on the heel position (m), the toe-midpoint height (m) and, relative to
+        ``max(1, |qd|)``, the heel velocity.
+
+    Raises
+    ------
+    SectionError
+        If ``x`` is not 28 finite numbers, its stance heel is not pinned at the origin (at
+        rest), or its toes are not on the ground.
+
+    Examples
+    --------
+    >>> from walkbmi.poincare import SectionError, check_on_section
+    >>> check_on_section(model, orbit.x_star)              # on the section: no error
+    >>> x = orbit.x_star.copy()
+    >>> x[0] += 0.1                                         # move the robot sideways
+    >>> try:
+    ...     check_on_section(model, x)
+    ... except SectionError as err:
+    ...     print(str(err)[:16])
+    stance heel at [
+    """
     x = np.asarray(x, dtype=float)
     if x.shape != (2 * N_Q,) or not np.all(np.isfinite(x)):
         raise SectionError(f"a section state must be 28 finite numbers, got shape {x.shape}")
@@ -85,7 +170,29 @@ def tangent_basis(model, x, h: float = 1e-6) -> np.ndarray:
     """28 x 21 matrix whose columns span the section's tangent space at x (d x / d z).
 
     Central differences of the algebraic chart :func:`from_coordinates` (exact to O(h^2) ~
-    1e-12; no dynamics involved)."""
+    1e-12; no dynamics involved).
+
+    Parameters
+    ----------
+    model : BipedModel
+    x : array_like (28,)
+        A state on the section.
+    h : float
+        Difference step in the section coordinates.
+
+    Returns
+    -------
+    numpy.ndarray (28, 21)
+        ``d x / d z``; its section rows (:data:`COORDS`) are the identity.
+
+    Examples
+    --------
+    >>> from walkbmi.poincare import tangent_basis
+    >>> from walkbmi.poincare.section import COORDS
+    >>> T = tangent_basis(model, orbit.x_star)
+    >>> T.shape, bool(np.allclose(T[list(COORDS)], np.eye(21)))
+    ((28, 21), True)
+    """
     z = to_coordinates(x)
     ankle = x[ELIMINATED]
     cols = []

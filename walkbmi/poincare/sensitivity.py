@@ -78,6 +78,20 @@ def gain_derivatives(i, pieces, mats):
     dG : numpy.ndarray (n_p, 8, 28)
         In the xi order of :mod:`walkbmi.control.params` (vec of ``H[:, 3:]`` column-major,
         ``k = c * rows + r``; then K2), from :func:`closed_loop_factors` (a batch of one).
+
+    Examples
+    --------
+    Phase 1 has 88 parameters (``H1[:, 3:]``), phase 2 has 99 (``H2[:, 3:]`` and ``K2``):
+
+    >>> from walkbmi.control.params import unpack, xi0
+    >>> from walkbmi.poincare import gain_derivatives
+    >>> lin = pj.lin                       # the Linearization of the orbit's closed loop
+    >>> Gx, dG = gain_derivatives(1, lin.pieces(1, orbit.x_star), unpack(xi0()))
+    >>> Gx.shape, dG.shape
+    ((8, 28), (88, 8, 28))
+    >>> x2 = orbit.closed_loop.hybrid.reset(1, orbit.x_star)[0]   # flat-foot start
+    >>> gain_derivatives(2, lin.pieces(2, x2), unpack(xi0()))[1].shape
+    (99, 8, 28)
     """
     f = closed_loop_factors(i, stack_pieces([pieces]), mats)
     return f.Gx[0], _expand(i, f.Ug[0], f.Wr[0])
@@ -90,7 +104,31 @@ def _stage_derivatives(i, pieces, mats):
 
 
 class Sensitivity:
-    """A(xi) and A-bar(xi) on an orbit (reusing a :class:`PoincareJacobian`'s grid)."""
+    """A(xi) and A-bar(xi) on an orbit (reusing a :class:`PoincareJacobian`'s grid).
+
+    Parameters
+    ----------
+    jacobian : PoincareJacobian
+        Set up with ``method="gauss"`` (its Gauss-Legendre steps and node pieces are reused).
+
+    Raises
+    ------
+    ValueError
+        For a Jacobian of the adaptive method.
+
+    Examples
+    --------
+    A-bar predicts the change of A for a small change of xi:
+
+    >>> from walkbmi.control.params import xi0
+    >>> from walkbmi.poincare import Sensitivity
+    >>> A, Abar = Sensitivity(pj).compute(xi0())
+    >>> dxi = np.zeros(275)
+    >>> dxi[5] = 1e-6
+    >>> A_moved = pj.jacobian(xi0() + dxi)
+    >>> bool(np.allclose(A_moved - A, Abar @ dxi, rtol=0, atol=1e-10))
+    True
+    """
 
     def __init__(self, jacobian: PoincareJacobian):
         if jacobian.method != "gauss":
@@ -140,7 +178,33 @@ class Sensitivity:
         return mono[list(section.COORDS)] @ self.pj.T, left, right
 
     def compute(self, xi):
-        """(A (21x21), A-bar (21x21x275)) at xi (reverse accumulation; see the module doc)."""
+        """(A (21x21), A-bar (21x21x275)) at xi (reverse accumulation; see the module doc).
+
+        Parameters
+        ----------
+        xi : array_like (275,)
+            Controller parameters.
+
+        Returns
+        -------
+        A : numpy.ndarray (21, 21)
+            The Poincare Jacobian (the same as ``jacobian.jacobian(xi)``).
+        Abar : numpy.ndarray (21, 21, 275)
+            ``dA / dxi``; the time it took is in ``self.seconds``.
+
+        Raises
+        ------
+        walkbmi.control.params.XiError
+            For a malformed ``xi``.
+
+        Examples
+        --------
+        >>> from walkbmi.control.params import xi0
+        >>> from walkbmi.poincare import Sensitivity
+        >>> A, Abar = Sensitivity(pj).compute(xi0())
+        >>> Abar.shape, bool(np.allclose(A, pj.jacobian(xi0()), rtol=0, atol=1e-10))
+        ((21, 21, 275), True)
+        """
         t0 = time.perf_counter()
         xi = check_xi(xi)
         mats = unpack(xi)
@@ -220,7 +284,35 @@ class Sensitivity:
 
     def compute_forward(self, xi):
         """(A, A-bar) at xi by propagating the full dPhi (n_p x 28 x 28) through every Gauss
-        step: the reference for :meth:`compute` (same result; several times slower)."""
+        step: the reference for :meth:`compute` (same result; about 100 times slower).
+
+        Parameters
+        ----------
+        xi : array_like (275,)
+            Controller parameters.
+
+        Returns
+        -------
+        A : numpy.ndarray (21, 21)
+        Abar : numpy.ndarray (21, 21, 275)
+
+        Raises
+        ------
+        walkbmi.control.params.XiError
+            For a malformed ``xi``.
+
+        Examples
+        --------
+        On a coarse grid (one Gauss step per interval, to keep the example short):
+
+        >>> from walkbmi.control.params import xi0
+        >>> from walkbmi.poincare import PoincareJacobian, Sensitivity
+        >>> sens = Sensitivity(PoincareJacobian.from_orbit(orbit, substeps=1))
+        >>> _, forward = sens.compute_forward(xi0())
+        >>> _, reverse = sens.compute(xi0())
+        >>> bool(np.allclose(forward, reverse, rtol=0, atol=1e-10 * np.abs(reverse).max()))
+        True
+        """
         t0 = time.perf_counter()
         xi = check_xi(xi)
         mats = unpack(xi)

@@ -44,7 +44,27 @@ REM = [j for j in range(N_U) if j != ANKLE_INPUT]
 
 
 class Linearization:
-    """xi-independent Jacobian pieces along an orbit's closed loop."""
+    """xi-independent Jacobian pieces along an orbit's closed loop.
+
+    Parameters
+    ----------
+    closed_loop : walkbmi.control.virtual.ClosedLoop
+        Its model, hybrid model, desired evolution and gains give the pieces.
+
+    Examples
+    --------
+    The pieces at the orbit's section state; with them and the unpacked xi the closed-loop
+    state matrix is the one AD gives for the compiled closed loop:
+
+    >>> from walkbmi.control.params import unpack, xi0
+    >>> from walkbmi.poincare import Linearization
+    >>> lin = Linearization(orbit.closed_loop)
+    >>> pieces = lin.pieces(1, orbit.x_star)
+    >>> A = lin.closed_loop_jacobian(1, pieces, unpack(xi0()))
+    >>> _, A_ad = orbit.closed_loop.rhs_jacobian(1)(orbit.x_star, xi0())
+    >>> bool(np.allclose(A, A_ad, rtol=0, atol=1e-8 * np.abs(A_ad).max()))
+    True
+    """
 
     def __init__(self, closed_loop):
         self.cl = closed_loop
@@ -70,7 +90,37 @@ class Linearization:
         return cache[i]
 
     def open_loop(self, i, x, u):
-        """``F_x`` (14x28, the qdd rows) and ``F_u`` (14x8) at (x, u)."""
+        """``F_x`` (14x28, the qdd rows) and ``F_u`` (14x8) at (x, u).
+
+        Implicit differentiation of the constrained dynamics: one KKT solve with the mass
+        matrix, the contact Jacobian and the derivatives of the recursive Newton-Euler torques.
+
+        Parameters
+        ----------
+        i : int
+            Phase.
+        x : array_like (28,)
+        u : array_like (8,)
+
+        Returns
+        -------
+        F_x : numpy.ndarray (14, 28)
+            ``d qdd / dx``.
+        F_u : numpy.ndarray (14, 8)
+            ``d qdd / du``.
+        qdd : numpy.ndarray (14,)
+            The accelerations at (x, u).
+
+        Examples
+        --------
+        ``qdd`` is affine in u, so ``F_u`` is the input block of the input-affine form:
+
+        >>> lin = pj.lin                  # the Linearization of the orbit's closed loop
+        >>> F_x, F_u, qdd = lin.open_loop(1, orbit.x_star, np.zeros(8))
+        >>> _, g = orbit.closed_loop.hybrid.domains[1].f_g(orbit.x_star)
+        >>> F_x.shape, bool(np.allclose(F_u, g[14:]))
+        ((14, 28), True)
+        """
         q, qd = x[:N_Q], x[N_Q:]
         qdd, lam = self.hybrid.domains[i].dynamics(q, qd, u)
         tq, tqd, jl, cq, cqd, J, D = self._kkt_pieces(i)(q, qd, qdd, lam)
@@ -86,7 +136,29 @@ class Linearization:
         return sol[:, :N_X], sol[:, N_X:], qdd
 
     def pieces(self, i, x):
-        """(F_x 28x28, F_u 28x8, W 14x28, E_u 14x8, extra) at an orbit state x."""
+        """(F_x 28x28, F_u 28x8, W 14x28, E_u 14x8, extra) at an orbit state x.
+
+        Parameters
+        ----------
+        i : int
+            Phase.
+        x : array_like (28,)
+            A state of the orbit (where the nominal input is ``Gamma_i(x, xi0)``).
+
+        Returns
+        -------
+        tuple
+            ``F_x`` (28, 28) and ``F_u`` (28, 8), the open-loop state Jacobians; ``W`` (14, 28)
+            and ``E_u`` (14, 8), the error dynamics' pieces (see the module docstring); and, in
+            phase 2, ``extra = (u_A*'(theta), x_d2'(theta))`` for the ankle law (13), else
+            None.
+
+        Examples
+        --------
+        >>> pieces = pj.lin.pieces(1, orbit.x_star)
+        >>> [p.shape for p in pieces[:4]], pieces[4]
+        ([(28, 28), (28, 8), (14, 28), (14, 8)], None)
+        """
         d = self.cl.desired
         th, thd = x[THETA_INDEX], x[N_Q + THETA_INDEX]
         u = self.cl.control(i, x, self._xi0)
@@ -124,7 +196,29 @@ class Linearization:
 
     def closed_loop_jacobian(self, i, pieces, mats):
         """``df_cl/dx`` (28x28) at one node from its :meth:`pieces` and the unpacked xi
-        matrices (:func:`closed_loop_factors` for a batch of one)."""
+        matrices (:func:`closed_loop_factors` for a batch of one).
+
+        Parameters
+        ----------
+        i : int
+            Phase.
+        pieces : tuple
+            The node's :meth:`pieces`.
+        mats : dict
+            The unpacked xi matrices (:func:`walkbmi.control.params.unpack`).
+
+        Returns
+        -------
+        numpy.ndarray (28, 28)
+            ``F_x + F_u Gamma_x(xi)``.
+
+        Examples
+        --------
+        >>> from walkbmi.control.params import unpack, xi0
+        >>> lin = pj.lin
+        >>> lin.closed_loop_jacobian(1, lin.pieces(1, orbit.x_star), unpack(xi0())).shape
+        (28, 28)
+        """
         return closed_loop_factors(i, stack_pieces([pieces]), mats).A[0]
 
 
@@ -181,9 +275,18 @@ def closed_loop_factors(i, st, mats) -> ClosedLoopFactors:
 
     Examples
     --------
-    >>> f = closed_loop_factors(1, stack_pieces(pj.nodes[1][0]), unpack(xi))  # doctest: +SKIP
-    >>> f.A.shape, f.Gx.shape                                      # doctest: +SKIP
-    ((3, 28, 28), (3, 8, 28))
+    The three Gauss nodes of the first step of each phase (``pj.nodes``): phases 1 and 3 have
+    8 x 11 output parameters (11 rows ``Wr``), phase 2 has 7 x 11 for ``H2`` and 22 for ``K2``
+    (33 rows).
+
+    >>> from walkbmi.control.params import unpack, xi0
+    >>> from walkbmi.poincare import closed_loop_factors
+    >>> from walkbmi.poincare.variational import stack_pieces
+    >>> f = closed_loop_factors(1, stack_pieces(pj.nodes[1][0]), unpack(xi0()))
+    >>> f.A.shape, f.Gx.shape, f.Wr.shape
+    ((3, 28, 28), (3, 8, 28), (3, 11, 28))
+    >>> closed_loop_factors(2, stack_pieces(pj.nodes[2][0]), unpack(xi0())).Wr.shape
+    (3, 33, 28)
     """
     F_x, F_u, W, Eu = st["F_x"], st["F_u"], st["W"], st["Eu"]
     m = F_x.shape[0]
@@ -242,9 +345,18 @@ class PoincareJacobian:
 
     Examples
     --------
-    >>> pj = PoincareJacobian(orbit.closed_loop, orbit.x_star)      # doctest: +SKIP
-    >>> pj = PoincareJacobian.from_orbit(orbit)                     # doctest: +SKIP
-    >>> A = pj.jacobian(xi0())                                      # doctest: +SKIP
+    One Gauss step per interval (0.6 s to set up; the default 4 takes about 3 s) already gives
+    the spectral radius of A(xi0) to 4e-5:
+
+    >>> from walkbmi.control.params import xi0
+    >>> from walkbmi.poincare import PoincareJacobian
+    >>> coarse = PoincareJacobian(orbit.closed_loop, orbit.x_star, substeps=1)
+    >>> A = coarse.jacobian(xi0())
+    >>> A.shape, round(max(abs(np.linalg.eigvals(A))), 4)
+    ((21, 21), 0.9422)
+    >>> rho = max(abs(np.linalg.eigvals(pj.jacobian(xi0()))))    # substeps=4
+    >>> abs(max(abs(np.linalg.eigvals(A))) - rho) < 1e-4
+    True
     """
 
     def __init__(self, closed_loop, x_star, substeps: int = 4, method: str = "gauss",
@@ -293,12 +405,40 @@ class PoincareJacobian:
         Returns
         -------
         PoincareJacobian
+
+        Examples
+        --------
+        >>> from walkbmi.poincare import PoincareJacobian
+        >>> coarse = PoincareJacobian.from_orbit(orbit, substeps=1)
+        >>> bool(np.array_equal(coarse.x_star, orbit.x_star)), coarse.method
+        (True, 'gauss')
         """
         return cls(orbit.closed_loop, orbit.x_star, **kw)
 
     def saltation(self, i, xi) -> np.ndarray:
         """The saltation projection ``I - f^- grad g^T / (grad g . f^-)`` at phase i's guard
-        (xi-independent on the invariant orbit, where f_cl equals the nominal vector field)."""
+        (xi-independent on the invariant orbit, where f_cl equals the nominal vector field).
+
+        Parameters
+        ----------
+        i : int
+            Phase.
+        xi : array_like (275,)
+            Controller parameters.
+
+        Returns
+        -------
+        numpy.ndarray (28, 28)
+            A projection (rank 27) whose range is tangent to the guard.
+
+        Examples
+        --------
+        >>> from walkbmi.control.params import xi0
+        >>> P = pj.saltation(1, xi0())
+        >>> grad = pj.guard[1][1]                       # the toe-strike guard's gradient
+        >>> bool(np.allclose(P @ P, P)), bool(np.abs(grad @ P).max() < 1e-12)
+        (True, True)
+        """
         x_end, g = self.guard[i]
         f = self.cl.rhs(i)(x_end, xi)[0]
         return np.eye(N_X) - np.outer(f, g) / (g @ f)
@@ -352,7 +492,33 @@ class PoincareJacobian:
         return self.saltation(i, xi) @ Phi
 
     def monodromy(self, xi):
-        """The 28x28 linearization of P in the ambient state space (rank at most 21)."""
+        """The 28x28 linearization of P in the ambient state space (rank at most 21).
+
+        Parameters
+        ----------
+        xi : array_like (275,)
+            Controller parameters.
+
+        Returns
+        -------
+        numpy.ndarray (28, 28)
+            ``M = Pi_1 Phi_1 DDelta_31 Pi_3 Phi_3 Pi_2 Phi_2 DDelta_12``; its nonzero spectrum
+            is A's.
+
+        Raises
+        ------
+        walkbmi.control.params.XiError
+            For a malformed ``xi``.
+
+        Examples
+        --------
+        >>> from walkbmi.control.params import xi0
+        >>> M = pj.monodromy(xi0())
+        >>> rho_M = max(abs(np.linalg.eigvals(M)))
+        >>> rho_A = max(abs(np.linalg.eigvals(pj.jacobian(xi0()))))
+        >>> M.shape, bool(np.isclose(rho_M, rho_A))
+        ((28, 28), True)
+        """
         xi = check_xi(xi)
         mats = unpack(xi)
         M2 = self._phase_map(2, mats, xi)
@@ -361,7 +527,33 @@ class PoincareJacobian:
         return M1 @ self.D31 @ M3 @ M2 @ self.D12
 
     def jacobian(self, xi):
-        """A(xi), 21x21, in the coordinates of :mod:`walkbmi.poincare.section`."""
+        """A(xi), 21x21, in the coordinates of :mod:`walkbmi.poincare.section`.
+
+        Parameters
+        ----------
+        xi : array_like (275,)
+            Controller parameters.
+
+        Returns
+        -------
+        numpy.ndarray (21, 21)
+            ``E M T``: the section rows of the monodromy times the section's tangent basis.
+            The time it took is in ``self.seconds``.
+
+        Raises
+        ------
+        walkbmi.control.params.XiError
+            For a malformed ``xi``.
+
+        Examples
+        --------
+        The packaged orbit is stable under the shape-only parameters xi0:
+
+        >>> from walkbmi.control.params import xi0
+        >>> A = pj.jacobian(xi0())
+        >>> A.shape, round(max(abs(np.linalg.eigvals(A))), 4)
+        ((21, 21), 0.9422)
+        """
         t0 = time.perf_counter()
         M = self.monodromy(xi)
         A = M[list(section.COORDS)] @ self.T
