@@ -54,15 +54,17 @@ class Linearization:
     Examples
     --------
     The pieces at the orbit's section state; with them and the unpacked xi the closed-loop
-    state matrix is the one AD gives for the compiled closed loop:
+    state matrix matches central differences of the compiled closed loop ``f_cl,1``:
 
     >>> from walkbmi.control.params import unpack, xi0
     >>> from walkbmi.poincare import Linearization
     >>> lin = Linearization(orbit.closed_loop)
     >>> pieces = lin.pieces(1, orbit.x_star)
     >>> A = lin.closed_loop_jacobian(1, pieces, unpack(xi0()))
-    >>> _, A_ad = orbit.closed_loop.rhs_jacobian(1)(orbit.x_star, xi0())
-    >>> bool(np.allclose(A, A_ad, rtol=0, atol=1e-8 * np.abs(A_ad).max()))
+    >>> f, x, h = orbit.closed_loop.rhs(1), orbit.x_star, 1e-6
+    >>> A_fd = np.array([f(x + h * e, xi0())[0] - f(x - h * e, xi0())[0]
+    ...                  for e in np.eye(28)]).T / (2 * h)
+    >>> bool(np.allclose(A, A_fd, rtol=0, atol=1e-6 * np.abs(A).max()))
     True
     """
 
