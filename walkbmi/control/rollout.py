@@ -47,6 +47,13 @@ class Rollout:
     samples_every : int
         Keep every ``samples_every``-th state (and the phase ends) in the returned segments;
         the admissibility check and the plots use these samples.
+
+    Examples
+    --------
+    >>> from walkbmi.control.rollout import Rollout
+    >>> rollout = Rollout(orbit.closed_loop, h=2e-3)
+    >>> rollout.h, rollout.samples_every
+    (0.002, 5)
     """
 
     def __init__(self, closed_loop, h: float = 1e-3, samples_every: int = 5):
@@ -211,6 +218,22 @@ class Rollout:
             For a malformed ``xi``.
         walkbmi.hybrid.domains.PhaseStateError
             For an ``x0`` off the phase's manifold.
+
+        Examples
+        --------
+        Two steps from the orbit's fixed point come back to it on the section (to the RK4
+        error with ``h`` = 1 ms):
+
+        >>> from walkbmi.control import xi0
+        >>> from walkbmi.control.rollout import Rollout
+        >>> on_section = []
+        >>> traj = Rollout(orbit.closed_loop).simulate(
+        ...     orbit.x_star, xi0(), n_steps=2, check_admissibility=False,
+        ...     on_section=lambda step, x: on_section.append(x))
+        >>> traj.status, traj.steps_completed, len(on_section)
+        ('completed', 2, 2)
+        >>> bool(np.max(np.abs(on_section[1] - orbit.x_star)) < 1e-4)
+        True
         """
         xi = check_xi(xi)
         return walk(self.hybrid, x0,

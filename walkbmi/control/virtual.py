@@ -31,13 +31,48 @@ from walkbmi.coordinates import N_Q, N_U
 
 
 class SingularDecouplingError(RuntimeError):
-    """The decoupling matrix L_g L_f y is singular: the outputs do not have relative degree 2."""
+    """The decoupling matrix L_g L_f y is singular: the outputs do not have relative degree 2.
+
+    Raised by :meth:`ClosedLoop.control` (so by the simulators' feedback) for outputs ``H_i``
+    with ``H_i E_u`` singular.
+
+    Examples
+    --------
+    Outputs that all measure the same joint:
+
+    >>> from walkbmi.control import pack, unpack, xi0
+    >>> from walkbmi.control.virtual import SingularDecouplingError
+    >>> mats = unpack(xi0())
+    >>> mats["H1"][:, 3:] = 0.0
+    >>> mats["H1"][:, 4] = 1.0
+    >>> try:
+    ...     orbit.closed_loop.control(1, orbit.x_star, pack(mats["H1"], mats["H2"],
+    ...                                                     mats["K2"], mats["H3"]))
+    ... except SingularDecouplingError as err:
+    ...     print(str(err)[:55])
+    phase 1: decoupling matrix L_g L_f y_1 is singular (sig
+    """
 
 
 @dataclass(frozen=True)
 class GainSettings:
     """Output dynamics ``ydd + K_D/eps ydot + K_P/eps^2 y = 0`` (critically damped default,
-    time constant ``eps``)."""
+    time constant ``eps``).
+
+    Parameters
+    ----------
+    eps : float
+        Time constant (s) of the output dynamics.
+    kp, kd : float
+        Proportional and derivative gains before the scaling by ``eps``.
+
+    Examples
+    --------
+    >>> from walkbmi.control.virtual import GainSettings
+    >>> g = GainSettings()
+    >>> round(g.kp / g.eps**2, 9), round(g.kd / g.eps, 9)   # a double pole at -1/eps
+    (400.0, 40.0)
+    """
 
     eps: float = 0.05
     kp: float = 1.0
@@ -50,8 +85,23 @@ class ClosedLoop:
     Parameters
     ----------
     hybrid : HybridModel
+        Domains and guards (its heel-lift threshold is the desired evolution's).
     desired : DesiredEvolution
+        ``q_d,i(theta)`` of the orbit, the ankle torque ``u_A*`` and the rates.
     gains : GainSettings
+        The output dynamics.
+
+    Examples
+    --------
+    The closed loop of the packaged orbit; on the orbit every Gamma_i is the nominal input,
+    whatever xi, so the outputs vanish there:
+
+    >>> from walkbmi.control import xi0
+    >>> from walkbmi.control.virtual import ClosedLoop
+    >>> cl = ClosedLoop(orbit.closed_loop.hybrid, orbit.desired, orbit.closed_loop.gains)
+    >>> u, _, y, yd = cl.control_and_outputs(1)(orbit.x_star, xi0())
+    >>> u.shape, bool(np.abs(y).max() < 1e-6)
+    ((8,), True)
     """
 
     def __init__(self, hybrid, desired, gains: GainSettings = GainSettings()):
@@ -99,11 +149,44 @@ class ClosedLoop:
         return {i: self._control_sx(i) for i in (1, 2, 3)}
 
     def sx_closed_loop(self, i):
-        """``f_cl,i(x, xi)`` (28) as SX in ``(self.x_sx, self.xi_sx)``."""
+        """``f_cl,i(x, xi)`` (28) as SX in ``(self.x_sx, self.xi_sx)``.
+
+        Parameters
+        ----------
+        i : int
+            Phase.
+
+        Returns
+        -------
+        casadi.SX (28,)
+
+        Examples
+        --------
+        >>> cl = orbit.closed_loop
+        >>> f = cl.sx_closed_loop(1)
+        >>> f.shape, f.is_scalar()
+        ((28, 1), False)
+        """
         return ca.vertcat(self.model.qd_sx, self._sx[i][4])
 
     def sx_control(self, i):
-        """``Gamma_i(x, xi)`` (8) as SX."""
+        """``Gamma_i(x, xi)`` (8) as SX.
+
+        Parameters
+        ----------
+        i : int
+            Phase.
+
+        Returns
+        -------
+        casadi.SX (8,)
+            In ``(self.x_sx, self.xi_sx)``.
+
+        Examples
+        --------
+        >>> orbit.closed_loop.sx_control(2).shape
+        (8, 1)
+        """
         return self._sx[i][0]
 
     def _compiled(self, name, outs_fn):
@@ -127,22 +210,110 @@ class ClosedLoop:
         return h.hexdigest()[:10]
 
     def rhs(self, i):
-        """Compiled ``(x, xi) -> f_cl,i``."""
+        """Compiled ``(x, xi) -> f_cl,i``.
+
+        Parameters
+        ----------
+        i : int
+            Phase.
+
+        Returns
+        -------
+        walkbmi.compiled.CompiledFunction
+            Called as ``rhs(x, xi)``, it returns a one-tuple ``(f_cl,i,)``.
+
+        Examples
+        --------
+        >>> from walkbmi.control import xi0
+        >>> (f,) = orbit.closed_loop.rhs(1)(orbit.x_star, xi0())
+        >>> f.shape, bool(np.array_equal(f[:14], orbit.x_star[14:]))   # qdot = qd
+        ((28,), True)
+        """
         return self._compiled(f"fcl{i}", lambda: [self.sx_closed_loop(i)])
 
     def rhs_jacobian(self, i):
-        """Compiled ``(x, xi) -> (f_cl,i, d f_cl,i / dx)``."""
+        """Compiled ``(x, xi) -> (f_cl,i, d f_cl,i / dx)``.
+
+        Parameters
+        ----------
+        i : int
+            Phase.
+
+        Returns
+        -------
+        walkbmi.compiled.CompiledFunction
+            Called as ``fn(x, xi)``, it returns ``(f (28,), df/dx (28, 28))`` by AD.
+
+        Examples
+        --------
+        Skipped: the first call on a machine compiles the AD Jacobian's C code (about two
+        minutes; later calls load it from the cache).
+
+        >>> from walkbmi.control import xi0
+        >>> f, J = orbit.closed_loop.rhs_jacobian(1)(orbit.x_star, xi0())  # doctest: +SKIP
+        >>> J.shape, bool(np.array_equal(J[:14, 14:], np.eye(14)))         # doctest: +SKIP
+        ((28, 28), True)
+        """
         def outs():
             f = self.sx_closed_loop(i)
             return [f, ca.jacobian(f, self.x_sx)]
         return self._compiled(f"fclJ{i}", outs)
 
     def control_and_outputs(self, i):
-        """Compiled ``(x, xi) -> (u, decoupling matrix, y, ydot)``."""
+        """Compiled ``(x, xi) -> (u, decoupling matrix, y, ydot)``.
+
+        Parameters
+        ----------
+        i : int
+            Phase.
+
+        Returns
+        -------
+        walkbmi.compiled.CompiledFunction
+            Called as ``fn(x, xi)``, it returns ``Gamma_i`` (8,), ``L_g L_f y`` (8x8; 7x7 in
+            phase 2), the outputs ``y`` and their rates ``ydot``.
+
+        Examples
+        --------
+        >>> from walkbmi.control import xi0
+        >>> u, A, y, yd = orbit.closed_loop.control_and_outputs(2)(orbit.x_star, xi0())
+        >>> u.shape, A.shape, y.shape
+        ((8,), (7, 7), (7,))
+        """
         return self._compiled(f"ctl{i}", lambda: list(self._sx[i][:4]))
 
     def control(self, i, x, xi):
-        """``Gamma_i(x, xi)``; raises :class:`SingularDecouplingError` if L_g L_f y is singular."""
+        """``Gamma_i(x, xi)``; raises :class:`SingularDecouplingError` if L_g L_f y is singular.
+
+        Parameters
+        ----------
+        i : int
+            Phase.
+        x : array_like (28,)
+        xi : array_like (275,)
+            Controller parameters.
+
+        Returns
+        -------
+        numpy.ndarray (8,)
+            The joint torques.
+
+        Raises
+        ------
+        SingularDecouplingError
+            If the decoupling matrix is (numerically) singular at ``x``.
+
+        Examples
+        --------
+        On the orbit Gamma_i does not depend on xi (Assumption 3):
+
+        >>> from walkbmi.control import xi0
+        >>> cl, x = orbit.closed_loop, orbit.x_star
+        >>> u0 = cl.control(1, x, xi0())
+        >>> u1 = cl.control(1, x, xi0() + 0.01)
+        >>> bool(np.allclose(u0, u1, rtol=0, atol=1e-6 * np.abs(u0).max()))
+        True
+        """
         u, A, _, _ = self.control_and_outputs(i)(x, xi)
         s = np.linalg.svd(A, compute_uv=False)
         if s[-1] <= 1e-10 * max(s[0], 1.0):
@@ -152,6 +323,29 @@ class ClosedLoop:
         return u
 
     def controller(self, xi):
-        """``controller(phase, t, x) -> u`` for :meth:`HybridModel.simulate`."""
+        """``controller(phase, t, x) -> u`` for :meth:`HybridModel.simulate`.
+
+        Parameters
+        ----------
+        xi : array_like (275,)
+            Controller parameters (checked once, here).
+
+        Returns
+        -------
+        callable
+            ``controller(phase, t, x)`` = ``self.control(phase, x, xi)`` (no time dependence).
+
+        Raises
+        ------
+        walkbmi.control.params.XiError
+            For a malformed ``xi``.
+
+        Examples
+        --------
+        >>> from walkbmi.control import xi0
+        >>> ctl = orbit.closed_loop.controller(xi0())
+        >>> ctl(1, 0.0, orbit.x_star).shape
+        (8,)
+        """
         xi = check_xi(xi)
         return lambda phase, t, x: self.control(phase, x, xi)
