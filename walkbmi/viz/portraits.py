@@ -20,8 +20,39 @@ ANGLES = ("yaw", "roll", "pitch")
 
 def phase_portraits(trajectory, path=None, title: str = "", axes=None):
     """Angle (deg) against rate (deg/s) of torso yaw, roll and pitch for every segment of a
-    :class:`walkbmi.hybrid.simulator.Trajectory`, coloured by phase. Returns the figure; writes
-    a PNG when ``path`` is given."""
+    :class:`walkbmi.hybrid.simulator.Trajectory`, coloured by phase.
+
+    The impacts (events other than the heel lift) are drawn as straight jumps from the pre- to
+    the post-impact state.
+
+    Parameters
+    ----------
+    trajectory : walkbmi.hybrid.simulator.Trajectory
+        A simulated walk (its ``segments`` and ``events``).
+    path : str or Path, optional
+        Write the figure there as a PNG.
+    title : str
+        Figure title.
+    axes : sequence of three matplotlib.axes.Axes, optional
+        Draw on these (yaw, roll, pitch); a new 1 x 3 figure when None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import matplotlib.figure
+    >>> from walkbmi.control import xi0
+    >>> from walkbmi.control.rollout import Rollout
+    >>> from walkbmi.viz.portraits import phase_portraits
+    >>> traj = Rollout(orbit.closed_loop).simulate(orbit.x_star, xi0(), n_steps=1,
+    ...                                           check_admissibility=False)
+    >>> axes = matplotlib.figure.Figure().subplots(1, 3)
+    >>> fig = phase_portraits(traj, title="one step", axes=axes)
+    >>> [len(ax.lines) for ax in axes]       # 3 segments and 2 impacts in each
+    [5, 5, 5]
+    """
     import matplotlib.pyplot as plt  # the caller's backend is left alone
 
     if axes is None:
@@ -54,8 +85,32 @@ def phase_portraits(trajectory, path=None, title: str = "", axes=None):
 
 
 def decay_plot(runs: dict, path=None, ax=None):
-    """Distance to the fixed point on the section per step (log scale) for each labelled run:
-    ``runs = {label: (distances, rho)}``; ``rho`` (or None) draws the slope ``rho^k``."""
+    """Distance to the fixed point on the section per step (log scale) for each labelled run.
+
+    Parameters
+    ----------
+    runs : dict
+        ``{label: (distances, rho)}``: the distances per step and, unless None, a spectral
+        radius whose slope ``d_0 rho^k`` is drawn dashed next to them.
+    path : str or Path, optional
+        Write the figure there as a PNG.
+    ax : matplotlib.axes.Axes, optional
+        Draw on this axis; a new figure's when None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import matplotlib.figure
+    >>> from walkbmi.viz.portraits import decay_plot
+    >>> ax = matplotlib.figure.Figure().add_subplot()
+    >>> d = 1e-3 * 0.9 ** np.arange(10)
+    >>> fig = decay_plot({"xi0": (d, 0.9), "no slope": (d / 2, None)}, ax=ax)
+    >>> [ln.get_label() for ln in ax.lines]
+    ['xi0', '0.001 x 0.900^k', 'no slope']
+    """
     import matplotlib.pyplot as plt  # the caller's backend is left alone
 
     if ax is None:

@@ -11,11 +11,27 @@ from walkbmi.viz.style import LEG_COLORS
 def skeleton(params, q) -> dict:
     """World positions of the joints and foot points of configuration ``q``.
 
+    Parameters
+    ----------
+    params : walkbmi.model.anthropometry.Parameters or dict
+        The model's parameters (``model.params``).
+    q : array_like (14,)
+        Configuration.
+
     Returns
     -------
     dict
         ``hips`` (torso frame origin), ``torso_com``, and per leg ``{leg}_hip``, ``{leg}_knee``,
         ``{leg}_ankle``, ``{leg}_h``, ``{leg}_rt``, ``{leg}_lt``.
+
+    Examples
+    --------
+    Standing, the heels are on the ground and the knees straight below the hips:
+
+    >>> from walkbmi.viz.stick import skeleton, standing_configuration
+    >>> s = skeleton(model.params, standing_configuration(model.params))
+    >>> round(float(s["st_h"][2]), 9), bool(np.allclose(s["st_knee"][:2], s["st_hip"][:2]))
+    (0.0, True)
     """
     p = params.values if hasattr(params, "values") else params
     poses = kinematics.forward_kinematics(p, q)
@@ -58,8 +74,8 @@ def draw(params, q, ax=None, colors=(LEG_COLORS["st"], LEG_COLORS["sw"]), limits
     Examples
     --------
     >>> import matplotlib.figure
-    >>> from walkbmi.model import BipedModel
-    >>> params = BipedModel().params
+    >>> from walkbmi.viz.stick import draw, standing_configuration
+    >>> params = model.params
     >>> ax = matplotlib.figure.Figure().add_subplot(projection="3d")
     >>> ax = draw(params, standing_configuration(params), ax)
     >>> len(ax.lines) > 0
@@ -117,8 +133,8 @@ def draw_side(params, q, ax, dy=0.0, colors=(LEG_COLORS["st"], LEG_COLORS["sw"])
     Examples
     --------
     >>> import matplotlib.figure
-    >>> from walkbmi.model import BipedModel
-    >>> params = BipedModel().params
+    >>> from walkbmi.viz.stick import draw_side, standing_configuration
+    >>> params = model.params
     >>> ax = matplotlib.figure.Figure().add_subplot()
     >>> s = draw_side(params, standing_configuration(params), ax, dy=0.3)
     >>> len(ax.lines)
@@ -139,7 +155,25 @@ def draw_side(params, q, ax, dy=0.0, colors=(LEG_COLORS["st"], LEG_COLORS["sw"])
 
 
 def standing_configuration(params) -> np.ndarray:
-    """Upright configuration with both feet flat on the ground (z = 0 at the soles)."""
+    """Upright configuration with both feet flat on the ground (z = 0 at the soles).
+
+    Parameters
+    ----------
+    params : walkbmi.model.anthropometry.Parameters or dict
+        The model's parameters (``model.params``).
+
+    Returns
+    -------
+    numpy.ndarray (14,)
+        All angles zero; the base at the standing hip height.
+
+    Examples
+    --------
+    >>> from walkbmi.viz.stick import standing_configuration
+    >>> q = standing_configuration(model.params)
+    >>> round(float(q[2]), 4), bool(np.all(q[3:] == 0))
+    (0.9275, True)
+    """
     from walkbmi.coordinates import IDX, N_Q
 
     p = params.values if hasattr(params, "values") else params

@@ -32,6 +32,7 @@ def phase_spans(trajectory):
 
     Examples
     --------
+    >>> from walkbmi.viz.style import phase_spans
     >>> from types import SimpleNamespace as S
     >>> phase_spans(S(segments=[S(phase=1, t=np.array([0.0, 0.1])),
     ...                         S(phase=2, t=np.array([0.1, 0.4]))]))
@@ -55,6 +56,7 @@ def offset_spans(durations):
 
     Examples
     --------
+    >>> from walkbmi.viz.style import offset_spans
     >>> offset_spans([0.5, 1.0, 0.25])
     [(1, 0.0, 0.5), (2, 0.5, 1.5), (3, 1.5, 1.75)]
     """
@@ -85,6 +87,7 @@ def shade_phases(ax, spans, alpha=SHADE_ALPHA, numbers=False):
 
     Examples
     --------
+    >>> from walkbmi.viz.style import offset_spans, shade_phases
     >>> import matplotlib.figure
     >>> ax = matplotlib.figure.Figure().add_subplot()
     >>> _ = shade_phases(ax, offset_spans([0.1, 0.3, 0.1]), numbers=True)
@@ -117,6 +120,7 @@ def mark_impacts(ax, trajectory):
 
     Examples
     --------
+    >>> from walkbmi.viz.style import mark_impacts
     >>> import matplotlib.figure
     >>> from types import SimpleNamespace as S
     >>> ax = matplotlib.figure.Figure().add_subplot()
@@ -150,6 +154,7 @@ def phase_legend(fig, alpha=0.3, names=None, **kwargs):
 
     Examples
     --------
+    >>> from walkbmi.viz.style import phase_legend
     >>> import matplotlib.figure
     >>> leg = phase_legend(matplotlib.figure.Figure(), ncol=3)
     >>> [t.get_text() for t in leg.get_texts()]
@@ -180,6 +185,7 @@ def joined_segments(trajectory):
 
     Examples
     --------
+    >>> from walkbmi.viz.style import joined_segments
     >>> from types import SimpleNamespace as S
     >>> seg = lambda p: S(phase=p, t=np.zeros(2), x=np.zeros((2, 4)))
     >>> t, x = joined_segments(S(segments=[seg(1), seg(2), seg(1)]))
@@ -218,6 +224,7 @@ def plot_per_phase(ax, series, label=None, **kwargs):
 
     Examples
     --------
+    >>> from walkbmi.viz.style import PHASE_COLORS, PHASES, plot_per_phase
     >>> import matplotlib.figure
     >>> ax = matplotlib.figure.Figure().add_subplot()
     >>> lines = plot_per_phase(ax, {i: ([0, 1], [i, i]) for i in PHASES}, label="phase {phase}")
