@@ -14,7 +14,7 @@ of ``h`` (default 1 ms). The step ``h`` is shortened to land exactly on
 
 So the rollout is a 4th-order one-step method on smooth pieces, with transitions at the guards
 as in the hybrid model. The fixed point of this discrete map differs from the orbit's by the
-integration error; :func:`walkbmi.validation` measures it.
+integration error; :func:`walkbmi.validation.validate` measures it.
 """
 from __future__ import annotations
 

@@ -13,7 +13,7 @@ def skeleton(params, q) -> dict:
 
     Parameters
     ----------
-    params : walkbmi.model.anthropometry.Parameters or dict
+    params : walkbmi.model.BipedParameters or dict
         The model's parameters (``model.params``).
     q : array_like (14,)
         Configuration.
@@ -55,7 +55,7 @@ def draw(params, q, ax=None, colors=(LEG_COLORS["st"], LEG_COLORS["sw"]), limits
 
     Parameters
     ----------
-    params : walkbmi.model.anthropometry.Parameters or dict
+    params : walkbmi.model.BipedParameters or dict
         The model's parameters (``model.params``).
     q : numpy.ndarray
         Configuration (n_q,).
@@ -114,7 +114,7 @@ def draw_side(params, q, ax, dy=0.0, colors=(LEG_COLORS["st"], LEG_COLORS["sw"])
 
     Parameters
     ----------
-    params : walkbmi.model.anthropometry.Parameters or dict
+    params : walkbmi.model.BipedParameters or dict
         The model's parameters (``model.params``).
     q : numpy.ndarray
         Configuration (n_q,).
@@ -159,7 +159,7 @@ def standing_configuration(params) -> np.ndarray:
 
     Parameters
     ----------
-    params : walkbmi.model.anthropometry.Parameters or dict
+    params : walkbmi.model.BipedParameters or dict
         The model's parameters (``model.params``).
 
     Returns
