@@ -35,9 +35,8 @@ import pytest
 
 from numpydoc import docscrape  # the dev extra installs numpydoc
 
-#: subpackages whose exports are checked; TODO(issue 11): add "hybrid" once the branch that
-#: changes it is merged and it is documented (walkbmi.poincare exports only the orbit so far)
-SUBPACKAGES = ["model", "gait", "control", "poincare", "bmi", "viz"]
+#: subpackages whose exports are checked
+SUBPACKAGES = ["model", "gait", "hybrid", "control", "poincare", "bmi", "viz"]
 #: top-level modules (the bottom layers and the pipeline's own): all their public functions
 #: and classes are checked
 TOP_LEVEL = ["coordinates", "compiled", "jsonable", "io", "registry", "validation", "stages"]

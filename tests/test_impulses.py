@@ -58,7 +58,7 @@ def _close(a, b, tol=TIGHT):
 def _triangle_margin(p, a, b, c):
     """Signed distance of p inside triangle abc: the least distance to an edge line, negative
     when p is on the far side of an edge from the opposite vertex (written independently of
-    admissibility._in_triangle, with 2D cross products)."""
+    admissibility.in_triangle, with 2D cross products)."""
     def cross(u, v):
         return u[0] * v[1] - u[1] * v[0]
     out = []

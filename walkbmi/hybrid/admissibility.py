@@ -74,7 +74,7 @@ def wrench(phase: int, lam) -> dict:
     return {"force": F, "normals": np.array([lam[2], lam[4]])}
 
 
-def _in_triangle(p, a, b, c, tol=1e-9) -> float:
+def in_triangle(p, a, b, c) -> float:
     """Signed margin (m) of point p inside triangle abc in the plane: >= 0 inside."""
     def edge(u, v, w):
         n = np.array([-(v - u)[1], (v - u)[0]])
@@ -100,7 +100,7 @@ def check_sample(model, phase: int, q, lam, mu: float) -> dict:
         tau = w["moment"]
         heel = pts["st_h"][:2]
         cop = heel + np.array([-tau[1], tau[0]]) / fz
-        margin = _in_triangle(cop, heel, pts["st_rt"][:2], pts["st_lt"][:2])
+        margin = in_triangle(cop, heel, pts["st_rt"][:2], pts["st_lt"][:2])
         out["cop_margin_m"] = (float(margin), 0.0, margin >= -1e-9)
     if phase == 3:
         heel_z = pts["st_h"][2]

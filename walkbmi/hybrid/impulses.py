@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from walkbmi.coordinates import N_Q
-from walkbmi.hybrid.admissibility import Violation, _in_triangle
+from walkbmi.hybrid.admissibility import Violation, in_triangle
 
 #: post-impact support of each impact (by source phase) and the point its rows hold
 SUPPORT = {1: ("st_h", "st_rt", "st_lt"), 3: ("sw_h",)}
@@ -59,6 +59,7 @@ class ImpactMargins:
 
     Examples
     --------
+    >>> from walkbmi.hybrid import ImpactMargins, impulsive_wrench
     >>> ImpactMargins().friction_ratio, ImpactMargins(cop_margin=0.015).cop_margin
     (0.6, 0.015)
     """
@@ -116,6 +117,7 @@ class ImpulsiveWrench:
 
     Examples
     --------
+    >>> from walkbmi.hybrid import ImpactMargins, impulsive_wrench
     >>> w = impulsive_wrench(model, orbit.closed_loop.hybrid.impacts[1], orbit.x_star)
     >>> w.kind, w.phase, w.landing_point, w.cop.shape
     ('toe strike', 1, 'st_toe_mid', (2,))
@@ -177,6 +179,7 @@ class ImpulsiveWrench:
 
         Examples
         --------
+        >>> from walkbmi.hybrid import ImpactMargins, impulsive_wrench
         >>> x = np.concatenate([gait.phases[3]["q"][-1], gait.phases[3]["qd"][-1]])
         >>> w = impulsive_wrench(model, hybrid.impacts[3], x)  # the gait's heel strike
         >>> sorted(w.summary())[:3]
@@ -209,6 +212,7 @@ class ImpulsiveWrench:
 
         Examples
         --------
+        >>> from walkbmi.hybrid import ImpactMargins, impulsive_wrench
         >>> x = np.concatenate([gait.phases[3]["q"][-1], gait.phases[3]["qd"][-1]])
         >>> w = impulsive_wrench(model, hybrid.impacts[3], x)  # the gait's heel strike
         >>> strict = ImpactMargins(friction_ratio=0.5 * w.friction_ratio)
@@ -348,6 +352,7 @@ def impulsive_wrench(model, impact, x_minus, result=None, t: float = 0.0,
 
     Examples
     --------
+    >>> from walkbmi.hybrid import ImpactMargins, impulsive_wrench
     >>> w = impulsive_wrench(model, orbit.closed_loop.hybrid.impacts[1], orbit.x_star)
     >>> w.support_points, w.point_impulses.shape
     (('st_h', 'st_rt', 'st_lt'), (3, 3))
@@ -373,7 +378,7 @@ def impulsive_wrench(model, impact, x_minus, result=None, t: float = 0.0,
     moment = lam[3:6] if phase == 1 else np.zeros(3)  # the couple of the rotation rows
     if phase == 1:
         cop = impulse_cop(positions[0], force, moment)
-        margin = float(_in_triangle(cop, *positions[:, :2])) if force[2] > 0 else -np.inf
+        margin = float(in_triangle(cop, *positions[:, :2])) if force[2] > 0 else -np.inf
         split = decompose_on_points(positions, force, moment)
         landing_point = "st_toe_mid"
         v_land = 0.5 * (model.point_jacobian("st_rt", q)

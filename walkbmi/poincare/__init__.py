@@ -1,14 +1,22 @@
 """Poincare map on the toe-strike section S_{1->2}, its Jacobian A(xi) and sensitivity.
 
 :func:`load_orbit` reads the packaged invariant orbit (:func:`default_orbit_path`) of the
-closed loop; :func:`build_orbit` makes one from a gait.
+closed loop; :func:`build_orbit` makes one from a gait. :func:`poincare_map` is P(x, xi),
+:class:`PoincareJacobian` its Jacobian A(xi) by variational equations and
+:class:`Sensitivity` A-bar(xi) = dA/dxi; the section's 21 coordinates are in
+:mod:`walkbmi.poincare.section`.
 """
+from walkbmi.poincare.map import closed_loop_flow, poincare_map
 from walkbmi.poincare.orbit import (Orbit, OrbitError, build_orbit, default_orbit_path,
                                     fd_section_jacobian, fixed_point, invariance_error,
                                     load_orbit, save_orbit)
+from walkbmi.poincare.section import (SectionError, check_on_section, from_coordinates,
+                                      tangent_basis, to_coordinates)
+from walkbmi.poincare.sensitivity import Sensitivity, gain_derivatives
+from walkbmi.poincare.variational import Linearization, PoincareJacobian, closed_loop_factors
 
-# TODO(issue 11): export, once their rewrite is merged and documented, PoincareJacobian
-# (variational.py), Sensitivity (sensitivity.py), poincare_map (map.py) and the section
-# helpers (section.py: to_coordinates, from_coordinates, DIM, ...).
-__all__ = ["Orbit", "OrbitError", "build_orbit", "default_orbit_path", "fd_section_jacobian",
-           "fixed_point", "invariance_error", "load_orbit", "save_orbit"]
+__all__ = ["Linearization", "Orbit", "OrbitError", "PoincareJacobian", "SectionError",
+           "Sensitivity", "build_orbit", "check_on_section", "closed_loop_factors",
+           "closed_loop_flow", "default_orbit_path", "fd_section_jacobian", "fixed_point",
+           "from_coordinates", "gain_derivatives", "invariance_error", "load_orbit",
+           "poincare_map", "save_orbit", "tangent_basis", "to_coordinates"]

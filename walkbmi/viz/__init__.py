@@ -9,12 +9,15 @@ from walkbmi.viz.reference import admissibility_note, write_reference_figures
 from walkbmi.viz.replay import load_replay, replay_html, write_html
 from walkbmi.viz.scene import animation, body_paths, build_scene, joint_transforms, set_camera
 
-# TODO(issue 11): add the public names of portraits.py, stick.py and style.py once their
-# docstrings pass: phase_portraits, decay_plot, skeleton, standing_configuration (no numpydoc
-# sections yet); draw, draw_side and style's phase_spans, offset_spans, shade_phases,
-# mark_impacts, phase_legend, joined_segments, plot_per_phase (their examples do not import
-# what they use, and the test runs examples in a shared namespace, not the module's globals).
+from walkbmi.viz.portraits import decay_plot, phase_portraits
+from walkbmi.viz.stick import draw, draw_side, skeleton, standing_configuration
+from walkbmi.viz.style import (joined_segments, mark_impacts, offset_spans, phase_legend,
+                               phase_spans, plot_per_phase, shade_phases)
+
 __all__ = ["StaticWindow", "admissibility_note", "animation", "bmi_history_figure",
-           "body_paths", "build_scene", "gait_figure", "joint_transforms", "load_replay",
-           "model_figure", "replay_html", "save_figure", "set_camera", "with_caption",
-           "write_html", "write_page", "write_reference_figures"]
+           "body_paths", "build_scene", "decay_plot", "draw", "draw_side", "gait_figure",
+           "joined_segments", "joint_transforms", "load_replay", "mark_impacts",
+           "model_figure", "offset_spans", "phase_legend", "phase_portraits", "phase_spans",
+           "plot_per_phase", "replay_html", "save_figure", "set_camera", "shade_phases",
+           "skeleton", "standing_configuration", "with_caption", "write_html", "write_page",
+           "write_reference_figures"]
