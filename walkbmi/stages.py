@@ -12,6 +12,7 @@ from pathlib import Path
 from walkbmi.bmi.settings import BMI_DEFAULTS
 from walkbmi.coordinates import N_Q, N_U
 from walkbmi.io import write_json, write_npy
+from walkbmi.robustness.study import DEFAULT_AMPLITUDES
 from walkbmi.registry import Option, Stage, design_order, summary_file
 
 # the artifacts one stage hands to another (file names inside the output folder)
@@ -22,6 +23,8 @@ XI_FILE = "xi_star.npz"
 BMI_CHECKPOINT_FILE = "bmi_checkpoint.npz"
 TRAJECTORY_FILE = "closed_loop.npz"
 REPLAY_FILE = "figures/walk.html"
+ROBUSTNESS_ROWS_FILE = "robustness.parquet"
+ROBUSTNESS_FIGURE = "figures/robustness.png"
 
 
 def _file_pyplot():
@@ -626,6 +629,87 @@ def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
     return summary
 
 
+def robustness_stage(out: Path, data=None, n: int = 32, amplitudes=DEFAULT_AMPLITUDES,
+                     seed: int = 0, n_steps: int = 100, xi_file=None, progress: bool = True,
+                     max_samples: int | None = None) -> dict:
+    """Monte Carlo basin of attraction of xi* and xi0 (:mod:`walkbmi.robustness`).
+
+    ``n`` random valid phase-1 starts per amplitude (the same for both controllers), each
+    walked ``n_steps`` steps with the compiled rollout; a success completes every step with
+    every step admissible and ends at most 1 % of its initial section distance. The rows stream
+    to ``robustness.parquet`` (a rerun resumes: finished samples are skipped; rows of other
+    settings are refused). xi* is ``xi_file``, else ``out/xi_star.npz``, else the packaged
+    design. Writes ``robustness.json``, ``robustness.parquet`` and ``figures/robustness.png``.
+
+    Parameters
+    ----------
+    out : Path
+        The output folder.
+    data : str or Path, optional
+        The model data file (default: the packaged one).
+    n : int
+        Samples per amplitude and controller, >= 1.
+    amplitudes : str or sequence of float
+        The amplitude ladder (rad), e.g. ``"0.005,0.01"``; each finite and > 0.
+    seed : int
+        Seed of the random starts, >= 0.
+    n_steps : int
+        Steps of each walk, >= 1.
+    xi_file : str or Path, optional
+        The xi* to study.
+    progress : bool
+        Show a progress bar over the samples.
+    max_samples : int, optional
+        Run at most this many new samples (the summary then covers the rows there are).
+
+    Returns
+    -------
+    dict
+        :func:`walkbmi.robustness.summarize`'s figures and ``xi_file``, ``rows_file``,
+        ``figure``, ``computed_samples``, ``reused_samples``, ``seconds``.
+
+    Raises
+    ------
+    walkbmi.robustness.StudyError
+        For settings that cannot be run (before any work), or a rows file of another study.
+
+    Examples
+    --------
+    The default study walks 320 x 100 steps (about half an hour on one core):
+
+    >>> from pathlib import Path
+    >>> from walkbmi.stages import robustness_stage
+    >>> summary = robustness_stage(Path("out"))                           # doctest: +SKIP
+    >>> try:
+    ...     robustness_stage(Path("out"), amplitudes="0.01,0")
+    ... except ValueError as exc:
+    ...     print(exc)
+    amplitude 0.0 must be finite and > 0 (rad)
+    """
+    from walkbmi.control.params import xi0
+    from walkbmi.model.numeric import BipedModel
+    from walkbmi.robustness import Study, StudyContext, run_study, summarize
+    from walkbmi.viz.robustness import robustness_figure
+
+    study = Study(n=n, amplitudes=amplitudes, seed=seed, steps=n_steps)
+    out = check_writable(out)
+    t0 = time.perf_counter()
+    model = BipedModel(data)
+    orbit = _load_orbit_for(model, out)
+    xi_star, xi_path = _load_xi_for(orbit, out, xi_file)
+    context = StudyContext(orbit, {"xi_star": xi_star, "xi0": xi0()}, study)
+    rows, computed = run_study(context, out / ROBUSTNESS_ROWS_FILE, progress=progress,
+                               max_samples=max_samples)
+    summary = summarize(rows, study)
+    figure = robustness_figure(summary, out / ROBUSTNESS_FIGURE)
+    summary.update(xi_file=str(xi_path), rows_file=str(out / ROBUSTNESS_ROWS_FILE),
+                   figure=str(figure), computed_samples=computed,
+                   reused_samples=len(study.samples()) - computed if summary["complete"]
+                   else None, seconds=time.perf_counter() - t0)
+    write_json(out / summary_file("robustness"), summary)
+    return summary
+
+
 def replay_stage(out: Path, data=None, fps: float = 30.0) -> dict:
     """Meshcat replay of the walk in ``out/closed_loop.npz`` as the page ``figures/walk.html``.
 
@@ -827,6 +911,19 @@ STAGES = {s.name: s for s in (
           done=REPLAY_FILE, check=_check_model,
           options=(Option("--fps", "fps", "frames per second (default %(default)s)",
                           type=float),)),
+    Stage("robustness", "Monte Carlo basin of attraction, xi* vs xi0 (resumable)",
+          robustness_stage, inputs=(ORBIT_FILE, XI_FILE),
+          outputs=(summary_file("robustness"), ROBUSTNESS_ROWS_FILE, ROBUSTNESS_FIGURE),
+          check=_check_model, in_design=False,
+          options=(Option("--n", "n", "random starts per amplitude (default %(default)s)",
+                          type=int),
+                   Option("--amplitudes", "amplitudes", "amplitude ladder a1,a2,... in rad "
+                                                        "(default %(default)s)", type=str),
+                   Option("--seed", "seed", "seed of the random starts (default %(default)s)",
+                          type=int),
+                   Option("--steps", "n_steps", "steps of each walk (default %(default)s)",
+                          type=int),
+                   _xi_option("OUT/xi_star.npz, else the packaged design"))),
     Stage("figures", "the reference figures of README from the packaged artifacts",
           figures_stage, uses_data=False, default_out=Path("figures"), in_design=False,
           log="progress",

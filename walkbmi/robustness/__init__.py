@@ -1,0 +1,26 @@
+"""Robustness studies: a Monte Carlo basin of attraction of the closed loop, as a map over
+independent samples.
+
+A :class:`Study` (settings, checked before any work) lists its :class:`Sample` tasks; each
+sample's random start (:func:`perturbed_start`, from its own generator :func:`sample_rng`) is
+shared by both controllers; :func:`run_sample` walks one with the compiled rollout and
+classifies it (:func:`outcome`); :func:`run_study` maps it over the samples not yet in the
+Parquet rows file (resumable); :func:`summarize` turns the rows into success fractions with
+Wilson intervals and basin radii. ``walkbmi robustness`` is the stage.
+
+Today's simulators hold contacts bilaterally: a violation of the contact conditions is
+reported (the sample is ``inadmissible``), not enforced (:data:`CONTACT_MODEL`).
+"""
+from walkbmi.robustness.runner import (StudyContext, outcome, read_rows, run_sample, run_study,
+                                       serial_map, write_rows)
+from walkbmi.robustness.sampler import (SamplingError, admissible_rates, orbit_start,
+                                        perturbed_start, sample_rng)
+from walkbmi.robustness.study import (CONTACT_MODEL, DEFAULT_AMPLITUDES, Sample, Study,
+                                      StudyError, parse_amplitudes)
+from walkbmi.robustness.summary import basin_radius, summarize, wilson_interval
+
+__all__ = ["CONTACT_MODEL", "DEFAULT_AMPLITUDES", "Sample", "SamplingError", "Study",
+           "StudyContext", "StudyError", "admissible_rates", "basin_radius", "orbit_start",
+           "outcome", "parse_amplitudes", "perturbed_start", "read_rows", "run_sample",
+           "run_study", "sample_rng", "serial_map", "summarize", "wilson_interval",
+           "write_rows"]

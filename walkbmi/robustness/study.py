@@ -1,0 +1,232 @@
+"""What a robustness study is: its settings, checked before any work, and its samples.
+
+A study compares controllers (``xi0`` and ``xi*``) on the same random starts: ``n`` samples
+per amplitude of a ladder, each walked ``steps`` steps. A :class:`Sample` is one
+(controller, amplitude, index) cell; its random start depends only on ``(seed, amplitude,
+index)`` (:func:`walkbmi.robustness.sampler.sample_rng`), so the samples are independent
+tasks that can run in any order, alone or on many workers, with the same rows.
+
+:meth:`Study.fingerprint` names everything a row depends on besides its own cell (seed, steps,
+the xi* parameters, the orbit, the integrator step, the success rule, the contact model): rows
+written under another fingerprint are never reused.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: the amplitude ladder of the basin study (rad)
+DEFAULT_AMPLITUDES = (0.0025, 0.005, 0.01, 0.02, 0.04)
+#: the rates are perturbed by a direction of norm ``RATE_FACTOR * amplitude`` (rad/s)
+RATE_FACTOR = 10.0
+#: success: the final section distance at most this fraction of the initial one
+CONVERGENCE_RATIO = 0.01
+#: what the simulators do with the ground today; the study reports it everywhere it reports
+#: a success rate (the impact impulses' CoP and friction are not checked yet either)
+CONTACT_MODEL = ("bilateral; violations reported, not enforced; impact impulses: only the "
+                 "normal impulse's sign checked")
+#: the controllers, by the tag used in rows and JSON keys
+CONTROLLERS = ("xi_star", "xi0")
+
+
+class StudyError(ValueError):
+    """Settings of a robustness study that cannot be run (the message names the problem).
+
+    Examples
+    --------
+    >>> from walkbmi.robustness import Study, StudyError
+    >>> try:
+    ...     Study(n=0)
+    ... except StudyError as exc:
+    ...     print(exc)
+    n (samples per amplitude) must be an integer >= 1, got 0
+    """
+
+
+def parse_amplitudes(value) -> tuple:
+    """The amplitude ladder from ``"a1,a2,..."`` or a sequence of numbers, checked.
+
+    Parameters
+    ----------
+    value : str or sequence of float
+        Comma-separated amplitudes (rad), or the numbers themselves.
+
+    Returns
+    -------
+    tuple of float
+        The amplitudes, in increasing order.
+
+    Raises
+    ------
+    StudyError
+        If an entry is not a number, not finite or not > 0, if one repeats, or if there is
+        none.
+
+    Examples
+    --------
+    >>> from walkbmi.robustness import parse_amplitudes
+    >>> parse_amplitudes("0.02, 0.01")
+    (0.01, 0.02)
+    >>> parse_amplitudes("0.01,-1")
+    Traceback (most recent call last):
+    ...
+    walkbmi.robustness.study.StudyError: amplitude -1.0 must be finite and > 0 (rad)
+    """
+    items = [s.strip() for s in value.split(",")] if isinstance(value, str) else list(value)
+    out = []
+    for item in items:
+        try:
+            a = float(item)
+        except (TypeError, ValueError):
+            raise StudyError(f"amplitude {item!r} is not a number") from None
+        if not math.isfinite(a) or a <= 0:
+            raise StudyError(f"amplitude {a!r} must be finite and > 0 (rad)")
+        out.append(a)
+    if not out:
+        raise StudyError("no amplitudes given")
+    if len(set(out)) != len(out):
+        raise StudyError(f"amplitudes repeat: {out}")
+    return tuple(sorted(out))
+
+
+def _whole(name: str, value, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise StudyError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One task of a study: walk ``steps`` steps with one controller from one random start.
+
+    Parameters
+    ----------
+    controller : str
+        ``"xi_star"`` or ``"xi0"``.
+    amplitude : float
+        Norm of the angle perturbation (rad); the rates get ``RATE_FACTOR`` times it (rad/s).
+    index : int
+        The sample's number within its amplitude (0 .. n-1).
+    seed : int
+        The study's seed.
+
+    Examples
+    --------
+    >>> from walkbmi.robustness import Sample
+    >>> Sample("xi0", 0.01, 3, seed=0).key
+    ('xi0', 0.01, 3)
+    """
+
+    controller: str
+    amplitude: float
+    index: int
+    seed: int
+
+    @property
+    def key(self) -> tuple:
+        """``(controller, amplitude, index)``: what identifies a row within one study."""
+        return (self.controller, self.amplitude, self.index)
+
+
+@dataclass(frozen=True)
+class Study:
+    """The settings of a basin-of-attraction study, checked when it is made.
+
+    Parameters
+    ----------
+    n : int
+        Samples per amplitude (and controller), >= 1.
+    amplitudes : str or sequence of float
+        The amplitude ladder (rad); see :func:`parse_amplitudes`.
+    seed : int
+        Seed of the random starts, >= 0.
+    steps : int
+        Steps each walk must complete, >= 1.
+    h : float
+        Step of the compiled rollout's integrator (s).
+
+    Raises
+    ------
+    StudyError
+        For settings that cannot be run (the message names the setting).
+
+    Examples
+    --------
+    >>> from walkbmi.robustness import Study
+    >>> study = Study(n=2, amplitudes="0.01,0.02", steps=3)
+    >>> study.amplitudes, len(study.samples())
+    ((0.01, 0.02), 8)
+    >>> [s.key for s in study.samples()[:3]]
+    [('xi_star', 0.01, 0), ('xi0', 0.01, 0), ('xi_star', 0.01, 1)]
+    """
+
+    n: int = 32
+    amplitudes: tuple = DEFAULT_AMPLITUDES
+    seed: int = 0
+    steps: int = 100
+    h: float = 1e-3
+
+    def __post_init__(self):
+        object.__setattr__(self, "n", _whole("n (samples per amplitude)", self.n, 1))
+        object.__setattr__(self, "steps", _whole("steps", self.steps, 1))
+        object.__setattr__(self, "seed", _whole("seed", self.seed, 0))
+        object.__setattr__(self, "amplitudes", parse_amplitudes(self.amplitudes))
+        h = float(self.h)
+        if not (math.isfinite(h) and 0 < h <= 0.01):
+            raise StudyError(f"h (integrator step) must be in (0, 0.01] s, got {self.h!r}")
+        object.__setattr__(self, "h", h)
+
+    def samples(self) -> list:
+        """Every sample of the study: per amplitude, per index, both controllers.
+
+        Returns
+        -------
+        list of Sample
+            ``2 * n * len(amplitudes)`` samples; the two controllers of one (amplitude, index)
+            are adjacent (they share the start: common random numbers).
+
+        Examples
+        --------
+        >>> from walkbmi.robustness import Study
+        >>> len(Study(n=3, amplitudes=(0.01,)).samples())
+        6
+        """
+        return [Sample(c, a, k, self.seed) for a in self.amplitudes for k in range(self.n)
+                for c in CONTROLLERS]
+
+    def fingerprint(self, xi_star, orbit_id: str) -> str:
+        """A short hash of everything a row depends on besides its (controller, amplitude, index).
+
+        ``n`` and the ladder are not part of it: a sample does not depend on them, so a larger
+        study reuses the rows of a smaller one with the same fingerprint.
+
+        Parameters
+        ----------
+        xi_star : array_like, shape (275,)
+            The optimized controller parameters.
+        orbit_id : str
+            Identifies the orbit (:func:`walkbmi.control.orbit_fingerprint`).
+
+        Returns
+        -------
+        str
+            16 hex digits.
+
+        Examples
+        --------
+        >>> from walkbmi.control import xi0
+        >>> from walkbmi.robustness import Study
+        >>> a = Study(seed=0).fingerprint(xi0(), "orbit")
+        >>> a == Study(seed=0, n=3).fingerprint(xi0(), "orbit"), a == Study(seed=1).fingerprint(
+        ...     xi0(), "orbit")
+        (True, False)
+        """
+        xi_hash = hashlib.sha256(np.ascontiguousarray(xi_star, dtype=float).tobytes()).hexdigest()
+        settings = {"seed": self.seed, "steps": self.steps, "h": self.h, "xi_star": xi_hash,
+                    "orbit": orbit_id, "rate_factor": RATE_FACTOR,
+                    "convergence_ratio": CONVERGENCE_RATIO, "contact_model": CONTACT_MODEL}
+        return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]

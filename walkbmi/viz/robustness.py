@@ -1,0 +1,65 @@
+"""The basin figure of a robustness study: success against perturbation amplitude."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from walkbmi.viz.figures import save_figure
+
+_STYLE = {"xi_star": ("xi*", "tab:blue", "o"), "xi0": ("xi0", "tab:orange", "s")}
+
+
+def robustness_figure(summary: dict, path) -> Path:
+    """Success fraction against amplitude (log x) per controller, with 95 % Wilson intervals.
+
+    The title carries the study's contact model (``summary["contact_model"]``): with bilateral
+    contact a success means every contact condition held, checked but not enforced.
+
+    Parameters
+    ----------
+    summary : dict
+        :func:`walkbmi.robustness.summarize`'s figures (``amplitudes``, ``success_<c>``,
+        ``wilson95_<c>``, ``n``, ``steps``, ``contact_model``).
+    path : str or Path
+        The PNG to write (folders are created).
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from walkbmi.viz.robustness import robustness_figure
+    >>> summary = {"amplitudes": [0.01, 0.02], "success_xi_star": [1.0, 0.5],
+    ...            "wilson95_xi_star": [[0.34, 1.0], [0.09, 0.91]], "success_xi0": [0.5, None],
+    ...            "wilson95_xi0": [[0.09, 0.91], None], "n": 2, "steps": 5,
+    ...            "contact_model": "bilateral"}
+    >>> robustness_figure(summary, Path(tempfile.mkdtemp()) / "basin.png").suffix
+    '.png'
+    """
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, 4.2))
+    ax = fig.add_subplot()
+    amplitudes = summary["amplitudes"]
+    for shift, (tag, (label, colour, marker)) in zip((0.97, 1.03), _STYLE.items()):
+        points = [(a * shift, f, iv) for a, f, iv in zip(amplitudes, summary[f"success_{tag}"],
+                                                         summary[f"wilson95_{tag}"])
+                  if f is not None]
+        if not points:
+            continue
+        x, y, iv = zip(*points)
+        err = [[f - lo for f, (lo, _) in zip(y, iv)], [hi - f for f, (_, hi) in zip(y, iv)]]
+        ax.errorbar(x, y, yerr=err, color=colour, marker=marker, capsize=3, label=label)
+    ax.set_xscale("log")
+    ax.set_ylim(-0.03, 1.03)
+    ax.set_xlabel("perturbation amplitude a (rad; rates 10 a rad/s)")
+    ax.set_ylabel("success fraction")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(title=f"n = {summary['n']}, {summary['steps']} steps, 95 % Wilson")
+    ax.set_title(f"Basin of attraction (contact: {summary['contact_model']})", fontsize=8,
+                 wrap=True)
+    fig.tight_layout()
+    return save_figure(fig, path)
