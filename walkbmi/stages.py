@@ -666,7 +666,8 @@ def robustness_stage(out: Path, data=None, n: int = 32, amplitudes=DEFAULT_AMPLI
     -------
     dict
         :func:`walkbmi.robustness.summarize`'s figures and ``xi_file``, ``rows_file``,
-        ``figure``, ``computed_samples``, ``reused_samples``, ``seconds``.
+        ``figure``, ``computed_samples`` (run by this call), ``reused_samples`` (found in the
+        rows file), ``seconds``.
 
     Raises
     ------
@@ -704,8 +705,8 @@ def robustness_stage(out: Path, data=None, n: int = 32, amplitudes=DEFAULT_AMPLI
     figure = robustness_figure(summary, out / ROBUSTNESS_FIGURE)
     summary.update(xi_file=str(xi_path), rows_file=str(out / ROBUSTNESS_ROWS_FILE),
                    figure=str(figure), computed_samples=computed,
-                   reused_samples=len(study.samples()) - computed if summary["complete"]
-                   else None, seconds=time.perf_counter() - t0)
+                   reused_samples=sum(summary["samples_xi_star"]) + sum(summary["samples_xi0"])
+                   - computed, seconds=time.perf_counter() - t0)
     write_json(out / summary_file("robustness"), summary)
     return summary
 

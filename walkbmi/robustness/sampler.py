@@ -108,8 +108,8 @@ def orbit_start(orbit) -> np.ndarray:
     >>> from walkbmi.robustness import orbit_start
     >>> x = orbit_start(orbit)
     >>> hybrid.domains[1].check_state(x)                # on phase 1's manifold: no error
-    >>> round(float(model.point("st_h", x[:14])[2]), 12)
-    0.0
+    >>> bool(abs(model.point("st_h", x[:14])[2]) < 1e-12)         # the heel on the ground
+    True
     """
     from walkbmi.control.params import xi0
     from walkbmi.poincare.map import poincare_map

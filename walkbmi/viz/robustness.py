@@ -1,6 +1,7 @@
 """The basin figure of a robustness study: success against perturbation amplitude."""
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 from walkbmi.viz.figures import save_figure
@@ -54,12 +55,16 @@ def robustness_figure(summary: dict, path) -> Path:
         err = [[f - lo for f, (lo, _) in zip(y, iv)], [hi - f for f, (_, hi) in zip(y, iv)]]
         ax.errorbar(x, y, yerr=err, color=colour, marker=marker, capsize=3, label=label)
     ax.set_xscale("log")
+    ax.set_xlim(min(amplitudes) / 1.5, max(amplitudes) * 1.5)
+    ax.set_xticks(amplitudes, [f"{a:g}" for a in amplitudes])
+    ax.minorticks_off()
     ax.set_ylim(-0.03, 1.03)
     ax.set_xlabel("perturbation amplitude a (rad; rates 10 a rad/s)")
     ax.set_ylabel("success fraction")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(title=f"n = {summary['n']}, {summary['steps']} steps, 95 % Wilson")
-    ax.set_title(f"Basin of attraction (contact: {summary['contact_model']})", fontsize=8,
-                 wrap=True)
+    ax.legend(title=f"n = {summary['n']}, {summary['steps']} steps, 95 % Wilson",
+              loc="best", fontsize=8, title_fontsize=8)
+    ax.set_title("Basin of attraction, xi* vs xi0\n"
+                 + textwrap.fill(f"contact: {summary['contact_model']}", 90), fontsize=8)
     fig.tight_layout()
     return save_figure(fig, path)
