@@ -105,10 +105,8 @@ def test_same_seed_gives_identical_rows(context, uninterrupted, tmp_path):
     rows, _ = run_study(context, tmp_path / "robustness.parquet")
     _same_rows(rows, uninterrupted)
     assert set(rows["fingerprint"]) == {context.fingerprint}
-    assert sorted(rows["outcome"].unique()) <= sorted(
-        ["success", "inadmissible", "fell", "missed guard", "not converged"])
-    # both controllers start from the same state: their initial distances differ only by what
-    # phase 1 (0.06 s, before the first section crossing) does with each controller
+    assert set(rows["outcome"]) <= {"success", "inadmissible", "fell", "missed guard",
+                                     "not converged"}
     assert len(rows) == 8 and rows["index"].tolist() == [0, 0, 1, 1] * 2
 
 
