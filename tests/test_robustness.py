@@ -187,9 +187,13 @@ def _table(cells):
     rows = []
     for (c, a), outcomes in cells.items():
         for k, o in enumerate(outcomes):
+            # under bilateral contact an inadmissible walk completes and may converge
             rows.append({"controller": c, "amplitude": a, "index": k, "outcome": o,
+                         "status": "fell" if o == "fell" else "completed",
                          "failure": "" if o == "success" else f"{o}: why",
-                         "steps_survived": 10 if o == "success" else 3, "seconds": 2.0})
+                         "steps_survived": 10 if o == "success" else 3,
+                         "initial_distance": 0.1, "final_distance": 0.5 if o == "fell" else 1e-4,
+                         "seconds": 2.0})
     return pd.DataFrame(rows)
 
 
@@ -211,6 +215,7 @@ def test_summary_of_a_hand_made_table():
     assert s["failure_reasons"] == {"xi_star": {"fell: why": 5, "inadmissible: why": 1},
                                     "xi0": {"fell: why": 21}}
     assert s["outcomes"]["xi0"]["0.02"] == {"fell": 6, "success": 4}
+    assert s["converged_bilateral_xi_star"] == [1.0, 0.9, 0.6, 1.0]  # the inadmissible one too
     assert s["complete"] and s["contact_model"] == CONTACT_MODEL
     partial = summarize(_table(cells).iloc[1:], Study(n=10, amplitudes=amplitudes, steps=10))
     assert not partial["complete"] and partial["samples_xi_star"][0] == 9

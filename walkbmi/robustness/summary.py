@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from walkbmi.robustness.study import CONTACT_MODEL, CONTROLLERS
+from walkbmi.robustness.study import CONTACT_MODEL, CONTROLLERS, CONVERGENCE_RATIO
 
 #: the 97.5 % quantile of the standard normal distribution (two-sided 95 %)
 Z95 = 1.959963984540054
@@ -106,7 +106,9 @@ def summarize(rows, study) -> dict:
     dict
         ``amplitudes``; per controller ``c`` in (``xi_star``, ``xi0``): ``success_c`` (fraction
         per amplitude), ``wilson95_c`` (``[low, high]`` per amplitude), ``samples_c`` (rows per
-        amplitude), ``mean_steps_survived_c``; ``failure_reasons`` (per controller: failure
+        amplitude), ``mean_steps_survived_c``, ``converged_bilateral_c`` (the fraction that
+        completed every step and converged, violations or not: what today's bilateral
+        simulator reports, not a success); ``failure_reasons`` (per controller: failure
         label -> count, over all amplitudes), ``outcomes`` (per controller, per amplitude:
         outcome -> count), ``r90_xi_star``, ``r90_xi0``, ``r50_xi_star``, ``r50_xi0``
         (:func:`basin_radius`), ``n``, ``steps``, ``seed``, ``contact_model``, ``complete``,
@@ -119,8 +121,10 @@ def summarize(rows, study) -> dict:
     >>> rows = pd.DataFrame({"controller": ["xi_star", "xi_star", "xi0", "xi0"],
     ...                      "amplitude": [0.01] * 4, "index": [0, 1, 0, 1],
     ...                      "outcome": ["success", "success", "success", "fell"],
+    ...                      "status": ["completed", "completed", "completed", "fell"],
     ...                      "failure": ["", "", "", "fell: phase 2: torso below fall height"],
-    ...                      "steps_survived": [5, 5, 5, 2], "seconds": [1.0] * 4})
+    ...                      "steps_survived": [5, 5, 5, 2], "initial_distance": [0.1] * 4,
+    ...                      "final_distance": [1e-4] * 4, "seconds": [1.0] * 4})
     >>> s = summarize(rows, Study(n=2, amplitudes=(0.01,), steps=5))
     >>> s["success_xi_star"], s["success_xi0"], s["r90_xi_star"], s["r50_xi0"]
     ([1.0], [0.5], 0.01, 0.01)
@@ -134,6 +138,7 @@ def summarize(rows, study) -> dict:
     for c in CONTROLLERS:
         mine = cells[cells["controller"] == c]
         fractions, intervals, counts, survived, per_amplitude = [], [], [], [], {}
+        bilateral = []
         for a in study.amplitudes:
             cell = mine[mine["amplitude"] == a]
             k, m = int((cell["outcome"] == "success").sum()), len(cell)
@@ -142,12 +147,16 @@ def summarize(rows, study) -> dict:
             fractions.append(k / m if m else None)
             intervals.append(list(wilson_interval(k, m)) if m else None)
             survived.append(float(cell["steps_survived"].mean()) if m else None)
+            walked = cell["status"] == "completed"
+            ratio = cell["final_distance"] / cell["initial_distance"]
+            bilateral.append(float((walked & (ratio <= CONVERGENCE_RATIO)).mean()) if m else None)
             per_amplitude[repr(float(a))] = {o: int(v) for o, v in
                                              cell["outcome"].value_counts().sort_index().items()}
         out[f"success_{c}"] = fractions
         out[f"wilson95_{c}"] = intervals
         out[f"samples_{c}"] = counts
         out[f"mean_steps_survived_{c}"] = survived
+        out[f"converged_bilateral_{c}"] = bilateral
         failed = mine[mine["outcome"] != "success"]
         reasons[c] = {f: int(v) for f, v in failed["failure"].value_counts().items()}
         outcomes[c] = per_amplitude

@@ -13,7 +13,9 @@ def robustness_figure(summary: dict, path) -> Path:
     """Success fraction against amplitude (log x) per controller, with 95 % Wilson intervals.
 
     The title carries the study's contact model (``summary["contact_model"]``): with bilateral
-    contact a success means every contact condition held, checked but not enforced.
+    contact a success means every contact condition held, checked but not enforced. Dashed
+    (when the summary has ``converged_bilateral_<c>``): the walks that completed and converged
+    with their violations ignored.
 
     Parameters
     ----------
@@ -53,7 +55,13 @@ def robustness_figure(summary: dict, path) -> Path:
             continue
         x, y, iv = zip(*points)
         err = [[f - lo for f, (lo, _) in zip(y, iv)], [hi - f for f, (_, hi) in zip(y, iv)]]
-        ax.errorbar(x, y, yerr=err, color=colour, marker=marker, capsize=3, label=label)
+        ax.errorbar(x, y, yerr=err, color=colour, marker=marker, capsize=3,
+                    label=f"{label}: success")
+        loose = summary.get(f"converged_bilateral_{tag}")
+        if loose is not None:  # what the bilateral simulator alone would call converged
+            pts = [(a * shift, f) for a, f in zip(amplitudes, loose) if f is not None]
+            ax.plot(*zip(*pts), color=colour, ls="--", lw=1, marker=marker, mfc="none",
+                    label=f"{label}: converged, violations ignored")
     ax.set_xscale("log")
     ax.set_xlim(min(amplitudes) / 1.5, max(amplitudes) * 1.5)
     ax.set_xticks(amplitudes, [f"{a:g}" for a in amplitudes])
