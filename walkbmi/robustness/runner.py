@@ -35,7 +35,7 @@ from walkbmi.robustness.study import CONVERGENCE_RATIO, Study, StudyError
 OUTCOMES = ("success", "inadmissible", "fell", "missed guard", "not converged")
 #: the columns of a row, in the order of the rows file
 COLUMNS = ("fingerprint", "controller", "amplitude", "index", "seed", "steps", "outcome",
-           "status", "steps_completed", "steps_survived", "failure", "failure_quantity",
+           "status", "end_reason", "steps_completed", "steps_survived", "failure", "failure_quantity",
            "failure_value", "failure_limit", "failure_step", "failure_reason",
            "initial_distance", "final_distance", "violations", "seconds")
 _SORT = ["amplitude", "index", "controller"]
@@ -135,8 +135,9 @@ def outcome(trajectory, distances, steps: int) -> dict:
     Returns
     -------
     dict
-        ``outcome``, ``status``, ``steps_completed``, ``steps_survived`` (steps completed
-        before the first failure), ``failure`` (a label to count: the outcome and its cause),
+        ``outcome``, ``status`` and ``end_reason`` (how and why the simulator's walk ended:
+        a fall after a violation shows here), ``steps_completed``, ``steps_survived`` (steps
+        completed before the first failure), ``failure`` (a label to count: the outcome and its cause),
         ``failure_quantity``, ``failure_value``, ``failure_limit``, ``failure_step``,
         ``failure_reason`` (empty and NaN on success), ``initial_distance``,
         ``final_distance``, ``violations`` (how many).
@@ -157,7 +158,8 @@ def outcome(trajectory, distances, steps: int) -> dict:
     ('inadmissible', 'inadmissible: min_normal_force_N', 1)
     """
     d = [float(v) for v in distances]
-    row = {"status": trajectory.status, "steps_completed": int(trajectory.steps_completed),
+    row = {"status": trajectory.status, "end_reason": trajectory.reason,
+           "steps_completed": int(trajectory.steps_completed),
            "steps_survived": int(steps), "failure": "", "failure_quantity": "",
            "failure_value": np.nan, "failure_limit": np.nan, "failure_step": -1,
            "failure_reason": "", "initial_distance": d[0] if d else np.nan,

@@ -7,8 +7,8 @@ index)`` (:func:`walkbmi.robustness.sampler.sample_rng`), so the samples are ind
 tasks that can run in any order, alone or on many workers, with the same rows.
 
 :meth:`Study.fingerprint` names everything a row depends on besides its own cell (seed, steps,
-the xi* parameters, the orbit, the integrator step, the success rule, the contact model): rows
-written under another fingerprint are never reused.
+the xi* parameters, the orbit, the integrator step, the success rule, the contact model, the
+rows' layout): rows written under another fingerprint are never reused.
 """
 from __future__ import annotations
 
@@ -29,6 +29,9 @@ CONVERGENCE_RATIO = 0.01
 #: a success rate (the impact impulses' CoP and friction are not checked yet either)
 CONTACT_MODEL = ("bilateral; violations reported, not enforced; impact impulses: only the "
                  "normal impulse's sign checked")
+#: the version of the rows' columns (part of the fingerprint: rows of an older layout are
+#: refused, not mixed)
+ROWS_FORMAT = 2
 #: the controllers, by the tag used in rows and JSON keys
 CONTROLLERS = ("xi_star", "xi0")
 
@@ -228,5 +231,6 @@ class Study:
         xi_hash = hashlib.sha256(np.ascontiguousarray(xi_star, dtype=float).tobytes()).hexdigest()
         settings = {"seed": self.seed, "steps": self.steps, "h": self.h, "xi_star": xi_hash,
                     "orbit": orbit_id, "rate_factor": RATE_FACTOR,
-                    "convergence_ratio": CONVERGENCE_RATIO, "contact_model": CONTACT_MODEL}
+                    "convergence_ratio": CONVERGENCE_RATIO, "contact_model": CONTACT_MODEL,
+                    "rows_format": ROWS_FORMAT}
         return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
