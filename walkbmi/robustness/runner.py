@@ -35,8 +35,8 @@ from walkbmi.robustness.study import CONVERGENCE_RATIO, Study, StudyError
 OUTCOMES = ("success", "inadmissible", "fell", "missed guard", "not converged")
 #: the columns of a row, in the order of the rows file
 COLUMNS = ("fingerprint", "controller", "amplitude", "index", "seed", "steps", "outcome",
-           "status", "end_reason", "steps_completed", "steps_survived", "failure", "failure_quantity",
-           "failure_value", "failure_limit", "failure_step", "failure_reason",
+           "status", "end_reason", "steps_completed", "steps_survived", "failure",
+           "failure_quantity", "failure_value", "failure_limit", "failure_step", "failure_reason",
            "initial_distance", "final_distance", "violations", "seconds")
 _SORT = ["amplitude", "index", "controller"]
 
@@ -137,8 +137,8 @@ def outcome(trajectory, distances, steps: int) -> dict:
     dict
         ``outcome``, ``status`` and ``end_reason`` (how and why the simulator's walk ended:
         a fall after a violation shows here), ``steps_completed``, ``steps_survived`` (steps
-        completed before the first failure), ``failure`` (a label to count: the outcome and its cause),
-        ``failure_quantity``, ``failure_value``, ``failure_limit``, ``failure_step``,
+        completed before the first failure), ``failure`` (a label to count: the outcome and
+        its cause), ``failure_quantity``, ``failure_value``, ``failure_limit``, ``failure_step``,
         ``failure_reason`` (empty and NaN on success), ``initial_distance``,
         ``final_distance``, ``violations`` (how many).
 
@@ -322,7 +322,7 @@ def read_rows(path, fingerprint: str | None = None):
         raise StudyError(
             f"{path} holds rows of another study (fingerprint {old['fingerprint']}: seed "
             f"{old['seed']}, steps {old['steps']}; this run is {fingerprint}): the seed, steps, "
-            "xi*, orbit or integrator differ; use another --out or remove the file")
+            "xi*, orbit, integrator or rows format differ; use another --out or remove it")
     return rows
 
 
