@@ -161,6 +161,7 @@ def test_a_fall_is_classified_with_its_cause():
     row = outcome(walk, [0.1, 0.05], steps=5)
     assert row["outcome"] == "fell" and row["steps_survived"] == 2
     assert row["failure"] == "fell: phase 3: swing point sw_rt hit the ground"
+    assert row["end_reason"] == walk.reason
     missed = outcome(Trajectory(status="missed guard", steps_completed=0,
                                 reason="step 0 phase 1: no toe strike within 2.0 s at t = "
                                        "2.0010 s"), [], steps=5)
