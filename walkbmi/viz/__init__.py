@@ -7,6 +7,7 @@ from walkbmi.viz.figures import bmi_history_figure, gait_figure, model_figure, s
 from walkbmi.viz.page import StaticWindow, with_caption, write_page
 from walkbmi.viz.reference import admissibility_note, write_reference_figures
 from walkbmi.viz.replay import load_replay, replay_html, write_html
+from walkbmi.viz.robustness import robustness_figure
 from walkbmi.viz.scene import animation, body_paths, build_scene, joint_transforms, set_camera
 
 from walkbmi.viz.portraits import decay_plot, phase_portraits
@@ -18,6 +19,6 @@ __all__ = ["StaticWindow", "admissibility_note", "animation", "bmi_history_figur
            "body_paths", "build_scene", "decay_plot", "draw", "draw_side", "gait_figure",
            "joined_segments", "joint_transforms", "load_replay", "mark_impacts",
            "model_figure", "offset_spans", "phase_legend", "phase_portraits", "phase_spans",
-           "plot_per_phase", "replay_html", "save_figure", "set_camera", "shade_phases",
+           "plot_per_phase", "replay_html", "robustness_figure", "save_figure", "set_camera", "shade_phases",
            "skeleton", "standing_configuration", "with_caption", "write_html", "write_page",
            "write_reference_figures"]
