@@ -10,9 +10,10 @@ from walkbmi.cli import main
 from walkbmi.coordinates import N_Q, NON_TRANSLATIONAL, TRANSLATION
 from walkbmi.hybrid.admissibility import GROUND_TOL
 from walkbmi.robustness import (CONTACT_MODEL, SamplingError, Study, StudyContext, StudyError,
-                                basin_radius, orbit_start, outcome, perturbed_start, read_rows,
+                                basin_radius, outcome, perturbed_start, read_rows,
                                 run_study, sample_rng, summarize, wilson_interval, write_rows)
 from walkbmi.robustness.sampler import SWING_POINTS
+from walkbmi.validation import orbit_start
 
 FREE = list(NON_TRANSLATIONAL)
 #: a small study: 2 amplitudes x 2 samples x 2 controllers = 8 walks of 2 steps

@@ -27,17 +27,6 @@ ROBUSTNESS_ROWS_FILE = "robustness.parquet"
 ROBUSTNESS_FIGURE = "figures/robustness.png"
 
 
-def _file_pyplot():
-    """pyplot for stages that only write figure files (Agg, unless a backend is already set
-    up, e.g. inside a notebook)."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def check_writable(out: Path) -> Path:
     """Create the output folder and make sure it is writable, with a clear error if not.
 
@@ -590,8 +579,9 @@ def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
     from walkbmi.control.params import xi0
     from walkbmi.model.numeric import BipedModel
     from walkbmi.poincare.variational import PoincareJacobian
+    from walkbmi.control.rollout import Rollout
     from walkbmi.validation import Perturbation, save_trajectory, validate
-    from walkbmi.viz.portraits import decay_plot, phase_portraits
+    from walkbmi.viz.reference import walk_figures
 
     out = check_writable(out)
     perturbation = perturbation or Perturbation()
@@ -599,10 +589,12 @@ def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
     orbit = _load_orbit_for(model, out)
     xi_star, xi_path = _load_xi_for(orbit, out, xi_file)
     pj = PoincareJacobian.from_orbit(orbit)
+    rollout = Rollout(orbit.closed_loop)  # compiled once, walked by both controllers
     runs = {"xi_star": (xi_star, validate(orbit, xi_star, n_steps, perturbation,
-                                          progress=progress))}
+                                          rollout=rollout, progress=progress))}
     if compare_xi0:
-        runs["xi0"] = (xi0(), validate(orbit, xi0(), n_steps, perturbation, progress=progress))
+        runs["xi0"] = (xi0(), validate(orbit, xi0(), n_steps, perturbation, rollout=rollout,
+                                       progress=progress))
     summary = {"steps": n_steps, "perturbation": perturbation.__dict__, "xi_file": str(xi_path)}
     for tag, (xi, res) in runs.items():
         summary.update(res.summary(suffix=f"_{tag}"))
@@ -612,19 +604,11 @@ def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
     if compare_xi0:
         summary["fell_with_xi0"] = runs["xi0"][1].status != "completed"
     save_trajectory(out / TRAJECTORY_FILE, res_star.trajectory)
-    plt = _file_pyplot()
     fig_dir = out / "figures"
-    phase_portraits(res_star.trajectory, fig_dir / "phase_portraits.png",
-                    title=f"xi*: {res_star.steps} steps from a perturbed start "
-                          f"(rho(A) = {summary['rho_xi_star']:.3f})")
-    if compare_xi0:
-        r0 = runs["xi0"][1]
-        phase_portraits(r0.trajectory, fig_dir / "phase_portraits_xi0.png",
-                        title=f"xi0: {r0.status} after {r0.steps} steps "
-                              f"(rho(A) = {summary['rho_xi0']:.3f})")
-    decay_plot({f"{tag} (rho {summary[f'rho_{tag}']:.3f})": (r.distances, summary[f"rho_{tag}"])
-                for tag, (_, r) in runs.items()}, fig_dir / "poincare_distance.png")
-    plt.close("all")
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    walk_figures({tag: (res, summary[f"rho_{tag}"]) for tag, (_, res) in runs.items()},
+                 {"xi_star": fig_dir / "phase_portraits.png",
+                  "xi0": fig_dir / "phase_portraits_xi0.png"}, fig_dir / "poincare_distance.png")
     write_json(out / summary_file("simulate"), summary)
     return summary
 
@@ -838,9 +822,11 @@ def _check_model(out: Path, data) -> None:
 
 def _perturbation(values: dict) -> dict:
     """The simulate stage's keywords: the five perturbation options -> ``perturbation``."""
+    from dataclasses import fields
+
     from walkbmi.validation import Perturbation
 
-    names = ("yaw_deg", "roll_deg", "pitch_deg", "torso_rate", "joint_rate")
+    names = tuple(f.name for f in fields(Perturbation))
     given = {k: values.pop(k) for k in names}
     values["perturbation"] = Perturbation(**{k: v for k, v in given.items() if v is not None})
     return values
@@ -915,7 +901,7 @@ STAGES = {s.name: s for s in (
     Stage("robustness", "Monte Carlo basin of attraction, xi* vs xi0 (resumable)",
           robustness_stage, inputs=(ORBIT_FILE, XI_FILE),
           outputs=(summary_file("robustness"), ROBUSTNESS_ROWS_FILE, ROBUSTNESS_FIGURE),
-          check=_check_model, in_design=False,
+          in_design=False,
           options=(Option("--n", "n", "random starts per amplitude (default %(default)s)",
                           type=int),
                    Option("--amplitudes", "amplitudes", "amplitude ladder a1,a2,... in rad "

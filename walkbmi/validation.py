@@ -285,6 +285,83 @@ def decay_rate(distances, floor: float = 1e-7) -> float | None:
     return float(np.exp(slope))
 
 
+def orbit_start(orbit, xi=None) -> np.ndarray:
+    """The orbit's phase-1 start: the state just after the swing-heel strike.
+
+    One step of the Poincare map from ``orbit.x_star`` with ``xi`` (default ``xi0``; on the
+    invariant orbit the controller does not depend on xi, so the start is the same for every
+    controller up to the integration error).
+
+    Parameters
+    ----------
+    orbit : walkbmi.poincare.Orbit
+        The orbit.
+    xi : ndarray, shape (275,), optional
+        The controller parameters of the step (default ``xi0``).
+
+    Returns
+    -------
+    ndarray, shape (28,)
+        The phase-1 start.
+
+    Examples
+    --------
+    >>> from walkbmi.validation import orbit_start
+    >>> x = orbit_start(orbit)
+    >>> hybrid.domains[1].check_state(x)                # on phase 1's manifold: no error
+    >>> bool(abs(model.point("st_h", x[:14])[2]) < 1e-12)         # the heel on the ground
+    True
+    """
+    from walkbmi.control.params import xi0
+    from walkbmi.poincare.map import poincare_map
+
+    _, rec = poincare_map(orbit.closed_loop, orbit.x_star, xi0() if xi is None else xi,
+                          record=True)
+    return np.array(rec["start"][1], dtype=float)
+
+
+def walk_from(orbit, rollout, x0, xi, n_steps: int, progress: bool = False):
+    """Walk ``n_steps`` steps from the phase-1 state ``x0`` and record, on every crossing of
+    S_{1->2}, the distance ``|sigma(x_k) - sigma(x*)|`` in the 21 section coordinates.
+
+    Parameters
+    ----------
+    orbit : walkbmi.poincare.Orbit
+        The orbit (its fixed point ``x_star``).
+    rollout : walkbmi.control.Rollout
+        The compiled closed-loop rollout.
+    x0 : ndarray, shape (28,)
+        A phase-1 state.
+    xi : ndarray, shape (275,)
+        Controller parameters.
+    n_steps : int
+        Steps to walk.
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    trajectory : walkbmi.hybrid.Trajectory
+        The walk.
+    distances : list of float
+        The section distance at each toe strike.
+
+    Examples
+    --------
+    >>> from walkbmi.control import Rollout, xi0
+    >>> from walkbmi.validation import orbit_start, walk_from
+    >>> traj, d = walk_from(orbit, Rollout(orbit.closed_loop), orbit_start(orbit), xi0(), 1)
+    >>> traj.status, d[0] < 1e-6
+    ('completed', True)
+    """
+    z_star = section.to_coordinates(orbit.x_star)
+    distances = []
+    traj = rollout.simulate(x0, xi, n_steps, start_phase=1, progress=progress,
+                            on_section=lambda _k, x: distances.append(
+                                float(np.linalg.norm(section.to_coordinates(x) - z_star))))
+    return traj, distances
+
+
 def validate(orbit, xi, n_steps: int = 100, perturbation: Perturbation = Perturbation(),
              h: float = 1e-3, progress: bool = False, rollout=None) -> ValidationResult:
     """Walk ``n_steps`` steps under ``Gamma(., xi)`` from :func:`perturbed_start`.
@@ -326,18 +403,12 @@ def validate(orbit, xi, n_steps: int = 100, perturbation: Perturbation = Perturb
     >>> result = validate(orbit, load_xi(default_xi_path(), orbit))    # doctest: +SKIP
     """
     from walkbmi.control.rollout import Rollout
-    from walkbmi.poincare.map import poincare_map
 
     cl = orbit.closed_loop
     rollout = rollout or Rollout(cl, h=h)
-    _, rec = poincare_map(cl, orbit.x_star, xi, record=True)
-    x0 = perturbed_start(cl.hybrid, rec["start"][1], perturbation)
-    z_star = section.to_coordinates(orbit.x_star)
-    distances = []
+    x0 = perturbed_start(cl.hybrid, orbit_start(orbit, xi), perturbation)
     t0 = time.perf_counter()
-    traj = rollout.simulate(x0, xi, n_steps, start_phase=1, progress=progress,
-                            on_section=lambda _k, x: distances.append(
-                                float(np.linalg.norm(section.to_coordinates(x) - z_star))))
+    traj, distances = walk_from(orbit, rollout, x0, xi, n_steps, progress=progress)
     seconds = time.perf_counter() - t0
     return ValidationResult(
         status=traj.status, reason=traj.reason, steps=traj.steps_completed,

@@ -41,6 +41,35 @@ SUPPORT = {1: ("st_h", "st_rt", "st_lt"), 3: ("sw_h",)}
 RELEASED = {1: (), 3: ("st_rt", "st_lt")}
 
 
+def released_velocities(model, phase: int, q, qd_plus) -> dict:
+    """Vertical velocity (m/s) after the impact ending ``phase`` of each contact point it
+    releases (the old stance toes at heel strike; none at toe strike): >= 0 when they separate.
+
+    Parameters
+    ----------
+    model : BipedModel
+        The biped.
+    phase : int
+        The phase the impact ends (1 toe strike, 3 heel strike).
+    q : array_like, shape (14,)
+        The configuration at the impact.
+    qd_plus : array_like, shape (14,)
+        The post-impact velocity.
+
+    Returns
+    -------
+    dict
+        Point name -> vertical velocity (m/s).
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid.impulses import released_velocities
+    >>> released_velocities(model, 1, np.zeros(14), np.zeros(14))
+    {}
+    """
+    return {n: float(model.point_jacobian(n, q)[2] @ qd_plus) for n in RELEASED[phase]}
+
+
 @dataclass(frozen=True)
 class ImpactMargins:
     """Margins an impact must keep to be admissible.
@@ -167,7 +196,8 @@ class ImpulsiveWrench:
         return float(np.hypot(*self.landing_velocity[:2]))
 
     def summary(self) -> dict:
-        """The figures as plain floats, keyed as issue 12's ``walkbmi gait --json`` ``impacts``.
+        """The figures as plain floats, keyed as issue 12 names them for ``walkbmi gait --json``'s ``impacts`` (not reported
+        there yet).
 
         Returns
         -------
@@ -387,7 +417,7 @@ def impulsive_wrench(model, impact, x_minus, result=None, t: float = 0.0,
         cop, margin, split = None, None, force[None, :].copy()
         landing_point = "sw_h"
         v_land = model.point_jacobian("sw_h", q) @ qd_minus
-    released = {n: float(model.point_jacobian(n, q)[2] @ qd_plus) for n in RELEASED[phase]}
+    released = released_velocities(model, phase, q, qd_plus)
     return ImpulsiveWrench(impact.name, phase, float(t), int(step), lam, names, positions,
                            force.copy(), moment, cop, margin, split, landing_point, v_land,
                            released, float(result.kinetic_energy_loss))

@@ -186,18 +186,17 @@ class HybridModel:
         []
         """
         from walkbmi.hybrid.admissibility import Violation
+        from walkbmi.hybrid.impulses import released_velocities
 
         out = []
         if res.impulse[2] < 0:
             out.append(Violation(ev.t, phase, step, f"{ev.kind} normal impulse (N s)",
                                  float(res.impulse[2]), 0.0))
-        if phase == 3:
-            q = ev.x_minus[:N_Q]
-            for toe in ("st_rt", "st_lt"):
-                vz = float(self.model.point_jacobian(toe, q)[2] @ res.qd_plus)
-                if vz < 0:
-                    out.append(Violation(ev.t, phase, step, f"{toe} velocity after heel strike "
-                                         "(m/s, must lift)", vz, 0.0))
+        released = released_velocities(self.model, phase, ev.x_minus[:N_Q], res.qd_plus)
+        for toe, vz in released.items():
+            if vz < 0:
+                out.append(Violation(ev.t, phase, step, f"{toe} velocity after heel strike "
+                                     "(m/s, must lift)", vz, 0.0))
         return out
 
     def _controller_call(self, controller, phase, t, x):

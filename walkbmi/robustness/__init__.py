@@ -13,14 +13,14 @@ reported (the sample is ``inadmissible``), not enforced (:data:`CONTACT_MODEL`).
 """
 from walkbmi.robustness.runner import (StudyContext, outcome, read_rows, run_sample, run_study,
                                        serial_map, write_rows)
-from walkbmi.robustness.sampler import (SamplingError, admissible_rates, orbit_start,
+from walkbmi.robustness.sampler import (SamplingError, admissible_rates,
                                         perturbed_start, sample_rng)
 from walkbmi.robustness.study import (CONTACT_MODEL, DEFAULT_AMPLITUDES, Sample, Study,
                                       StudyError, parse_amplitudes)
 from walkbmi.robustness.summary import basin_radius, summarize, wilson_interval
 
 __all__ = ["CONTACT_MODEL", "DEFAULT_AMPLITUDES", "Sample", "SamplingError", "Study",
-           "StudyContext", "StudyError", "admissible_rates", "basin_radius", "orbit_start",
+           "StudyContext", "StudyError", "admissible_rates", "basin_radius", 
            "outcome", "parse_amplitudes", "perturbed_start", "read_rows", "run_sample",
            "run_study", "sample_rng", "serial_map", "summarize", "wilson_interval",
            "write_rows"]

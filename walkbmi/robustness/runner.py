@@ -28,7 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from walkbmi.io import atomic_write
-from walkbmi.robustness.sampler import orbit_start, perturbed_start, sample_rng
+from walkbmi.robustness.sampler import perturbed_start, sample_rng
+from walkbmi.validation import orbit_start, walk_from
 from walkbmi.robustness.study import CONVERGENCE_RATIO, Study, StudyError
 
 #: the outcomes of a sample, in the order of the summary
@@ -54,7 +55,7 @@ class StudyContext:
     study : Study
         The settings.
     x_start : ndarray, shape (28,), optional
-        The orbit's phase-1 start (default: :func:`walkbmi.robustness.orbit_start`).
+        The orbit's phase-1 start (default: :func:`walkbmi.validation.orbit_start`).
     rollout : walkbmi.control.rollout.Rollout, optional
         The compiled rollout to reuse (default: a new one with the study's ``h``).
 
@@ -76,13 +77,11 @@ class StudyContext:
     def __post_init__(self):
         from walkbmi.control.rollout import Rollout
         from walkbmi.control.xifile import orbit_fingerprint
-        from walkbmi.poincare import section
 
         if self.x_start is None:
             self.x_start = orbit_start(self.orbit)
         if self.rollout is None:
             self.rollout = Rollout(self.orbit.closed_loop, h=self.study.h)
-        self.z_star = section.to_coordinates(self.orbit.x_star)
         self.fingerprint = self.study.fingerprint(self.xis["xi_star"],
                                                   orbit_fingerprint(self.orbit))
 
@@ -219,16 +218,12 @@ def run_sample(context: StudyContext, sample) -> dict:
     from walkbmi.control.virtual import SingularDecouplingError
     from walkbmi.hybrid.cycle import Trajectory
     from walkbmi.hybrid.domains import SingularConstraintError
-    from walkbmi.poincare import section
-
     t0 = time.perf_counter()
     x0 = context.start(sample)
     distances = []
     try:
-        traj = context.rollout.simulate(
-            x0, context.xis[sample.controller], context.study.steps, start_phase=1,
-            on_section=lambda _k, x: distances.append(
-                float(np.linalg.norm(section.to_coordinates(x) - context.z_star))))
+        traj, distances = walk_from(context.orbit, context.rollout, x0,
+                                    context.xis[sample.controller], context.study.steps)
     except (SingularDecouplingError, SingularConstraintError, np.linalg.LinAlgError) as exc:
         # far from the orbit the decoupling or constraint matrix can become singular: the
         # controller has lost the robot, which is a fall

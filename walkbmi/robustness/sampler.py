@@ -87,37 +87,6 @@ def _direction(rng, size: int) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
-def orbit_start(orbit) -> np.ndarray:
-    """The orbit's phase-1 start: the state just after the swing-heel strike.
-
-    One step of the Poincare map from ``orbit.x_star`` with ``xi0`` (on the invariant orbit
-    the controller does not depend on xi, so this is the start for every controller).
-
-    Parameters
-    ----------
-    orbit : walkbmi.poincare.Orbit
-        The orbit.
-
-    Returns
-    -------
-    ndarray, shape (28,)
-        The phase-1 start.
-
-    Examples
-    --------
-    >>> from walkbmi.robustness import orbit_start
-    >>> x = orbit_start(orbit)
-    >>> hybrid.domains[1].check_state(x)                # on phase 1's manifold: no error
-    >>> bool(abs(model.point("st_h", x[:14])[2]) < 1e-12)         # the heel on the ground
-    True
-    """
-    from walkbmi.control.params import xi0
-    from walkbmi.poincare.map import poincare_map
-
-    _, rec = poincare_map(orbit.closed_loop, orbit.x_star, xi0(), record=True)
-    return np.array(rec["start"][1], dtype=float)
-
-
 def _positions_valid(hybrid, x) -> bool:
     model = hybrid.model
     q = x[:N_Q]
@@ -179,7 +148,7 @@ def perturbed_start(hybrid, x_start, amplitude: float, rng, max_tries: int = 200
     hybrid : walkbmi.hybrid.HybridModel
         The hybrid model (its phase-1 domain and toe-strike guard).
     x_start : array_like, shape (28,)
-        The orbit's phase-1 start (:func:`orbit_start`).
+        The orbit's phase-1 start (:func:`walkbmi.validation.orbit_start`).
     amplitude : float
         Norm of the perturbation of the 11 angles (rad); the 11 rates get ``RATE_FACTOR``
         times it (rad/s).
@@ -200,7 +169,8 @@ def perturbed_start(hybrid, x_start, amplitude: float, rng, max_tries: int = 200
 
     Examples
     --------
-    >>> from walkbmi.robustness import orbit_start, perturbed_start, sample_rng
+    >>> from walkbmi.robustness import perturbed_start, sample_rng
+    >>> from walkbmi.validation import orbit_start
     >>> x0 = orbit_start(orbit)
     >>> x = perturbed_start(hybrid, x0, 0.01, sample_rng(0, 0.01, 0))
     >>> round(float(np.linalg.norm(x[3:14] - x0[3:14])), 12)      # the 11 angles

@@ -103,6 +103,54 @@ def _report(progress):
     return lambda msg: print(msg, file=sys.stderr, flush=True)
 
 
+#: how the two controllers are named in figures
+NAMES = {"xi_star": "xi*", "xi0": "xi0"}
+
+
+def walk_figures(runs: dict, portraits: dict, distance) -> None:
+    """The paper's Fig. 2 per controller and the Poincare distance decay of simulated walks,
+    each labelled with its admissibility (:func:`admissibility_note`).
+
+    Parameters
+    ----------
+    runs : dict
+        ``{"xi_star" | "xi0": (walkbmi.validation.ValidationResult, rho)}``: the walks and the
+        spectral radius rho(A(xi)) of their controllers.
+    portraits : dict
+        ``{tag: path}`` of the phase-portrait figure of each walk.
+    distance : str or Path
+        The decay figure.
+
+    Examples
+    --------
+    >>> from walkbmi.viz.reference import walk_figures
+    >>> walk_figures({}, {}, "unused.png")                   # doctest: +SKIP
+    """
+    from matplotlib.figure import Figure
+
+    from walkbmi.viz.figures import save_figure
+    from walkbmi.viz.portraits import decay_plot, phase_portraits
+
+    for tag, (res, rho) in runs.items():
+        fig = Figure(figsize=(13, 4.4))
+        phase_portraits(res.trajectory, axes=fig.subplots(1, 3),
+                        title=f"{NAMES[tag]}: {res.status}, {res.steps} steps from the perturbed "
+                              f"start (rho(A) = {rho:.3f})\n{admissibility_note(res.violations)}")
+        save_figure(fig, portraits[tag], dpi=PORTRAIT_DPI)
+    fig = Figure(figsize=(7.5, 4.8))
+    ax = fig.add_subplot()
+    decay_plot({f"{NAMES[t]} (rho {rho:.3f}; inadmissible steps "
+                f"{_step_ranges(v.step for v in r.violations) or 'none'})": (r.distances, rho)
+                for t, (r, rho) in runs.items()}, ax=ax)
+    ax.set_title("distance to the fixed point on the Poincare section\n"
+                 "(bilateral contacts: the walks continue past admissibility violations)",
+                 fontsize=9)
+    # the rho^k guide lines run on below the integration floor; keep the measured range in view
+    ax.set_ylim(bottom=0.2 * min(min(r.distances) for r, _ in runs.values()))
+    fig.tight_layout()
+    save_figure(fig, distance)
+
+
 def write_reference_figures(out: Path, replay_steps: int = 10, progress=None) -> dict:
     """Write the reference figures and the short replay page from the packaged artifacts.
 
@@ -150,7 +198,6 @@ def write_reference_figures(out: Path, replay_steps: int = 10, progress=None) ->
     ...     print(exc)
     replay_steps must be in 1..100, got 0
     """
-    from matplotlib.figure import Figure
 
     from walkbmi.bmi.iteration import BMIHistory
     from walkbmi.poincare.orbit import default_orbit_path, load_orbit
@@ -163,8 +210,7 @@ def write_reference_figures(out: Path, replay_steps: int = 10, progress=None) ->
     from walkbmi.model.numeric import BipedModel
     from walkbmi.poincare.variational import PoincareJacobian
     from walkbmi.validation import Perturbation, validate
-    from walkbmi.viz.figures import bmi_history_figure, gait_figure, model_figure, save_figure
-    from walkbmi.viz.portraits import decay_plot, phase_portraits
+    from walkbmi.viz.figures import bmi_history_figure, gait_figure, model_figure
     from walkbmi.viz.replay import write_html
 
     if not 1 <= replay_steps <= N_STEPS:
@@ -192,42 +238,23 @@ def write_reference_figures(out: Path, replay_steps: int = 10, progress=None) ->
     xi_star = load_xi(default_xi_path(), orbit)
     pj = PoincareJacobian.from_orbit(orbit)
     xis = {"xi_star": xi_star, "xi0": xi0()}
-    names = {"xi_star": "xi*", "xi0": "xi0"}
     rollout = Rollout(orbit.closed_loop)
-    runs, notes = {}, {}
+    runs = {}
     for tag, xi in xis.items():
         rho = float(np.abs(np.linalg.eigvals(pj.jacobian(xi))).max())
-        say(f"{N_STEPS} steps with {names[tag]} (rho(A) = {rho:.4f})")
+        say(f"{N_STEPS} steps with {NAMES[tag]} (rho(A) = {rho:.4f})")
         res = validate(orbit, xi, N_STEPS, Perturbation(), rollout=rollout,
                        progress=progress is True)
-        runs[tag], notes[tag] = res, admissibility_note(res.violations)
+        runs[tag] = (res, rho)
         summary.update({f"rho_{tag}": rho, f"status_{tag}": res.status,
                         f"steps_{tag}": res.steps, f"rate_{tag}": res.rate,
                         f"final_distance_{tag}": res.final_distance,
                         f"violating_steps_{tag}": sorted({v.step for v in res.violations}),
-                        f"admissibility_{tag}": notes[tag]})
-        fig = Figure(figsize=(13, 4.4))
-        phase_portraits(res.trajectory, axes=fig.subplots(1, 3),
-                        title=f"{names[tag]}: {res.status}, {res.steps} steps from the perturbed "
-                              f"start (rho(A) = {rho:.3f})\n{notes[tag]}")
-        save_figure(fig, files[f"portraits_{tag}"], dpi=PORTRAIT_DPI)
+                        f"admissibility_{tag}": admissibility_note(res.violations)})
     summary["steps"] = N_STEPS
-
-    say("Poincare distance decay")
-    fig = Figure(figsize=(7.5, 4.8))
-    ax = fig.add_subplot()
-    decay_plot({f"{names[t]} (rho {summary[f'rho_{t}']:.3f}; inadmissible steps "
-                f"{_step_ranges(summary[f'violating_steps_{t}']) or 'none'})":
-                (r.distances, summary[f"rho_{t}"]) for t, r in runs.items()}, ax=ax)
-    ax.set_title("distance to the fixed point on the Poincare section\n"
-                 "(bilateral contacts: the walks continue past admissibility violations)",
-                 fontsize=9)
-    # the rho^k guide lines run on below the integration floor; keep the measured range in view
-    floor = min(min(r.distances) for r in runs.values())
-    ax.set_ylim(bottom=0.2 * floor)
-    fig.tight_layout()
-    save_figure(fig, files["distance"])
-
+    say("Fig. 2 portraits and the Poincare distance decay")
+    walk_figures(runs, {tag: files[f"portraits_{tag}"] for tag in runs}, files["distance"])
+    runs = {tag: res for tag, (res, _) in runs.items()}
     say(f"replay page ({replay_steps} steps of the xi* walk)")
     traj = runs["xi_star"].trajectory
     k0 = traj.segments[0].step
