@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from walkbmi.coordinates import N_Q
-from walkbmi.hybrid.impulses import (ImpactMargins, decompose_on_points, impulse_cop,
+from walkbmi.hybrid.admissibility import Limits
+from walkbmi.hybrid.impulses import (decompose_on_points, impulse_cop,
                                      impulsive_wrench)
 
 pytest.importorskip("pinocchio")
@@ -158,7 +159,7 @@ def test_reversed_landing_pulls_and_the_toes_sink(model, hyb, pre_impact):
     assert nominal.normal_impulse > 0
     assert all(v > 0 for v in nominal.released_velocity_z.values())
     back = impulsive_wrench(model, hyb.impacts[3], np.r_[x[:N_Q], -x[N_Q:]], t=1.5, step=4)
-    got = {v.quantity: v for v in back.violations(ImpactMargins())}
+    got = {v.quantity: v for v in back.violations(Limits())}
     kind = "swing-heel strike"
     assert set(got) == {f"{kind} normal_impulse_Ns", f"{kind} impulse_friction_ratio",
                         f"{kind} st_rt_separation_velocity_mps",
@@ -174,10 +175,10 @@ def test_reversed_landing_pulls_and_the_toes_sink(model, hyb, pre_impact):
 
 
 @pytest.mark.parametrize("phase, field, quantity, sense", [
-    (1, "cop_margin", "impulse_cop_margin_m", +1),
-    (1, "normal_impulse", "normal_impulse_Ns", +1),
-    (3, "friction_ratio", "impulse_friction_ratio", -1),
-    (3, "separation_velocity", "st_rt_separation_velocity_mps", +1),
+    (1, "impulse_cop_margin_m", "impulse_cop_margin_m", +1),
+    (1, "normal_impulse_Ns", "normal_impulse_Ns", +1),
+    (3, "impulse_friction_ratio", "impulse_friction_ratio", -1),
+    (3, "separation_mps", "st_rt_separation_velocity_mps", +1),
 ])
 def test_a_stricter_margin_turns_a_pass_into_a_violation(model, hyb, pre_impact, phase, field,
                                                          quantity, sense):
@@ -186,8 +187,9 @@ def test_a_stricter_margin_turns_a_pass_into_a_violation(model, hyb, pre_impact,
     value = summary[quantity]
     name = f"{w.kind} {quantity}"
     step = 0.01 * max(abs(value), 1e-3)
-    loose = ImpactMargins(**{field: value - sense * step})
-    strict = ImpactMargins(**{field: value + sense * step})
+    # the nominal gait's impacts break other conditions; only this one's record is compared
+    loose = Limits(**{field: max(value - sense * step, 0.0)})
+    strict = Limits(**{field: value + sense * step})
     assert name not in {v.quantity for v in w.violations(loose)}
     hit = [v for v in w.violations(strict) if v.quantity == name]
     assert len(hit) == 1

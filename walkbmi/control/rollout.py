@@ -181,7 +181,7 @@ class Rollout:
 
     def simulate(self, x0, xi, n_steps: int, start_phase: int = 1, max_phase_time: float = 2.0,
                  on_section=None, check_admissibility: bool = True,
-                 progress: bool = False) -> Trajectory:
+                 progress: bool = False, bilateral: bool = False) -> Trajectory:
         """Walk ``n_steps`` steps from ``x0`` (a state of ``start_phase``).
 
         Parameters
@@ -199,12 +199,15 @@ class Rollout:
         check_admissibility : bool
             Check the sampled segments and the impacts (:func:`walkbmi.hybrid.cycle.walk`).
         progress : bool
+        bilateral : bool
+            Carry on past violations (bilateral contacts); by default the first one ends the
+            run as ``"inadmissible"``.
 
         Returns
         -------
         Trajectory
-            A fall or a missed guard ends the run with ``status`` and ``reason`` set: a
-            reported result, not an exception.
+            A fall, a missed guard or (unilateral) a violation ends the run with ``status``
+            and ``reason`` set: a reported result, not an exception.
 
         Raises
         ------
@@ -234,4 +237,5 @@ class Rollout:
                     lambda i, k, t0, x: self._phase(i, k, t0, x, xi, max_phase_time),
                     n_steps, start_phase, on_section=on_section,
                     check_admissibility=check_admissibility,
-                    forces=lambda seg: self._inputs_and_forces(seg, xi), progress=progress)
+                    forces=lambda seg: self._inputs_and_forces(seg, xi), progress=progress,
+                    bilateral=bilateral)

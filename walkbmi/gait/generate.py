@@ -13,6 +13,8 @@ from walkbmi.gait.gaitfile import FORMAT, Gait
 from walkbmi.gait.nlp import GaitOptions, solve_gait
 from walkbmi.gait.polish import nlp_inputs, phase_flow, polish_periodic
 from walkbmi.gait.verify import verify_gait
+from walkbmi.hybrid.admissibility import check_segment
+from walkbmi.hybrid.impulses import impulsive_wrench
 from walkbmi.hybrid.simulator import HybridModel
 
 SAMPLES_PER_PHASE = 61
@@ -80,7 +82,12 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print) 
 
     Collocation (:func:`solve_gait`), Newton polish of the collocation's start states to an
     exact periodic orbit of the hybrid model under the collocation's inputs, dense samples of
-    that orbit, and its re-simulation by :func:`verify_exact`.
+    that orbit, and its re-simulation by :func:`verify_exact` against the design margins
+    (:meth:`GaitOptions.limits`). The polish moves the forces and impulses by the collocation's
+    discretization error; if a margin is lost, the NLP is solved again (warm-started) with 1.5
+    times the shortfall added to it, up to :data:`MARGIN_ATTEMPTS` solves. The attempts are
+    recorded in ``metadata["margin_attempts"]``; a gait that still lacks a margin is returned
+    with ``verification["admissible"]`` false and its violations listed.
 
     Parameters
     ----------
@@ -123,6 +130,83 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print) 
     """
     opts = opts or GaitOptions()
     t0 = time.perf_counter()
+    limits = opts.limits(model)
+    attempts = []
+    for attempt in range(1, MARGIN_ATTEMPTS + 1):
+        gait = _solve_and_polish(model, opts, progress, log)
+        v = gait.metadata["verification"]
+        if v["status"] != "completed" or v["periodicity_error"] > 1e-4:
+            raise GaitVerificationError(
+                f"re-simulated step: status {v['status']!r} ({v['reason']}), periodicity "
+                f"error {v['periodicity_error']:.2e} (limit 1e-4)")
+        lost = margin_shortfall(v, limits)
+        attempts.append({"extra_margins": dict(opts.extra_margins), "shortfall": lost})
+        if not lost:
+            break
+        log(f"the polish lost margins {lost}: re-solving with them added (attempt "
+            f"{attempt + 1})")
+        # add what was lost with a 50 % reserve; from the same initial guess (a warm start
+        # from this solution converged to a gait whose polish stalled at 7e-3)
+        extra = dict(opts.extra_margins)
+        for name, short in lost.items():
+            extra[name] = extra.get(name, 0.0) + 1.5 * short
+        opts = dataclasses.replace(opts, extra_margins=extra)
+    gait.metadata["margin_attempts"] = attempts
+    gait.metadata["total_seconds"] = time.perf_counter() - t0
+    return gait
+
+
+#: re-solves of the NLP with the margins the polish lost added (see :func:`make_gait`)
+MARGIN_ATTEMPTS = 3
+
+
+def margin_shortfall(report: dict, limits) -> dict:
+    """How much of each design margin a verified gait lacks (empty: it keeps them all).
+
+    Parameters
+    ----------
+    report : dict
+        :func:`verify_exact`'s figures.
+    limits : walkbmi.hybrid.admissibility.Limits
+        The margins asked for.
+
+    Returns
+    -------
+    dict
+        Margin name (as in :class:`walkbmi.gait.GaitOptions`'s ``extra_margins``) -> the
+        positive amount it falls short by.
+
+    Examples
+    --------
+    >>> from walkbmi.gait.generate import margin_shortfall
+    >>> from walkbmi.hybrid.admissibility import Limits
+    >>> report = {"min_normal_force_N": 90.0, "max_friction_ratio": 0.4,
+    ...           "min_cop_margin_m": 0.02, "impacts": {}}
+    >>> margin_shortfall(report, Limits(normal_force_N=100.0, friction_ratio=0.5))
+    {'normal_force_N': 10.0}
+    """
+    out = {}
+
+    def short(name, value, limit, sense=+1):
+        gap = sense * (limit - value)
+        if value is not None and gap > 0:
+            out[name] = max(out.get(name, 0.0), float(gap))
+
+    short("normal_force_N", report["min_normal_force_N"], limits.normal_force_N)
+    short("friction_ratio", report["max_friction_ratio"], limits.friction_ratio, -1)
+    short("cop_margin_m", report["min_cop_margin_m"], limits.cop_margin_m)
+    for impact in report["impacts"].values():
+        short("impulse_friction_ratio", impact["impulse_friction_ratio"],
+              limits.impulse_friction_ratio, -1)
+        if impact["impulse_cop_margin_m"] is not None:
+            short("impulse_cop_margin_m", impact["impulse_cop_margin_m"],
+                  limits.impulse_cop_margin_m)
+    return out
+
+
+def _solve_and_polish(model, opts, progress, log):
+    """One NLP solve, its polish to an exact orbit and the orbit's verification."""
+    t0 = time.perf_counter()
     sol = solve_gait(model, opts, progress=progress)
     log(f"IPOPT: {sol.stats['return_status']} in {sol.stats['iter_count']} iterations, "
         f"{sol.stats['solve_seconds']:.1f} s")
@@ -153,21 +237,19 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print) 
                 "periodicity_error": collocation_check["periodicity_error"]},
             "options": jsonable(dataclasses.asdict(opts))}
     gait = Gait(phases, gait_inputs, x_start, meta)
-    meta["verification"] = verify_exact(model, gait)
-    meta["total_seconds"] = time.perf_counter() - t0
-    v = meta["verification"]
-    if v["status"] != "completed" or v["periodicity_error"] > 1e-4:
-        raise GaitVerificationError(
-            f"re-simulated step: status {v['status']!r} ({v['reason']}), periodicity error "
-            f"{v['periodicity_error']:.2e} (limit 1e-4)")
+    meta["verification"] = verify_exact(model, gait, limits=opts.limits(model))
+    meta["solve_and_polish_seconds"] = time.perf_counter() - t0
+    log(f"verified: {meta['verification']['status']}, admissible with margins: "
+        f"{meta['verification']['admissible']}")
     return gait
 
 
-def verify_exact(model, gait: Gait, rtol: float = 1e-11) -> dict:
+def verify_exact(model, gait: Gait, rtol: float = 1e-11, limits=None) -> dict:
     """Re-simulate one step of a gait with the hybrid simulator's own guards and resets.
 
     From the gait's start under its inputs; the relabeled end of the step is compared with the
-    start, and admissibility is checked on forces recomputed by the dynamics.
+    start, and admissibility is checked on forces recomputed by the dynamics, against the
+    design margins (the run carries on past a margin it lacks, to report them all).
 
     Parameters
     ----------
@@ -177,11 +259,18 @@ def verify_exact(model, gait: Gait, rtol: float = 1e-11) -> dict:
         The gait (its heel-lift threshold sets the guard S_{2->3}).
     rtol : float
         Relative and absolute tolerance of the integration.
+    limits : walkbmi.hybrid.admissibility.Limits, optional
+        The margins to check; by default those of the gait's own options
+        (:meth:`GaitOptions.limits`).
 
     Returns
     -------
     dict
-        ``status`` and ``reason`` of the simulation, ``violations``, ``min_normal_force_N``,
+        ``status`` and ``reason`` of the simulation, ``violations`` (of the margins),
+        ``admissible`` (every margin kept), ``physically_admissible`` (the ground's own limits
+        kept), ``impacts`` (per impact ``normal_impulse_Ns``, ``impulse_cop_margin_m``,
+        ``impulse_friction_ratio``, landing velocities, separation velocities: see
+        :meth:`walkbmi.hybrid.ImpulsiveWrench.summary`), ``min_normal_force_N``,
         ``max_friction_ratio``, ``min_cop_margin_m``, ``min_swing_clearance_m``,
         ``periodicity_error`` (inf unless the step completed); for a completed step also
         ``periodicity_error_per_coordinate``, ``durations_s``, ``impact_residuals`` and
@@ -196,11 +285,29 @@ def verify_exact(model, gait: Gait, rtol: float = 1e-11) -> dict:
     >>> np.round(report["durations_s"], 3)
     array([0.06, 0.34, 0.1 ])
     """
-    hybrid = HybridModel(model, heel_lift_theta=gait.heel_lift_theta)
+    if limits is None:
+        limits = gait_options(gait).limits(model)
+    hybrid = HybridModel(model, heel_lift_theta=gait.heel_lift_theta, limits=limits)
     traj = hybrid.simulate(gait.x_start, gait.open_loop_controller(), n_steps=1, rtol=rtol,
-                           atol=rtol, samples_per_phase=SAMPLES_PER_PHASE)
+                           atol=rtol, samples_per_phase=SAMPLES_PER_PHASE, bilateral=True)
+    physical = HybridModel(model, heel_lift_theta=gait.heel_lift_theta)
+    impacts, physical_violations = {}, []
+    for ev in traj.events:
+        if ev.impulse is None:
+            continue
+        res = hybrid.impacts[ev.source](ev.x_minus)[1]
+        w = impulsive_wrench(model, hybrid.impacts[ev.source], ev.x_minus, res, ev.t, ev.step)
+        impacts[ev.kind] = w.summary()
+        physical_violations += w.violations(physical.limits)
+    for seg in traj.segments:
+        physical_violations += check_segment(model, seg.phase, seg.step, seg.t, seg.x, seg.lam,
+                                             physical.limits)[0]
     out = {"status": traj.status, "reason": traj.reason,
            "violations": [str(v) for v in traj.violations],
+           "admissible": traj.status == "completed" and not traj.violations,
+           "physically_admissible": traj.status == "completed" and not physical_violations,
+           "limits": dataclasses.asdict(limits),
+           "impacts": impacts,
            "min_normal_force_N": traj.extremes.get("min_normal_force_N"),
            "max_friction_ratio": traj.extremes.get("friction_ratio"),
            "min_cop_margin_m": traj.extremes.get("cop_margin_m"),
@@ -217,3 +324,28 @@ def verify_exact(model, gait: Gait, rtol: float = 1e-11) -> dict:
     else:
         out["periodicity_error"] = float("inf")
     return out
+
+
+def gait_options(gait: Gait) -> GaitOptions:
+    """The :class:`GaitOptions` a gait was made with (its metadata), defaults for the rest.
+
+    Parameters
+    ----------
+    gait : Gait
+
+    Returns
+    -------
+    GaitOptions
+
+    Examples
+    --------
+    >>> from walkbmi.gait.generate import gait_options
+    >>> gait_options(gait).speed
+    0.8
+    """
+    saved = gait.metadata.get("options", {})
+    known = {f.name for f in dataclasses.fields(GaitOptions)}
+    kwargs = {k: (tuple(tuple(x) if isinstance(x, list) else x for x in v)
+                  if isinstance(v, list) else v)
+              for k, v in saved.items() if k in known}
+    return GaitOptions(**kwargs)

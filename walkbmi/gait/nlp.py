@@ -14,14 +14,23 @@ relabeled start of phase 1 has the stance heel at the origin, the end of phase 1
 the ground, the impacts enforce ``J qd+ = 0``), and hold in between through the collocated
 acceleration constraint up to the discretization error (reported by the re-simulation).
 
-Inequalities at every point: normal forces >= ``normal_margin``, friction cone, centre of pressure
-in the foot triangle (phase 2) or on the toe segment (phase 3), swing foot above the ground and
-``clearance`` above it mid-swing, stance toes (phase 1) / heel (phase 3) above the ground, joint
-and torque limits; guards crossed transversally; impulses pushing; old stance toes lifting at
-heel strike. Cost: integrated squared torque (plus a small acceleration regularization).
+Inequalities at every point: the admissibility rule of :mod:`walkbmi.hybrid.admissibility`
+with the design margins of :meth:`GaitOptions.limits` (normal force, friction ratio, centre of
+pressure inside the foot triangle (phase 2) or the toe segment (phase 3), the same
+:func:`~walkbmi.hybrid.admissibility.conditions` the simulators check), swing foot above the
+ground and ``clearance`` above it mid-swing, stance toes (phase 1) / heel (phase 3) above the
+ground, joint and torque limits; guards crossed transversally; both impulses admissible by the
+same rule on their post-impact supports (normal impulse, friction ratio, CoP inside the foot for
+the toe strike); old stance toes lifting at heel strike. Cost: integrated squared torque (plus a
+small acceleration regularization).
+
+The polish to an exact orbit moves forces and impulses a little (the collocation's
+discretization error); :func:`walkbmi.gait.make_gait` re-solves with the margins it lost added on
+top, so that the polished gait keeps the margins asked for.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -30,6 +39,7 @@ import numpy as np
 
 from walkbmi.coordinates import IDX, N_Q, N_U
 from walkbmi.gait.guess import initial_guess
+from walkbmi.hybrid.admissibility import SUPPORT, Limits, conditions
 from walkbmi.hybrid.domains import walking_domains
 from walkbmi.hybrid.impacts import mirror_matrix
 from walkbmi.model.rnea import inverse_dynamics_function
@@ -70,17 +80,24 @@ class GaitOptions:
     step_length_bounds : (float, float)
         Bounds on the step length (m).
     mu : float
-        Friction coefficient of the friction cone.
-    normal_margin : float
-        Smallest normal contact force (N); half of it per toe in phase 3.
+        Friction coefficient of the ground (the simulators' physical limit).
+    normal_force_fraction : float
+        Smallest normal contact force, as a fraction of the weight ``m g``.
+    friction_ratio : float
+        Largest ``|F_xy| / F_z`` of the contact force and of both impulses (at most ``mu``).
+    cop_margin : float
+        Centre of pressure this far (m) inside the support: the foot triangle (phase 2 and the
+        toe-strike impulse), the toe segment's ends (phase 3).
     clearance : float
         Height of the swing foot's points above the ground mid-swing (m).
     transversal_speed : float
         The guards are crossed at least this fast (m/s).
-    cop_margin : float
-        Centre of pressure this far inside the foot triangle in phase 2 (m).
     toe_lift_speed : float
         The old stance toes leave the ground at least this fast after heel strike (m/s).
+    extra_margins : dict
+        Added on top of the margins in the NLP only (``normal_force_N``, ``friction_ratio``
+        (subtracted), ``cop_margin_m``, ``impulse_friction_ratio``, ``impulse_cop_margin_m``):
+        what :func:`walkbmi.gait.make_gait` adds when the polish lost some of a margin.
     torque_limits : dict
         Joint name (``hip_roll``, ``hip_pitch``, ``knee``, ``ankle``) -> torque bound (N m),
         both legs.
@@ -109,11 +126,13 @@ class GaitOptions:
     duration_bounds: tuple = ((0.06, 0.20), (0.15, 0.50), (0.10, 0.30))
     step_length_bounds: tuple = (0.40, 0.80)
     mu: float = 0.6
-    normal_margin: float = 20.0
+    normal_force_fraction: float = 0.15
+    friction_ratio: float = 0.5
+    cop_margin: float = 0.015
     clearance: float = 0.02
     transversal_speed: float = 0.01  # m/s: guards are crossed at least this fast
-    cop_margin: float = 0.005  # m: centre of pressure this far inside the foot triangle
     toe_lift_speed: float = 0.02  # m/s: old stance toes leave the ground after heel strike
+    extra_margins: dict = field(default_factory=dict)
     torque_limits: dict = field(default_factory=lambda: {
         "hip_roll": 150.0, "hip_pitch": 200.0, "knee": 200.0, "ankle": 200.0})
     joint_limits: dict = field(default_factory=lambda: {
@@ -124,6 +143,46 @@ class GaitOptions:
     tol: float = 1e-8
     print_level: int = 0
     regularization: float = 1e-4
+
+    def limits(self, model) -> Limits:
+        """The design margins as :class:`walkbmi.hybrid.admissibility.Limits` (without
+        ``extra_margins``): what the polished gait must keep.
+
+        Parameters
+        ----------
+        model : BipedModel
+            Its weight scales the normal-force margin.
+
+        Returns
+        -------
+        walkbmi.hybrid.admissibility.Limits
+
+        Examples
+        --------
+        >>> from walkbmi.gait import GaitOptions
+        >>> lim = GaitOptions().limits(model)
+        >>> round(lim.normal_force_N, 1), lim.impulse_cop_margin_m, lim.separation_mps
+        (103.0, 0.015, 0.02)
+        """
+        return Limits.design(model, self.normal_force_fraction, self.cop_margin,
+                             self.friction_ratio, self.toe_lift_speed)
+
+    def nlp_limits(self, model) -> Limits:
+        """:meth:`limits` with ``extra_margins`` added: what the NLP imposes."""
+        lim = self.limits(model)
+        extra = self.extra_margins
+        unknown = set(extra) - {"normal_force_N", "friction_ratio", "cop_margin_m",
+                                "impulse_friction_ratio", "impulse_cop_margin_m"}
+        if unknown:
+            raise GaitSolveError(f"unknown extra_margins {sorted(unknown)}")
+        return dataclasses.replace(
+            lim, normal_force_N=lim.normal_force_N + extra.get("normal_force_N", 0.0),
+            friction_ratio=lim.friction_ratio - extra.get("friction_ratio", 0.0),
+            cop_margin_m=lim.cop_margin_m + extra.get("cop_margin_m", 0.0),
+            impulse_friction_ratio=(lim.impulse_friction_ratio
+                                    - extra.get("impulse_friction_ratio", 0.0)),
+            impulse_cop_margin_m=(lim.impulse_cop_margin_m
+                                  + extra.get("impulse_cop_margin_m", 0.0)))
 
 
 @dataclass
@@ -186,27 +245,16 @@ def _phase_functions(model, domain, ID, opts: GaitOptions):
     tau = ID(q, qd, qdd)
     Bu = ca.vertcat(ca.SX.zeros(N_Q - N_U), u)
     residual = ca.vertcat((tau - Bu - J.T @ lam) / Mg, J @ qdd + dJ)
-    ineq = []
-    m = opts.normal_margin
+    lim = opts.nlp_limits(model)
+    pts = {k: model.sx(f"p_st_{k}")[:2] for k in ("h", "rt", "lt")}
+    # the admissibility rule, scaled: forces by m g, the friction cone by (m g)^2
+    ineq = [g / (Mg**2 if name == "friction" else Mg)
+            for name, g in conditions(SUPPORT[domain.index], lam, pts, lim.normal_force_N,
+                                      lim.friction_ratio, lim.cop_margin_m)]
     if domain.index == 1:
-        F = lam[:3]
-        ineq += [F[2] - m]
         ineq += [model.sx("p_st_rt")[2], model.sx("p_st_lt")[2]]
-    elif domain.index == 2:
-        F, tau_c = lam[:3], lam[3:6]
-        ineq += [F[2] - m]
-        verts = [model.sx("p_st_h")[:2], model.sx("p_st_rt")[:2], model.sx("p_st_lt")[:2]]
-        rel = ca.vertcat(-tau_c[1], tau_c[0])  # Fz * (cop - heel)
-        for a_, b_ in ((0, 1), (1, 2), (2, 0)):
-            a, b = verts[a_], verts[b_]
-            n = ca.vertcat(-(b - a)[1], (b - a)[0])  # inward for the CCW triangle h, rt, lt
-            n = n / ca.norm_2(n)
-            ineq.append(ca.dot(n, F[2] * (verts[0] - a) + rel) / Mg - opts.cop_margin * F[2] / Mg)
-    else:
-        F = lam[:3] + ca.vertcat(0, lam[3], lam[4])
-        ineq += [lam[2] - m / 2, lam[4] - m / 2]
+    elif domain.index == 3:
         ineq += [model.sx("p_st_h")[2]]
-    ineq.append((opts.mu**2 * F[2] ** 2 - F[0] ** 2 - F[1] ** 2) / Mg**2)
     ineq += [model.sx(f"p_sw_{p}")[2] for p in ("h", "rt", "lt")]
     cost = ca.sumsqr(uv) + opts.regularization * ca.sumsqr(qdd)
     args = [q, qd, qdd, uv, lv]
@@ -331,7 +379,11 @@ def solve_gait(model, opts: GaitOptions | None = None, progress=None, guess=None
     Dq = ca.Function("D", [model.q_sx], [model.sx("D")])
     con("impact 1->2", Dq(qa) @ (V[2]["qd"][:, 0] - V[1]["qd"][:, -1]) / Mg == J2.T @ lam12)
     con("impact 1->2", J2 @ V[2]["qd"][:, 0] == 0)
-    con("impact 1->2", lam12[2] >= 0)
+    lim = opts.nlp_limits(model)
+    foot_a = {k: pts[f"st_{k}"](qa)[:2] for k in ("h", "rt", "lt")}
+    for name, g in conditions("foot", lam12, foot_a, lim.normal_impulse_Ns / Mg,
+                              lim.impulse_friction_ratio, lim.impulse_cop_margin_m):
+        con(f"toe-strike impulse {name}", g >= 0)
     # 2 -> 3: identity
     con("continuity", q3[:, 0] == q2[:, -1])
     con("continuity", V[3]["qd"][:, 0] == V[2]["qd"][:, -1])
@@ -344,9 +396,11 @@ def solve_gait(model, opts: GaitOptions | None = None, progress=None, guess=None
     Jb = Js["sw_h"](qb)
     con("impact 3->1", Dq(qb) @ (qdp - V[3]["qd"][:, -1]) / Mg == Jb.T @ lam31)
     con("impact 3->1", Jb @ qdp == 0)
-    con("impact 3->1", lam31[2] >= 0)
-    con("impact 3->1", Js["st_rt"](qb)[2, :] @ qdp >= opts.toe_lift_speed)
-    con("impact 3->1", Js["st_lt"](qb)[2, :] @ qdp >= opts.toe_lift_speed)
+    for name, g in conditions("point", lam31, {}, lim.normal_impulse_Ns / Mg,
+                              lim.impulse_friction_ratio, lim.impulse_cop_margin_m):
+        con(f"heel-strike impulse {name}", g >= 0)
+    con("impact 3->1", Js["st_rt"](qb)[2, :] @ qdp >= lim.separation_mps)
+    con("impact 3->1", Js["st_lt"](qb)[2, :] @ qdp >= lim.separation_mps)
     Sq = S @ qb
     con("periodicity", q1[2:, 0] == Sq[2:])
     con("periodicity", pts["st_h"](q1[:, 0])[:2] == 0)
@@ -428,7 +482,8 @@ def solve_gait(model, opts: GaitOptions | None = None, progress=None, guess=None
             "history_obj": list(map(float, it.get("obj", []))),
             "history_inf_pr": list(map(float, it.get("inf_pr", []))),
             "history_inf_du": list(map(float, it.get("inf_du", []))),
-            "max_constraint_violation": _max_violation(sol, groups)}
+            "max_constraint_violation": _max_violation(sol, groups),
+            "min_inequality_slack": _inequality_slacks(sol, groups)}
     return GaitSolution(phases, np.array([phases[i]["t"][-1] - phases[i]["t"][0]
                                           for i in (1, 2, 3)]),
                         {"1->2": np.asarray(sol.value(lam12)) * Mg,
@@ -440,6 +495,13 @@ def _check_request(opts: GaitOptions) -> None:
     """Refuse requests that the bounds make infeasible before IPOPT spends minutes on them."""
     if not opts.speed > 0:
         raise GaitSolveError(f"speed must be positive, got {opts.speed}")
+    if not 0 < opts.friction_ratio <= opts.mu:
+        raise GaitSolveError(f"friction_ratio must be in (0, mu = {opts.mu}], got "
+                             f"{opts.friction_ratio}")
+    for name in ("normal_force_fraction", "cop_margin", "clearance", "toe_lift_speed"):
+        value = getattr(opts, name)
+        if not (np.isfinite(value) and value >= 0):
+            raise GaitSolveError(f"{name} must be finite and >= 0, got {value}")
     t_min = sum(b[0] for b in opts.duration_bounds)
     t_max = sum(b[1] for b in opts.duration_bounds)
     lo, hi = opts.step_length_bounds
@@ -461,6 +523,24 @@ def _resample(arr, n):
     s_old = np.linspace(0, 1, arr.shape[0])
     s_new = np.linspace(0, 1, n)
     return np.array([np.interp(s_new, s_old, arr[:, j]) for j in range(arr.shape[1])]).T
+
+
+def _inequality_slacks(sol, groups) -> dict:
+    """Group -> least slack of its inequalities at the solution (scaled units; >= 0 holds):
+    the margins as the NLP sees them at every collocation point."""
+    out = {}
+    for name, exprs in groups.items():
+        slacks = []
+        for e in exprs:
+            if not e.is_op(ca.OP_LE):
+                continue
+            try:
+                slacks.append(np.min(np.atleast_1d(sol.value(e.dep(1) - e.dep(0)))))
+            except Exception:  # noqa: BLE001 - a double bound (lo <= x <= hi) is reported
+                continue       # by the bounds check, not here
+        if slacks:
+            out[name] = float(min(slacks))
+    return out
 
 
 def _max_violation(sol, groups) -> float:

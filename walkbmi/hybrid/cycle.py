@@ -112,7 +112,8 @@ class Trajectory:
     extremes : dict
         The least admissible value of each checked quantity over the run.
     status : str
-        ``"running"``, then ``"completed"``, ``"fell"`` or ``"missed guard"``.
+        ``"running"``, then ``"completed"``, ``"fell"``, ``"missed guard"`` or
+        ``"inadmissible"`` (a unilateral run that broke a contact condition).
     reason : str
         Why a run ended early (step, phase, cause and time).
     steps_completed : int
@@ -130,7 +131,7 @@ class Trajectory:
     events: list = field(default_factory=list)
     violations: list = field(default_factory=list)
     extremes: dict = field(default_factory=dict)
-    status: str = "running"  # "completed", "fell", "missed guard"
+    status: str = "running"  # "completed", "fell", "missed guard", "inadmissible"
     reason: str = ""
     steps_completed: int = 0
 
@@ -159,7 +160,8 @@ class Trajectory:
 
 
 def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=None,
-         check_admissibility: bool = True, forces=None, progress: bool = False) -> Trajectory:
+         check_admissibility: bool = True, forces=None, progress: bool = False,
+         bilateral: bool = False) -> Trajectory:
     """Walk ``n_steps`` steps of the hybrid cycle from ``x0`` (a state of ``start_phase``).
 
     Parameters
@@ -175,19 +177,24 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
     on_section : callable, optional
         ``on_section(step, x)`` with each pre-toe-strike state (the Poincare section S_{1->2}).
     check_admissibility : bool
-        Check every segment (forces, friction, CoP, clearance) and every impact (normal
-        impulse, old stance toes lifting after the heel strike).
+        Check every segment (forces, friction, CoP, clearance) and every impact (impulse,
+        its CoP and friction, released contacts separating, landing tilt) against
+        ``hybrid.limits``.
     forces : callable, optional
         ``forces(segment)`` fills ``segment.u`` and ``segment.lam`` before the check, for
         integrators that do not record them.
     progress : bool
         Show a tqdm bar of the steps.
+    bilateral : bool
+        Carry on past violations (recorded in ``violations``): contacts that may pull.
+        Otherwise (unilateral, the default) the first violation ends the run with status
+        ``"inadmissible"``, the segment cut at the first violating sample.
 
     Returns
     -------
     Trajectory
-        A fall or a missed guard ends it with ``status`` and ``reason`` set (a result, not an
-        exception).
+        A fall, a missed guard or a violation ends it with ``status`` and ``reason`` set (a
+        result, not an exception).
 
     Raises
     ------
@@ -220,9 +227,16 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
         if check_admissibility:
             if forces is not None:
                 forces(seg)
-            viol, ext = check_segment(hybrid.model, phase, step, seg.t, seg.x, seg.lam, hybrid.mu)
+            viol, ext = check_segment(hybrid.model, phase, step, seg.t, seg.x, seg.lam,
+                                      hybrid.limits)
             traj.violations += viol
             merge_extremes(traj.extremes, ext)
+            if viol and not bilateral:
+                first = min(viol, key=lambda v: v.t_first)
+                _cut(seg, first.t_first)
+                traj.status = "inadmissible"
+                traj.reason = _reason(first)
+                break
         if status != "guard":
             traj.status = status
             traj.reason = f"step {step} phase {phase}: {reason} at t = {seg.t[-1]:.4f} s"
@@ -233,7 +247,12 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
         ev, res = hybrid.transition(phase, step, float(seg.t[-1]), x_minus)
         traj.events.append(ev)
         if check_admissibility and res is not None:
-            traj.violations += hybrid.impact_violations(phase, step, ev, res)
+            viol = hybrid.impact_violations(phase, step, ev, res)
+            traj.violations += viol
+            if viol and not bilateral:
+                traj.status = "inadmissible"
+                traj.reason = _reason(viol[0])
+                break
         t0, x = float(seg.t[-1]), ev.x_plus
         if phase == 3:
             step += 1
@@ -246,3 +265,18 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
     if bar is not None:
         bar.close()
     return traj
+
+
+def _reason(v) -> str:
+    """A unilateral run's end: the first violated condition, its value and limit."""
+    return (f"step {v.step} phase {v.phase}: {v.quantity} = {v.value:.4g} (limit "
+            f"{v.limit:.4g}) at t = {v.t_first:.4f} s, unilateral contact")
+
+
+def _cut(seg: Segment, t_end: float) -> None:
+    """Keep the samples of ``seg`` up to ``t_end`` (the run ends there)."""
+    keep = max(int(np.searchsorted(seg.t, t_end, side="right")), 1)
+    for name in ("t", "x", "u", "lam"):
+        value = getattr(seg, name)
+        if value is not None:
+            setattr(seg, name, value[:keep])

@@ -34,6 +34,7 @@ import numpy as np
 
 from walkbmi.compiled import CompiledFunction
 from walkbmi.coordinates import IDX
+from walkbmi.hybrid.admissibility import GROUND_TOL
 
 
 def _state_sx(model) -> ca.SX:
@@ -392,7 +393,7 @@ class FallMargins:
 
 
 def fall_margins(model, phase: int, fall_height: float,
-                 penetration_tol: float = 1e-4) -> FallMargins:
+                 penetration_tol: float = GROUND_TOL) -> FallMargins:
     """The fall events of ``phase`` (see the module docstring) as a :class:`FallMargins`.
 
     Parameters
@@ -404,7 +405,8 @@ def fall_margins(model, phase: int, fall_height: float,
     fall_height : float
         Torso-origin height (m) below which the robot has fallen.
     penetration_tol : float
-        How far (m) a foot point may go below the ground before it counts.
+        How far (m) a foot point may go below the ground before it counts (the sole's
+        compliance, :data:`walkbmi.hybrid.admissibility.GROUND_TOL`).
 
     Returns
     -------

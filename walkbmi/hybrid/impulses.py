@@ -23,8 +23,11 @@ flat foot it is necessary for the impulse to lie in the contact's friction cone,
 (the torsional part ``M_z`` is not tested).
 
 Nothing here changes a simulation: :func:`impulsive_wrench` reads an impact and
-:meth:`ImpulsiveWrench.violations` reports the conditions of :class:`ImpactMargins` as
-:class:`walkbmi.hybrid.admissibility.Violation` records.
+:meth:`ImpulsiveWrench.violations` reports the impact conditions of
+:class:`walkbmi.hybrid.admissibility.Limits` (the one admissibility rule; CoP and friction come
+from :func:`walkbmi.hybrid.admissibility.quantities`, as for the phases' contact wrenches) as
+:class:`walkbmi.hybrid.admissibility.Violation` records. A toe strike also needs both toes on
+the ground within the sole's compliance ``ground_tolerance_m`` (a landing roll of the foot).
 """
 from __future__ import annotations
 
@@ -33,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from walkbmi.coordinates import N_Q
-from walkbmi.hybrid.admissibility import Violation, in_triangle
+from walkbmi.hybrid.admissibility import Limits, Violation, quantities
 
 #: post-impact support of each impact (by source phase) and the point its rows hold
 SUPPORT = {1: ("st_h", "st_rt", "st_lt"), 3: ("sw_h",)}
@@ -68,35 +71,6 @@ def released_velocities(model, phase: int, q, qd_plus) -> dict:
     {}
     """
     return {n: float(model.point_jacobian(n, q)[2] @ qd_plus) for n in RELEASED[phase]}
-
-
-@dataclass(frozen=True)
-class ImpactMargins:
-    """Margins an impact must keep to be admissible.
-
-    Parameters
-    ----------
-    normal_impulse : float
-        Least normal impulse on the support (N s): the ground pushes.
-    cop_margin : float
-        Least signed distance (m) of the impulse's centre of pressure inside the support polygon
-        (flat foot only; a point support has no CoP condition).
-    friction_ratio : float
-        Largest ``|F_xy| / F_z`` of the net impulse (the friction coefficient mu).
-    separation_velocity : float
-        Least vertical velocity (m/s) of each released contact point just after the impact.
-
-    Examples
-    --------
-    >>> from walkbmi.hybrid import ImpactMargins, impulsive_wrench
-    >>> ImpactMargins().friction_ratio, ImpactMargins(cop_margin=0.015).cop_margin
-    (0.6, 0.015)
-    """
-
-    normal_impulse: float = 0.0
-    cop_margin: float = 0.0
-    friction_ratio: float = 0.6
-    separation_velocity: float = 0.0
 
 
 @dataclass
@@ -141,12 +115,14 @@ class ImpulsiveWrench:
         Its velocity just before the impact (m/s).
     released_velocity_z : dict
         Released point -> its vertical velocity just after the impact (m/s).
+    support_heights : dict
+        Support point -> its height above the ground at the impact (m).
     kinetic_energy_loss : float
         ``KE(qd-) - KE(qd+)`` (J).
 
     Examples
     --------
-    >>> from walkbmi.hybrid import ImpactMargins, impulsive_wrench
+    >>> from walkbmi.hybrid import Limits, impulsive_wrench
     >>> w = impulsive_wrench(model, orbit.closed_loop.hybrid.impacts[1], orbit.x_star)
     >>> w.kind, w.phase, w.landing_point, w.cop.shape
     ('toe strike', 1, 'st_toe_mid', (2,))
@@ -167,6 +143,7 @@ class ImpulsiveWrench:
     landing_point: str
     landing_velocity: np.ndarray
     released_velocity_z: dict = field(default_factory=dict)
+    support_heights: dict = field(default_factory=dict)
     kinetic_energy_loss: float = 0.0
 
     @property
@@ -182,8 +159,7 @@ class ImpulsiveWrench:
     @property
     def friction_ratio(self) -> float:
         """``|F_xy| / F_z`` (inf when the normal impulse is not positive)."""
-        fz = self.normal_impulse
-        return self.tangential_impulse / fz if fz > 0 else np.inf
+        return quantities("point", self.net_impulse, {})["friction_ratio"]
 
     @property
     def landing_normal_velocity(self) -> float:
@@ -209,7 +185,7 @@ class ImpulsiveWrench:
 
         Examples
         --------
-        >>> from walkbmi.hybrid import ImpactMargins, impulsive_wrench
+        >>> from walkbmi.hybrid import Limits, impulsive_wrench
         >>> x = np.concatenate([gait.phases[3]["q"][-1], gait.phases[3]["qd"][-1]])
         >>> w = impulsive_wrench(model, hybrid.impacts[3], x)  # the gait's heel strike
         >>> sorted(w.summary())[:3]
@@ -223,38 +199,50 @@ class ImpulsiveWrench:
                "min_point_normal_impulse_Ns": float(np.min(self.point_impulses[:, 2]))}
         for name, vz in self.released_velocity_z.items():
             out[f"{name}_separation_velocity_mps"] = float(vz)
+        if self.phase == 1:
+            out["landing_tilt_m"] = self.landing_tilt
         return out
 
-    def violations(self, margins: ImpactMargins = ImpactMargins()) -> list:
-        """The conditions of ``margins`` this impact breaks, one record each.
+    @property
+    def landing_tilt(self) -> float:
+        """Largest distance (m) of a support point from the ground at the impact."""
+        return float(max((abs(z) for z in self.support_heights.values()), default=0.0))
+
+    def violations(self, limits: Limits | None = None) -> list:
+        """The impact conditions of ``limits`` this impact breaks, one record each.
 
         Parameters
         ----------
-        margins : ImpactMargins
-            Normal impulse, CoP margin, friction ratio and separation velocity limits.
+        limits : walkbmi.hybrid.admissibility.Limits, optional
+            ``normal_impulse_Ns``, ``impulse_cop_margin_m``, ``impulse_friction_ratio``,
+            ``separation_mps`` and ``ground_tolerance_m`` are used; the physical limits for
+            mu = 0.6 by default.
 
         Returns
         -------
         list of walkbmi.hybrid.admissibility.Violation
             ``(t, phase, step, quantity, value, limit)``; ``quantity`` is the impact's name and
             one of ``normal_impulse_Ns``, ``impulse_cop_margin_m``, ``impulse_friction_ratio``,
-            ``<point>_separation_velocity_mps``. Empty when admissible.
+            ``<point>_separation_velocity_mps``, ``landing_tilt_m``. Empty when admissible.
 
         Examples
         --------
-        >>> from walkbmi.hybrid import ImpactMargins, impulsive_wrench
+        >>> from walkbmi.hybrid import Limits, impulsive_wrench
         >>> x = np.concatenate([gait.phases[3]["q"][-1], gait.phases[3]["qd"][-1]])
         >>> w = impulsive_wrench(model, hybrid.impacts[3], x)  # the gait's heel strike
-        >>> strict = ImpactMargins(friction_ratio=0.5 * w.friction_ratio)
+        >>> strict = Limits(impulse_friction_ratio=0.5 * w.friction_ratio)
         >>> [v.quantity for v in w.violations(strict)]
         ['swing-heel strike impulse_friction_ratio']
         """
-        checks = [("normal_impulse_Ns", self.normal_impulse, margins.normal_impulse, +1),
-                  ("impulse_friction_ratio", self.friction_ratio, margins.friction_ratio, -1)]
+        lim = limits if limits is not None else Limits.physical(0.6)
+        checks = [("normal_impulse_Ns", self.normal_impulse, lim.normal_impulse_Ns, +1),
+                  ("impulse_friction_ratio", self.friction_ratio, lim.impulse_friction_ratio, -1)]
         if self.cop_margin is not None:
-            checks.append(("impulse_cop_margin_m", self.cop_margin, margins.cop_margin, +1))
-        checks += [(f"{name}_separation_velocity_mps", vz, margins.separation_velocity, +1)
+            checks.append(("impulse_cop_margin_m", self.cop_margin, lim.impulse_cop_margin_m, +1))
+        checks += [(f"{name}_separation_velocity_mps", vz, lim.separation_mps, +1)
                    for name, vz in self.released_velocity_z.items()]
+        if self.support_heights:
+            checks.append(("landing_tilt_m", self.landing_tilt, lim.ground_tolerance_m, -1))
         out = []
         for name, value, limit, sense in checks:
             # sense +1: a lower bound, -1: an upper bound; a nan value is never admissible
@@ -382,7 +370,7 @@ def impulsive_wrench(model, impact, x_minus, result=None, t: float = 0.0,
 
     Examples
     --------
-    >>> from walkbmi.hybrid import ImpactMargins, impulsive_wrench
+    >>> from walkbmi.hybrid import Limits, impulsive_wrench
     >>> w = impulsive_wrench(model, orbit.closed_loop.hybrid.impacts[1], orbit.x_star)
     >>> w.support_points, w.point_impulses.shape
     (('st_h', 'st_rt', 'st_lt'), (3, 3))
@@ -408,16 +396,19 @@ def impulsive_wrench(model, impact, x_minus, result=None, t: float = 0.0,
     moment = lam[3:6] if phase == 1 else np.zeros(3)  # the couple of the rotation rows
     if phase == 1:
         cop = impulse_cop(positions[0], force, moment)
-        margin = float(in_triangle(cop, *positions[:, :2])) if force[2] > 0 else -np.inf
+        xy = {k: tuple(p[:2]) for k, p in zip(("h", "rt", "lt"), positions)}
+        margin = quantities("foot", lam, xy)["cop_margin"]
+        heights = {n: float(p[2]) for n, p in zip(names, positions)}
         split = decompose_on_points(positions, force, moment)
         landing_point = "st_toe_mid"
         v_land = 0.5 * (model.point_jacobian("st_rt", q)
                         + model.point_jacobian("st_lt", q)) @ qd_minus
     else:
         cop, margin, split = None, None, force[None, :].copy()
+        heights = {}
         landing_point = "sw_h"
         v_land = model.point_jacobian("sw_h", q) @ qd_minus
     released = released_velocities(model, phase, q, qd_plus)
     return ImpulsiveWrench(impact.name, phase, float(t), int(step), lam, names, positions,
                            force.copy(), moment, cop, margin, split, landing_point, v_land,
-                           released, float(result.kinetic_energy_loss))
+                           released, heights, float(result.kinetic_energy_loss))

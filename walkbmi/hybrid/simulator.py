@@ -20,6 +20,7 @@ from scipy.integrate import solve_ivp
 
 from walkbmi.coordinates import IDX, N_Q, N_U
 from walkbmi.hybrid import guards as G
+from walkbmi.hybrid.admissibility import Limits
 from walkbmi.hybrid.cycle import Event, Segment, Trajectory, walk
 from walkbmi.hybrid.domains import PhaseStateError, walking_domains
 from walkbmi.hybrid.impacts import heel_strike_impact, toe_strike_impact
@@ -52,9 +53,12 @@ class HybridModel:
     heel_lift_theta : float
         Threshold of the heel-lift guard (m of hip lead over the stance heel).
     mu : float
-        Friction coefficient for the admissibility report (default 0.6).
+        Friction coefficient (default 0.6).
     fall_height : float, optional
         Torso-origin height that ends a run as a fall (default 60 % of the standing hip height).
+    limits : walkbmi.hybrid.admissibility.Limits, optional
+        What a run must keep to stay admissible; default ``Limits.physical(mu)``, the ground's
+        own limits (a designed gait keeps :meth:`Limits.design`'s margins on top).
 
     Examples
     --------
@@ -67,17 +71,20 @@ class HybridModel:
     """
 
     def __init__(self, model, heel_lift_theta: float = 0.05, mu: float = 0.6,
-                 fall_height: float | None = None):
+                 fall_height: float | None = None, limits: Limits | None = None):
         self.model = model
         self.domains = walking_domains(model)
         self.mu = mu
+        self.limits = limits if limits is not None else Limits.physical(mu)
         p = model.params
         self.fall_height = fall_height if fall_height is not None else \
             0.6 * (p["l_thigh"] + p["l_shank"] + p["ankle_height"])
         self.guards = {1: G.toe_strike(model), 2: G.heel_lift(model, heel_lift_theta),
                        3: G.swing_heel_strike(model)}
         self.impacts = {1: toe_strike_impact(model, self.domains), 3: heel_strike_impact(model)}
-        self.fall_margins = {i: G.fall_margins(model, i, self.fall_height) for i in (1, 2, 3)}
+        self.fall_margins = {i: G.fall_margins(model, i, self.fall_height,
+                                               self.limits.ground_tolerance_m)
+                             for i in (1, 2, 3)}
 
     def next_phase(self, i: int) -> int:
         """``mu(i) = mod(i, 3) + 1``.
@@ -161,8 +168,13 @@ class HybridModel:
         return ev, res
 
     def impact_violations(self, phase, step, ev, res) -> list:
-        """An impact must push (normal impulse >= 0); at the swing-heel strike the old stance
-        toes must leave the ground (upward velocity), else double support was skipped.
+        """The impact conditions of :attr:`limits` the impact ``ev`` breaks.
+
+        The impulse read as a wrench on the post-impact support
+        (:func:`walkbmi.hybrid.impulses.impulsive_wrench`): normal impulse, its CoP inside the
+        foot (toe strike), its friction ratio; the contacts it releases separating (the old
+        stance toes at heel strike); both toes on the ground within the sole's compliance at
+        toe strike.
 
         Parameters
         ----------
@@ -181,23 +193,15 @@ class HybridModel:
 
         Examples
         --------
-        >>> ev, res = hybrid.transition(1, 0, 0.06, orbit.x_star)
-        >>> hybrid.impact_violations(1, 0, ev, res)
+        >>> x = np.concatenate([gait.phases[3]["q"][-1], gait.phases[3]["qd"][-1]])
+        >>> ev, res = hybrid.transition(3, 0, 0.44, x)          # the gait's heel strike
+        >>> hybrid.impact_violations(3, 0, ev, res)
         []
         """
-        from walkbmi.hybrid.admissibility import Violation
-        from walkbmi.hybrid.impulses import released_velocities
+        from walkbmi.hybrid.impulses import impulsive_wrench
 
-        out = []
-        if res.impulse[2] < 0:
-            out.append(Violation(ev.t, phase, step, f"{ev.kind} normal impulse (N s)",
-                                 float(res.impulse[2]), 0.0))
-        released = released_velocities(self.model, phase, ev.x_minus[:N_Q], res.qd_plus)
-        for toe, vz in released.items():
-            if vz < 0:
-                out.append(Violation(ev.t, phase, step, f"{toe} velocity after heel strike "
-                                     "(m/s, must lift)", vz, 0.0))
-        return out
+        w = impulsive_wrench(self.model, self.impacts[phase], ev.x_minus, res, ev.t, step)
+        return w.violations(self.limits)
 
     def _controller_call(self, controller, phase, t, x):
         u = np.asarray(controller(phase, t, x), dtype=float)
@@ -211,7 +215,7 @@ class HybridModel:
     def simulate(self, x0, controller, n_steps: int = 1, start_phase: int = 1,
                  rtol: float = 1e-10, atol: float = 1e-10, max_phase_time: float = 2.0,
                  samples_per_phase: int = 40, check_admissibility: bool = True,
-                 progress: bool = False, on_section=None) -> Trajectory:
+                 progress: bool = False, on_section=None, bilateral: bool = False) -> Trajectory:
         """Integrate the hybrid cycle from ``x0`` (in ``start_phase``) for ``n_steps`` steps.
 
         Parameters
@@ -229,14 +233,20 @@ class HybridModel:
         samples_per_phase : int
             Samples kept per segment (the guard crossing is the last).
         check_admissibility : bool
+            Check every phase and impact against :attr:`limits`.
         progress : bool
         on_section : callable, optional
             ``on_section(step, x)`` with each pre-toe-strike state.
+        bilateral : bool
+            Carry on past a violation (contacts that pull, slip or tip), recording it: a
+            bilateral-contact run, for linear studies. By default the contacts are unilateral
+            and the first violation ends the run as ``"inadmissible"``.
 
         Returns
         -------
         Trajectory
-            A fall or a missed guard ends it with ``status`` and ``reason`` set.
+            A fall, a missed guard or (unilateral) a violation ends it with ``status`` and
+            ``reason`` set.
 
         Raises
         ------
@@ -264,7 +274,8 @@ class HybridModel:
             return self._integrate_phase(phase, step, t0, x, controller, rtol, atol,
                                          max_phase_time, samples_per_phase)
         return walk(self, x0, integrate, n_steps, start_phase, on_section=on_section,
-                    check_admissibility=check_admissibility, progress=progress)
+                    check_admissibility=check_admissibility, progress=progress,
+                    bilateral=bilateral)
 
     def _integrate_phase(self, phase, step, t0, x0, controller, rtol, atol, max_time, n_samples):
         dom = self.domains[phase]

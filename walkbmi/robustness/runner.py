@@ -165,7 +165,7 @@ def outcome(trajectory, distances, steps: int) -> dict:
            "final_distance": d[-1] if d else np.nan,
            "violations": len(trajectory.violations)}
     if trajectory.violations:
-        first = min(trajectory.violations, key=lambda v: (v.t, v.step, v.phase))
+        first = min(trajectory.violations, key=lambda v: (v.t_first, v.step, v.phase))
         row.update(outcome="inadmissible", failure=f"inadmissible: {first.quantity}",
                    failure_quantity=first.quantity, failure_value=float(first.value),
                    failure_limit=float(first.limit), failure_step=int(first.step),
