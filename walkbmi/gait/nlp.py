@@ -97,7 +97,9 @@ class GaitOptions:
     extra_margins : dict
         Added on top of the margins in the NLP only (``normal_force_N``, ``friction_ratio``
         (subtracted), ``cop_margin_m``, ``impulse_friction_ratio``, ``impulse_cop_margin_m``):
-        what :func:`walkbmi.gait.make_gait` adds when the polish lost some of a margin.
+        what :func:`walkbmi.gait.make_gait` adds when the polish lost some of a margin. By
+        default 1 mm on both CoP margins, a reserve for the polish's loss (0.2-0.4 mm measured
+        at 0.8 m/s).
     torque_limits : dict
         Joint name (``hip_roll``, ``hip_pitch``, ``knee``, ``ankle``) -> torque bound (N m),
         both legs.
@@ -132,7 +134,9 @@ class GaitOptions:
     clearance: float = 0.02
     transversal_speed: float = 0.01  # m/s: guards are crossed at least this fast
     toe_lift_speed: float = 0.02  # m/s: old stance toes leave the ground after heel strike
-    extra_margins: dict = field(default_factory=dict)
+    # the polish to an exact orbit costs the CoP margins 0.2-0.4 mm at 0.8 m/s (see make_gait)
+    extra_margins: dict = field(default_factory=lambda: {"cop_margin_m": 0.001,
+                                                         "impulse_cop_margin_m": 0.001})
     torque_limits: dict = field(default_factory=lambda: {
         "hip_roll": 150.0, "hip_pitch": 200.0, "knee": 200.0, "ankle": 200.0})
     joint_limits: dict = field(default_factory=lambda: {
