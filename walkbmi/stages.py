@@ -158,7 +158,11 @@ def gait_summary(gait, path) -> dict:
     -------
     dict
         IPOPT's status, iterations and time split, the speed, step length and durations, the
-        periodicity errors and the admissibility figures of the verification.
+        periodicity errors and the admissibility figures of the verification:
+        ``min_normal_force_N``, ``min_cop_margin_m``, ``max_friction_ratio``, ``impacts`` (per
+        impact ``normal_impulse_Ns``, ``impulse_cop_margin_m``, ``impulse_friction_ratio``),
+        ``admissible`` (every margin of ``margins`` kept in the re-simulation),
+        ``margin_attempts`` (NLP solves it took to keep them through the polish).
 
     Examples
     --------
@@ -192,6 +196,12 @@ def gait_summary(gait, path) -> dict:
             "max_friction_ratio": v["max_friction_ratio"],
             "min_cop_margin_m": v["min_cop_margin_m"],
             "min_swing_clearance_m": v["min_swing_clearance_m"],
+            "impacts": {kind: {k: imp[k] for k in ("normal_impulse_Ns", "impulse_cop_margin_m",
+                                                   "impulse_friction_ratio")}
+                        for kind, imp in v.get("impacts", {}).items()},
+            "admissible": bool(v.get("admissible", False)),
+            "margins": v.get("limits"),
+            "margin_attempts": len(md.get("margin_attempts", [])),
             "admissibility_violations": v["violations"],
             "total_seconds": md.get("total_seconds"), "gait_file": str(path)}
 
