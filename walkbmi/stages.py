@@ -531,10 +531,13 @@ def _load_xi_for(orbit, out: Path, xi_file=None):
 
 
 def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
-                   perturbation=None, compare_xi0: bool = True, progress: bool = True) -> dict:
+                   perturbation=None, compare_xi0: bool = True, progress: bool = True,
+                   bilateral: bool = False) -> dict:
     """The closed-loop validation of :mod:`walkbmi.validation` with xi* (and xi0) from one start.
 
-    xi* is ``xi_file``, else ``out/xi_star.npz``, else the packaged design. Writes
+    Contacts are unilateral unless ``bilateral``: a walk that breaks an admissibility
+    condition ends there as ``"inadmissible"``, with the reason. xi* is ``xi_file``, else
+    ``out/xi_star.npz``, else the packaged design. Writes
     ``simulate.json``, ``closed_loop.npz`` (the xi* walk, for ``walkbmi replay``),
     ``figures/phase_portraits.png`` (the paper's Fig. 2), ``figures/phase_portraits_xi0.png``
     and ``figures/poincare_distance.png``.
@@ -555,11 +558,15 @@ def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
         Also walk with xi0.
     progress : bool
         Show progress bars.
+    bilateral : bool
+        Hold the contacts and carry on past violations (recorded, not enforced), for linear
+        studies near the orbit.
 
     Returns
     -------
     dict
-        ``steps``, ``perturbation``, ``xi_file``, the :meth:`ValidationResult.summary
+        ``steps``, ``contact`` (``"unilateral"`` or ``"bilateral"``), ``perturbation``,
+        ``xi_file``, the :meth:`ValidationResult.summary
         <walkbmi.validation.ValidationResult.summary>` of each run with the suffix ``_xi_star``
         (and ``_xi0``), ``rho_xi_star`` (and ``rho_xi0``), ``simulate_seconds`` (the xi* run)
         and, with xi0, ``fell_with_xi0``.
@@ -580,7 +587,7 @@ def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
     from walkbmi.model.numeric import BipedModel
     from walkbmi.poincare.variational import PoincareJacobian
     from walkbmi.control.rollout import Rollout
-    from walkbmi.validation import Perturbation, save_trajectory, validate
+    from walkbmi.validation import Perturbation, contact_model, save_trajectory, validate
     from walkbmi.viz.reference import walk_figures
 
     out = check_writable(out)
@@ -591,11 +598,13 @@ def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
     pj = PoincareJacobian.from_orbit(orbit)
     rollout = Rollout(orbit.closed_loop)  # compiled once, walked by both controllers
     runs = {"xi_star": (xi_star, validate(orbit, xi_star, n_steps, perturbation,
-                                          rollout=rollout, progress=progress))}
+                                          rollout=rollout, progress=progress,
+                                          bilateral=bilateral))}
     if compare_xi0:
         runs["xi0"] = (xi0(), validate(orbit, xi0(), n_steps, perturbation, rollout=rollout,
-                                       progress=progress))
-    summary = {"steps": n_steps, "perturbation": perturbation.__dict__, "xi_file": str(xi_path)}
+                                       progress=progress, bilateral=bilateral))
+    summary = {"steps": n_steps, "contact": contact_model(bilateral),
+               "perturbation": perturbation.__dict__, "xi_file": str(xi_path)}
     for tag, (xi, res) in runs.items():
         summary.update(res.summary(suffix=f"_{tag}"))
         summary[f"rho_{tag}"] = float(np.abs(np.linalg.eigvals(pj.jacobian(xi))).max())
@@ -615,12 +624,14 @@ def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
 
 def robustness_stage(out: Path, data=None, n: int = 32, amplitudes=DEFAULT_AMPLITUDES,
                      seed: int = 0, n_steps: int = 100, xi_file=None, progress: bool = True,
-                     max_samples: int | None = None) -> dict:
+                     max_samples: int | None = None, bilateral: bool = False) -> dict:
     """Monte Carlo basin of attraction of xi* and xi0 (:mod:`walkbmi.robustness`).
 
     ``n`` random valid phase-1 starts per amplitude (the same for both controllers), each
     walked ``n_steps`` steps with the compiled rollout; a success completes every step with
-    every step admissible and ends at most 1 % of its initial section distance. The rows stream
+    every step admissible and ends at most 1 % of its initial section distance. Contacts are
+    unilateral (the first violation ends the walk) unless ``bilateral`` (violations recorded,
+    not enforced; the summary then adds ``converged_bilateral_*``). The rows stream
     to ``robustness.parquet`` (a rerun resumes: finished samples are skipped; rows of other
     settings are refused). xi* is ``xi_file``, else ``out/xi_star.npz``, else the packaged
     design. Writes ``robustness.json``, ``robustness.parquet`` and ``figures/robustness.png``.
@@ -645,11 +656,15 @@ def robustness_stage(out: Path, data=None, n: int = 32, amplitudes=DEFAULT_AMPLI
         Show a progress bar over the samples.
     max_samples : int, optional
         Run at most this many new samples (the summary then covers the rows there are).
+    bilateral : bool
+        Hold the contacts and carry on past violations (part of the study's fingerprint: rows
+        of the other contact model are refused).
 
     Returns
     -------
     dict
-        :func:`walkbmi.robustness.summarize`'s figures and ``xi_file``, ``rows_file``,
+        :func:`walkbmi.robustness.summarize`'s figures (with ``contact`` and
+        ``contact_model``) and ``xi_file``, ``rows_file``,
         ``figure``, ``computed_samples`` (run by this call), ``reused_samples`` (found in the
         rows file), ``seconds``.
 
@@ -676,7 +691,7 @@ def robustness_stage(out: Path, data=None, n: int = 32, amplitudes=DEFAULT_AMPLI
     from walkbmi.robustness import Study, StudyContext, run_study, summarize
     from walkbmi.viz.robustness import robustness_figure
 
-    study = Study(n=n, amplitudes=amplitudes, seed=seed, steps=n_steps)
+    study = Study(n=n, amplitudes=amplitudes, seed=seed, steps=n_steps, bilateral=bilateral)
     out = check_writable(out)
     t0 = time.perf_counter()
     model = BipedModel(data)
@@ -837,6 +852,13 @@ def _xi_option(default_text: str) -> Option:
                                      f"{default_text})", type=Path)
 
 
+def _bilateral_option() -> Option:
+    return Option("--bilateral", "bilateral",
+                  "hold the contacts whatever the ground would have to carry and report the "
+                  "violations (default: unilateral, the first violation ends the walk)",
+                  action="store_true")
+
+
 _SIMULATE_FIGURES = ("figures/phase_portraits.png", "figures/phase_portraits_xi0.png",
                      "figures/poincare_distance.png")
 
@@ -892,7 +914,8 @@ STAGES = {s.name: s for s in (
                                               ("torso-rate", "torso_rate", "rad/s"),
                                               ("joint-rate", "joint_rate", "rad/s"))),
                    Option("--no-xi0", "compare_xi0", "skip the comparison run with xi0",
-                          action="store_false"))),
+                          action="store_false"),
+                   _bilateral_option())),
     Stage("replay", "Meshcat replay of the simulated walk -> figures/walk.html", replay_stage,
           inputs=(TRAJECTORY_FILE,), outputs=(summary_file("replay"), REPLAY_FILE),
           done=REPLAY_FILE, check=_check_model,
@@ -910,7 +933,8 @@ STAGES = {s.name: s for s in (
                           type=int),
                    Option("--steps", "n_steps", "steps of each walk (default %(default)s)",
                           type=int),
-                   _xi_option("OUT/xi_star.npz, else the packaged design"))),
+                   _xi_option("OUT/xi_star.npz, else the packaged design"),
+                   _bilateral_option())),
     Stage("figures", "the reference figures of README from the packaged artifacts",
           figures_stage, uses_data=False, default_out=Path("figures"), in_design=False,
           log="progress",

@@ -15,6 +15,13 @@ off the orbit, with the perturbation of :class:`Perturbation`:
 On every crossing of S_{1->2} the distance ``|sigma(x_k) - sigma(x*)|`` in the 21 section
 coordinates is recorded. For an exponentially stable orbit it decays like ``rho(A)^k`` until it
 meets the integration error of the rollout (about 1e-8 for the default step).
+
+Contacts are unilateral by default: the first violation of an admissibility condition of
+:mod:`walkbmi.hybrid.admissibility` (a contact that would pull, slip or tip, an inadmissible
+impact impulse) ends the walk with status ``"inadmissible"`` and the condition, its value and
+limit as the reason. ``bilateral=True`` holds the contacts whatever the ground would have to
+carry and records the violations instead (for linear studies near the orbit); every result
+says which contact model it used (:attr:`ValidationResult.contact`, :func:`contact_model`).
 """
 from __future__ import annotations
 
@@ -55,6 +62,28 @@ class Perturbation:
     pitch_deg: float = 0.1
     torso_rate: float = 0.01
     joint_rate: float = 0.01
+
+
+def contact_model(bilateral: bool) -> str:
+    """The name of a walk's contact model, as results and summaries report it.
+
+    Parameters
+    ----------
+    bilateral : bool
+        Whether the contacts were held whatever the ground would have to carry.
+
+    Returns
+    -------
+    str
+        ``"bilateral"`` or ``"unilateral"``.
+
+    Examples
+    --------
+    >>> from walkbmi.validation import contact_model
+    >>> contact_model(False), contact_model(True)
+    ('unilateral', 'bilateral')
+    """
+    return "bilateral" if bilateral else "unilateral"
 
 
 def euler_zyx(R) -> tuple[float, float, float]:
@@ -175,9 +204,11 @@ class ValidationResult:
     Parameters
     ----------
     status : str
-        ``"completed"`` or ``"fell"`` (the rollout's status).
+        The rollout's status: ``"completed"``, ``"fell"``, ``"missed guard"`` or (unilateral
+        contacts) ``"inadmissible"``.
     reason : str
-        Why a fall ended the run (empty otherwise).
+        Why the run ended early (empty otherwise): for ``"inadmissible"`` the first violated
+        condition, its value, limit and time.
     steps : int
         Steps completed.
     distances : list of float
@@ -189,13 +220,17 @@ class ValidationResult:
     admissible : bool
         Whether no admissibility condition was violated.
     violations : list of walkbmi.hybrid.admissibility.Violation
-        The violations (the simulators hold contacts bilaterally and carry on).
+        The violations: with unilateral contacts those of the phase visit or impact that
+        ended the run; with bilateral contacts every one of the walk.
     extremes : dict
         Worst value of each admissibility quantity.
     seconds : float
         Time of the rollout.
     perturbation : dict
         The :class:`Perturbation` as a dict.
+    contact : str
+        The contact model of the walk (:func:`contact_model`): ``"unilateral"`` or
+        ``"bilateral"``.
     trajectory : walkbmi.hybrid.simulator.Trajectory, optional
         The walk.
 
@@ -203,9 +238,9 @@ class ValidationResult:
     --------
     >>> from walkbmi.control import default_xi_path, load_xi
     >>> from walkbmi.validation import validate
-    >>> result = validate(orbit, load_xi(default_xi_path(), orbit), n_steps=1)
-    >>> result.status, result.steps, round(result.distances[0], 4)
-    ('completed', 1, 0.0876)
+    >>> result = validate(orbit, load_xi(default_xi_path(), orbit), n_steps=1, bilateral=True)
+    >>> result.contact, result.status, result.steps, round(result.distances[0], 4)
+    ('bilateral', 'completed', 1, 0.0876)
     """
 
     status: str
@@ -219,6 +254,7 @@ class ValidationResult:
     extremes: dict
     seconds: float
     perturbation: dict
+    contact: str = "unilateral"
     trajectory: object = field(repr=False, default=None)
 
     def summary(self, suffix: str = "") -> dict:
@@ -233,19 +269,19 @@ class ValidationResult:
         -------
         dict
             ``status``, ``reason``, ``steps``, ``rate``, ``final_distance``, ``admissible``,
-            ``extremes``, ``seconds``, ``distances``, the first ten ``violations`` as text and the
-            ``violating_steps``.
+            ``extremes``, ``seconds``, ``distances``, ``contact``, the first ten
+            ``violations`` as text and the ``violating_steps``.
 
         Examples
         --------
         >>> from walkbmi.control import xi0
         >>> from walkbmi.validation import validate
-        >>> summary = validate(orbit, xi0(), n_steps=1).summary("_xi0")
-        >>> summary["steps_xi0"], summary["violating_steps_xi0"]
-        (1, [0])
+        >>> summary = validate(orbit, xi0(), n_steps=1, bilateral=True).summary("_xi0")
+        >>> summary["contact_xi0"], summary["steps_xi0"], summary["violating_steps_xi0"]
+        ('bilateral', 1, [0])
         """
         keys = ("status", "reason", "steps", "rate", "final_distance", "admissible", "extremes",
-                "seconds", "distances")
+                "seconds", "distances", "contact")
         out = {k + suffix: getattr(self, k) for k in keys}
         out["violations" + suffix] = [str(v) for v in self.violations[:10]]
         out["violating_steps" + suffix] = sorted({v.step for v in self.violations})
@@ -320,9 +356,13 @@ def orbit_start(orbit, xi=None) -> np.ndarray:
     return np.array(rec["start"][1], dtype=float)
 
 
-def walk_from(orbit, rollout, x0, xi, n_steps: int, progress: bool = False):
+def walk_from(orbit, rollout, x0, xi, n_steps: int, progress: bool = False,
+              bilateral: bool = False):
     """Walk ``n_steps`` steps from the phase-1 state ``x0`` and record, on every crossing of
     S_{1->2}, the distance ``|sigma(x_k) - sigma(x*)|`` in the 21 section coordinates.
+
+    The crossing of step ``k`` is recorded before its toe-strike impact is checked, so a
+    unilateral walk that an inadmissible impact ends there still has its distance ``d_k``.
 
     Parameters
     ----------
@@ -338,6 +378,9 @@ def walk_from(orbit, rollout, x0, xi, n_steps: int, progress: bool = False):
         Steps to walk.
     progress : bool
         Show a progress bar.
+    bilateral : bool
+        Hold the contacts whatever the ground would have to carry and record the violations;
+        by default (unilateral) the first violation ends the walk as ``"inadmissible"``.
 
     Returns
     -------
@@ -350,23 +393,28 @@ def walk_from(orbit, rollout, x0, xi, n_steps: int, progress: bool = False):
     --------
     >>> from walkbmi.control import Rollout, xi0
     >>> from walkbmi.validation import orbit_start, walk_from
-    >>> traj, d = walk_from(orbit, Rollout(orbit.closed_loop), orbit_start(orbit), xi0(), 1)
+    >>> traj, d = walk_from(orbit, Rollout(orbit.closed_loop), orbit_start(orbit), xi0(), 1,
+    ...                     bilateral=True)
     >>> traj.status, d[0] < 1e-6
     ('completed', True)
     """
     z_star = section.to_coordinates(orbit.x_star)
     distances = []
     traj = rollout.simulate(x0, xi, n_steps, start_phase=1, progress=progress,
+                            bilateral=bilateral,
                             on_section=lambda _k, x: distances.append(
                                 float(np.linalg.norm(section.to_coordinates(x) - z_star))))
     return traj, distances
 
 
 def validate(orbit, xi, n_steps: int = 100, perturbation: Perturbation = Perturbation(),
-             h: float = 1e-3, progress: bool = False, rollout=None) -> ValidationResult:
+             h: float = 1e-3, progress: bool = False, rollout=None,
+             bilateral: bool = False) -> ValidationResult:
     """Walk ``n_steps`` steps under ``Gamma(., xi)`` from :func:`perturbed_start`.
 
-    A fall is a result (``status == "fell"`` with the reason and step), not an exception.
+    A fall is a result (``status == "fell"`` with the reason and step), not an exception; so
+    is, with unilateral contacts (the default), the first violated admissibility condition
+    (``status == "inadmissible"``, the condition, value and limit in ``reason``).
 
     Parameters
     ----------
@@ -384,19 +432,22 @@ def validate(orbit, xi, n_steps: int = 100, perturbation: Perturbation = Perturb
         Show a progress bar.
     rollout : walkbmi.control.rollout.Rollout, optional
         A rollout of ``orbit.closed_loop`` to reuse (its compiled functions).
+    bilateral : bool
+        Hold the contacts and carry on past violations (recorded); by default the first
+        violation ends the walk (unilateral contacts).
 
     Returns
     -------
     ValidationResult
-        Status, distances, decay rate and the admissibility report.
+        Status, distances, decay rate, the admissibility report and the contact model.
 
     Examples
     --------
     >>> from walkbmi.control import default_xi_path, load_xi
     >>> from walkbmi.validation import validate
-    >>> result = validate(orbit, load_xi(default_xi_path(), orbit), n_steps=1)
-    >>> result.status, round(result.distances[0], 4), result.admissible
-    ('completed', 0.0876, False)
+    >>> result = validate(orbit, load_xi(default_xi_path(), orbit), n_steps=1, bilateral=True)
+    >>> result.status, round(result.distances[0], 4), result.contact
+    ('completed', 0.0876, 'bilateral')
 
     The paper's 100 steps (``walkbmi simulate``; about a minute):
 
@@ -408,18 +459,24 @@ def validate(orbit, xi, n_steps: int = 100, perturbation: Perturbation = Perturb
     rollout = rollout or Rollout(cl, h=h)
     x0 = perturbed_start(cl.hybrid, orbit_start(orbit, xi), perturbation)
     t0 = time.perf_counter()
-    traj, distances = walk_from(orbit, rollout, x0, xi, n_steps, progress=progress)
+    traj, distances = walk_from(orbit, rollout, x0, xi, n_steps, progress=progress,
+                                bilateral=bilateral)
     seconds = time.perf_counter() - t0
     return ValidationResult(
         status=traj.status, reason=traj.reason, steps=traj.steps_completed,
         distances=distances, rate=decay_rate(distances),
         final_distance=distances[-1] if distances else None, admissible=traj.admissible,
         violations=traj.violations, extremes=traj.extremes, seconds=seconds,
-        perturbation=asdict(perturbation), trajectory=traj)
+        perturbation=asdict(perturbation), contact=contact_model(bilateral), trajectory=traj)
 
 
 def save_trajectory(path, trajectory) -> None:
-    """Write the segments (phase, step, t, x) and events of a walk, for the replay.
+    """Write the segments (phase, step, t, x), events, status and violations of a walk, for the
+    replay.
+
+    A unilateral walk that a violation ended keeps its cut last segment, its status
+    ``"inadmissible"``, the reason and the violations, so the loaded walk is as inadmissible
+    as the one saved.
 
     Parameters
     ----------
@@ -439,18 +496,24 @@ def save_trajectory(path, trajectory) -> None:
     >>> again = load_trajectory(path)
     >>> len(again.segments) == len(traj.segments), again.status == traj.status
     (True, True)
+    >>> again.violations == traj.violations
+    True
     """
     arrays = {}
     for k, seg in enumerate(trajectory.segments):
         arrays[f"t{k}"], arrays[f"x{k}"] = seg.t, seg.x
     meta = np.array([[seg.phase, seg.step] for seg in trajectory.segments], dtype=int)
     ev = trajectory.events
+    viol = trajectory.violations
     write_npz(
         path, compressed=True, segments=meta.reshape(-1, 2), status=np.array(trajectory.status),
         reason=np.array(trajectory.reason), steps=trajectory.steps_completed,
         events=np.array([[e.source, e.target, e.step, e.t] for e in ev]).reshape(-1, 4),
         x_minus=np.array([e.x_minus for e in ev]).reshape(-1, 2 * N_Q),
-        x_plus=np.array([e.x_plus for e in ev]).reshape(-1, 2 * N_Q), **arrays)
+        x_plus=np.array([e.x_plus for e in ev]).reshape(-1, 2 * N_Q),
+        violation_values=np.array([[v.t, v.phase, v.step, v.value, v.limit, v.t_first]
+                                   for v in viol], dtype=float).reshape(-1, 6),
+        violation_quantities=np.array([v.quantity for v in viol], dtype=str), **arrays)
 
 
 def load_trajectory(path):
@@ -464,7 +527,8 @@ def load_trajectory(path):
     Returns
     -------
     walkbmi.hybrid.simulator.Trajectory
-        Segments (without inputs and forces), events, status and steps.
+        Segments (without inputs and forces), events, status, reason, steps and violations
+        (none from a file written before they were saved).
 
     Examples
     --------
@@ -477,6 +541,7 @@ def load_trajectory(path):
     >>> bool(np.array_equal(load_trajectory(path).segments[0].x, traj.segments[0].x))
     True
     """
+    from walkbmi.hybrid.admissibility import Violation
     from walkbmi.hybrid.simulator import Event, Segment, Trajectory
 
     with np.load(path, allow_pickle=False) as z:
@@ -487,4 +552,9 @@ def load_trajectory(path):
                                          None, None))
         for (src, tgt, step, t), xm, xp in zip(z["events"], z["x_minus"], z["x_plus"]):
             traj.events.append(Event("", int(src), int(tgt), float(t), int(step), xm, xp))
+        if "violation_values" in z:
+            for (t, phase, step, value, limit, t_first), quantity in zip(
+                    z["violation_values"], z["violation_quantities"]):
+                traj.violations.append(Violation(float(t), int(phase), int(step), str(quantity),
+                                                 float(value), float(limit), float(t_first)))
     return traj

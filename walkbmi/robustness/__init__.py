@@ -8,19 +8,25 @@ classifies it (:func:`outcome`); :func:`run_study` maps it over the samples not 
 Parquet rows file (resumable); :func:`summarize` turns the rows into success fractions with
 Wilson intervals and basin radii. ``walkbmi robustness`` is the stage.
 
-Today's simulators hold contacts bilaterally: a violation of the contact conditions is
-reported (the sample is ``inadmissible``), not enforced (:data:`CONTACT_MODEL`).
+Contacts are unilateral by default (``Study(bilateral=False)``): the first violation of an
+admissibility condition of :mod:`walkbmi.hybrid.admissibility` (a contact that would pull, slip
+or tip, an inadmissible impact impulse) ends the walk, and the sample is ``inadmissible`` with
+that condition as its failure. ``Study(bilateral=True)`` (``walkbmi robustness --bilateral``)
+holds the contacts and records the violations instead: the sample is still ``inadmissible``,
+and the summary adds the walks that converged with the violations ignored. The contact model is
+part of the study's fingerprint, and every summary says which one it used
+(:data:`CONTACT_MODELS`).
 """
 from walkbmi.robustness.runner import (StudyContext, outcome, read_rows, run_sample, run_study,
                                        serial_map, write_rows)
 from walkbmi.robustness.sampler import (SamplingError, admissible_rates,
                                         perturbed_start, sample_rng)
-from walkbmi.robustness.study import (CONTACT_MODEL, DEFAULT_AMPLITUDES, Sample, Study,
+from walkbmi.robustness.study import (CONTACT_MODELS, DEFAULT_AMPLITUDES, Sample, Study,
                                       StudyError, parse_amplitudes)
 from walkbmi.robustness.summary import basin_radius, summarize, wilson_interval
 
-__all__ = ["CONTACT_MODEL", "DEFAULT_AMPLITUDES", "Sample", "SamplingError", "Study",
-           "StudyContext", "StudyError", "admissible_rates", "basin_radius", 
+__all__ = ["CONTACT_MODELS", "DEFAULT_AMPLITUDES", "Sample", "SamplingError", "Study",
+           "StudyContext", "StudyError", "admissible_rates", "basin_radius",
            "outcome", "parse_amplitudes", "perturbed_start", "read_rows", "run_sample",
            "run_study", "sample_rng", "serial_map", "summarize", "wilson_interval",
            "write_rows"]

@@ -2,7 +2,8 @@
 
 :func:`run_sample` is one task: build the sample's start (:mod:`walkbmi.robustness.sampler`),
 walk it with the compiled rollout (:meth:`walkbmi.control.rollout.Rollout.simulate`, the
-simulator of :func:`walkbmi.validation.validate`, with its admissibility checks), measure the
+simulator of :func:`walkbmi.validation.validate`, with its admissibility checks and the study's
+contact model), measure the
 section distances as validation does, and return one row (:func:`outcome`). It needs only the
 sample and a :class:`StudyContext`, which is built once (per process, or per worker) and
 holds no per-sample state.
@@ -118,7 +119,8 @@ def outcome(trajectory, distances, steps: int) -> dict:
     """Classify one walk: its outcome and its first failure.
 
     The first failure is the earliest in time: the first admissibility violation
-    (``inadmissible``; under bilateral contact the run carries on, so a later fall is not the
+    (``inadmissible``: with unilateral contacts it ended the walk, whose status is then
+    ``"inadmissible"``; with bilateral contacts the walk carried on, so a later fall is not the
     cause), else the fall or the missed guard that ended the run, else a final section
     distance above ``CONVERGENCE_RATIO`` times the initial one (``not converged``).
 
@@ -155,6 +157,15 @@ def outcome(trajectory, distances, steps: int) -> dict:
     >>> row = outcome(walk, [1e-2, 1e-3, 1e-5], steps=3)
     >>> row["outcome"], row["failure"], row["steps_survived"]
     ('inadmissible', 'inadmissible: min_normal_force_N', 1)
+
+    A unilateral walk that the violation ended:
+
+    >>> ended = Trajectory(status="inadmissible", steps_completed=1, violations=walk.violations,
+    ...                    reason="step 1 phase 2: min_normal_force_N = -3 (limit 0) at t = "
+    ...                           "0.9000 s, unilateral contact")
+    >>> row = outcome(ended, [1e-2, 1e-3], steps=3)
+    >>> row["outcome"], row["status"], row["failure_step"], row["failure_value"]
+    ('inadmissible', 'inadmissible', 1, -3.0)
     """
     d = [float(v) for v in distances]
     row = {"status": trajectory.status, "end_reason": trajectory.reason,
@@ -210,7 +221,8 @@ def run_sample(context: StudyContext, sample) -> dict:
     --------
     >>> from walkbmi.control import xi0
     >>> from walkbmi.robustness import Sample, Study, StudyContext, run_sample
-    >>> context = StudyContext(orbit, {"xi_star": xi0(), "xi0": xi0()}, Study(n=1, steps=1))
+    >>> study = Study(n=1, steps=1, bilateral=True)
+    >>> context = StudyContext(orbit, {"xi_star": xi0(), "xi0": xi0()}, study)
     >>> row = run_sample(context, Sample("xi0", 0.01, 0, seed=0))
     >>> row["steps_completed"], row["outcome"] in ("inadmissible", "not converged")
     (1, True)
@@ -223,7 +235,8 @@ def run_sample(context: StudyContext, sample) -> dict:
     distances = []
     try:
         traj, distances = walk_from(context.orbit, context.rollout, x0,
-                                    context.xis[sample.controller], context.study.steps)
+                                    context.xis[sample.controller], context.study.steps,
+                                    bilateral=context.study.bilateral)
     except (SingularDecouplingError, SingularConstraintError, np.linalg.LinAlgError) as exc:
         # far from the orbit the decoupling or constraint matrix can become singular: the
         # controller has lost the robot, which is a fall
@@ -296,7 +309,8 @@ def read_rows(path, fingerprint: str | None = None):
     Raises
     ------
     StudyError
-        If the file holds rows of another study (other seed, steps, xi*, orbit, ...).
+        If the file holds rows of another study (other seed, steps, xi*, orbit, contact
+        model, ...).
 
     Examples
     --------
@@ -317,7 +331,8 @@ def read_rows(path, fingerprint: str | None = None):
         raise StudyError(
             f"{path} holds rows of another study (fingerprint {old['fingerprint']}: seed "
             f"{old['seed']}, steps {old['steps']}; this run is {fingerprint}): the seed, steps, "
-            "xi*, orbit, integrator or rows format differ; use another --out or remove it")
+            "xi*, orbit, integrator, contact model (--bilateral) or rows format differ; use "
+            "another --out or remove it")
     return rows
 
 

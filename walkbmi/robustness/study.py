@@ -9,6 +9,11 @@ tasks that can run in any order, alone or on many workers, with the same rows.
 :meth:`Study.fingerprint` names everything a row depends on besides its own cell (seed, steps,
 the xi* parameters, the orbit, the integrator step, the success rule, the contact model, the
 rows' layout): rows written under another fingerprint are never reused.
+
+The contact model (:attr:`Study.bilateral`) is unilateral by default: the first violation of an
+admissibility condition ends the walk (an ``inadmissible`` sample). A bilateral study holds the
+contacts whatever the ground would have to carry and records the violations, for linear studies
+near the orbit; its summary also says which walks converged with the violations ignored.
 """
 from __future__ import annotations
 
@@ -25,10 +30,10 @@ DEFAULT_AMPLITUDES = (0.0025, 0.005, 0.01, 0.02, 0.04)
 RATE_FACTOR = 10.0
 #: success: the final section distance at most this fraction of the initial one
 CONVERGENCE_RATIO = 0.01
-#: what the simulators do with the ground today; the study reports it everywhere it reports
-#: a success rate (the impact impulses' CoP and friction are not checked yet either)
-CONTACT_MODEL = ("bilateral; violations reported, not enforced; impact impulses: only the "
-                 "normal impulse's sign checked")
+#: what each contact model does with the ground (by ``Study.bilateral``); the study reports it
+#: everywhere it reports a success rate (:attr:`Study.contact_model`)
+CONTACT_MODELS = {False: "unilateral: the first violation ends the walk",
+                  True: "bilateral; violations reported, not enforced"}
 #: the version of the rows' columns (part of the fingerprint: rows of an older layout are
 #: refused, not mixed)
 ROWS_FORMAT = 2
@@ -151,6 +156,9 @@ class Study:
         Steps each walk must complete, >= 1.
     h : float
         Step of the compiled rollout's integrator (s).
+    bilateral : bool
+        Hold the contacts and carry on past violations (recorded, not enforced); by default
+        (unilateral) the first violation ends the walk.
 
     Raises
     ------
@@ -165,6 +173,8 @@ class Study:
     ((0.01, 0.02), 8)
     >>> [s.key for s in study.samples()[:3]]
     [('xi_star', 0.01, 0), ('xi0', 0.01, 0), ('xi_star', 0.01, 1)]
+    >>> study.contact_model
+    'unilateral: the first violation ends the walk'
     """
 
     n: int = 32
@@ -172,6 +182,7 @@ class Study:
     seed: int = 0
     steps: int = 100
     h: float = 1e-3
+    bilateral: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "n", _whole("n (samples per amplitude)", self.n, 1))
@@ -182,6 +193,21 @@ class Study:
         if not (math.isfinite(h) and 0 < h <= 0.01):
             raise StudyError(f"h (integrator step) must be in (0, 0.01] s, got {self.h!r}")
         object.__setattr__(self, "h", h)
+        if not isinstance(self.bilateral, (bool, np.bool_)):
+            raise StudyError(f"bilateral must be True or False, got {self.bilateral!r}")
+        object.__setattr__(self, "bilateral", bool(self.bilateral))
+
+    @property
+    def contact(self) -> str:
+        """``"unilateral"`` or ``"bilateral"`` (:func:`walkbmi.validation.contact_model`)."""
+        from walkbmi.validation import contact_model
+
+        return contact_model(self.bilateral)
+
+    @property
+    def contact_model(self) -> str:
+        """What the study's contact model does with the ground (:data:`CONTACT_MODELS`)."""
+        return CONTACT_MODELS[self.bilateral]
 
     def samples(self) -> list:
         """Every sample of the study: per amplitude, per index, both controllers.
@@ -227,10 +253,12 @@ class Study:
         >>> a == Study(seed=0, n=3).fingerprint(xi0(), "orbit"), a == Study(seed=1).fingerprint(
         ...     xi0(), "orbit")
         (True, False)
+        >>> a == Study(seed=0, bilateral=True).fingerprint(xi0(), "orbit")
+        False
         """
         xi_hash = hashlib.sha256(np.ascontiguousarray(xi_star, dtype=float).tobytes()).hexdigest()
         settings = {"seed": self.seed, "steps": self.steps, "h": self.h, "xi_star": xi_hash,
                     "orbit": orbit_id, "rate_factor": RATE_FACTOR,
-                    "convergence_ratio": CONVERGENCE_RATIO, "contact_model": CONTACT_MODEL,
+                    "convergence_ratio": CONVERGENCE_RATIO, "contact_model": self.contact_model,
                     "rows_format": ROWS_FORMAT}
         return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from walkbmi.robustness.study import CONTACT_MODEL, CONTROLLERS, CONVERGENCE_RATIO
+from walkbmi.robustness.study import CONTROLLERS, CONVERGENCE_RATIO
 
 #: the 97.5 % quantile of the standard normal distribution (two-sided 95 %)
 Z95 = 1.959963984540054
@@ -106,12 +106,15 @@ def summarize(rows, study) -> dict:
     dict
         ``amplitudes``; per controller ``c`` in (``xi_star``, ``xi0``): ``success_c`` (fraction
         per amplitude), ``wilson95_c`` (``[low, high]`` per amplitude), ``samples_c`` (rows per
-        amplitude), ``mean_steps_survived_c``, ``converged_bilateral_c`` (the fraction that
-        completed every step and converged, violations or not: what today's bilateral
-        simulator reports, not a success); ``failure_reasons`` (per controller: failure
-        label -> count, over all amplitudes), ``outcomes`` (per controller, per amplitude:
-        outcome -> count), ``r90_xi_star``, ``r90_xi0``, ``r50_xi_star``, ``r50_xi0``
-        (:func:`basin_radius`), ``n``, ``steps``, ``seed``, ``contact_model``, ``complete``,
+        amplitude), ``mean_steps_survived_c``, for a bilateral study only
+        ``converged_bilateral_c`` (the fraction that completed every step and converged,
+        violations or not: what a bilateral simulator alone would report, not a success; a
+        unilateral walk stops at its first violation, so there it would only repeat
+        ``success_c``); ``failure_reasons`` (per controller: failure label -> count, over all
+        amplitudes), ``outcomes`` (per controller, per amplitude: outcome -> count),
+        ``r90_xi_star``, ``r90_xi0``, ``r50_xi_star``, ``r50_xi0`` (:func:`basin_radius`),
+        ``n``, ``steps``, ``seed``, ``contact`` (``"unilateral"`` or ``"bilateral"``),
+        ``contact_model`` (:attr:`Study.contact_model`), ``complete``,
         ``seconds_per_sample`` (mean over the rows).
 
     Examples
@@ -130,6 +133,8 @@ def summarize(rows, study) -> dict:
     ([1.0], [0.5], 0.01, 0.01)
     >>> s["failure_reasons"]["xi0"]
     {'fell: phase 2: torso below fall height': 1}
+    >>> s["contact"], "converged_bilateral_xi0" in s
+    ('unilateral', False)
     """
     cells = rows[rows["amplitude"].isin(study.amplitudes) & (rows["index"] < study.n)]
     out = {"amplitudes": list(study.amplitudes)}
@@ -156,7 +161,8 @@ def summarize(rows, study) -> dict:
         out[f"wilson95_{c}"] = intervals
         out[f"samples_{c}"] = counts
         out[f"mean_steps_survived_{c}"] = survived
-        out[f"converged_bilateral_{c}"] = bilateral
+        if study.bilateral:
+            out[f"converged_bilateral_{c}"] = bilateral
         failed = mine[mine["outcome"] != "success"]
         reasons[c] = {f: int(v) for f, v in failed["failure"].value_counts().items()}
         outcomes[c] = per_amplitude
@@ -165,7 +171,8 @@ def summarize(rows, study) -> dict:
     for level, tag in ((0.9, "r90"), (0.5, "r50")):
         for c in CONTROLLERS:
             out[f"{tag}_{c}"] = basin_radius(study.amplitudes, out[f"success_{c}"], level)
-    out.update(n=study.n, steps=study.steps, seed=study.seed, contact_model=CONTACT_MODEL,
+    out.update(n=study.n, steps=study.steps, seed=study.seed, contact=study.contact,
+               contact_model=study.contact_model,
                complete=complete,
                seconds_per_sample=float(cells["seconds"].mean()) if len(cells) else None)
     return out

@@ -12,16 +12,18 @@ _STYLE = {"xi_star": ("xi*", "tab:blue", "o"), "xi0": ("xi0", "tab:orange", "s")
 def robustness_figure(summary: dict, path) -> Path:
     """Success fraction against amplitude (log x) per controller, with 95 % Wilson intervals.
 
-    The title carries the study's contact model (``summary["contact_model"]``): with bilateral
-    contact a success means every contact condition held, checked but not enforced. Dashed
-    (when the summary has ``converged_bilateral_<c>``): the walks that completed and converged
-    with their violations ignored.
+    The title carries the study's contact model (``summary["contact_model"]``): with unilateral
+    contacts (the default) a walk ends at its first violated condition; with bilateral contacts
+    a success means every contact condition held, checked but not enforced, and the dashed
+    lines (a bilateral summary's ``converged_bilateral_<c>``) show the walks that completed and
+    converged with their violations ignored.
 
     Parameters
     ----------
     summary : dict
         :func:`walkbmi.robustness.summarize`'s figures (``amplitudes``, ``success_<c>``,
-        ``wilson95_<c>``, ``n``, ``steps``, ``contact_model``).
+        ``wilson95_<c>``, ``n``, ``steps``, ``contact_model`` and, from a bilateral study,
+        ``converged_bilateral_<c>``).
     path : str or Path
         The PNG to write (folders are created).
 
@@ -38,7 +40,7 @@ def robustness_figure(summary: dict, path) -> Path:
     >>> summary = {"amplitudes": [0.01, 0.02], "success_xi_star": [1.0, 0.5],
     ...            "wilson95_xi_star": [[0.34, 1.0], [0.09, 0.91]], "success_xi0": [0.5, None],
     ...            "wilson95_xi0": [[0.09, 0.91], None], "n": 2, "steps": 5,
-    ...            "contact_model": "bilateral"}
+    ...            "contact_model": "unilateral: the first violation ends the walk"}
     >>> robustness_figure(summary, Path(tempfile.mkdtemp()) / "basin.png").suffix
     '.png'
     """
@@ -58,7 +60,7 @@ def robustness_figure(summary: dict, path) -> Path:
         ax.errorbar(x, y, yerr=err, color=colour, marker=marker, capsize=3,
                     label=f"{label}: success")
         loose = summary.get(f"converged_bilateral_{tag}")
-        if loose is not None:  # what the bilateral simulator alone would call converged
+        if loose is not None:  # what a bilateral simulator alone would call converged
             pts = [(a * shift, f) for a, f in zip(amplitudes, loose) if f is not None]
             ax.plot(*zip(*pts), color=colour, ls="--", lw=1, marker=marker, mfc="none",
                     label=f"{label}: converged, violations ignored")
