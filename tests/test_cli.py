@@ -53,12 +53,39 @@ def test_replay_without_a_simulation_says_what_to_run(capsys, tmp_path):
 def test_a_fall_is_reported_not_raised(capsys, tmp_path):
     """A push too large for the controller: the run ends as a reported fall (exit 0)."""
     argv = ["simulate", "--out", str(tmp_path), "--steps", "5", "--yaw", "8", "--pitch", "3",
-            "--json"]
+            "--bilateral", "--json"]  # bilateral: the walk goes on to the fall itself
     assert main(argv) == 0
     s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert s["contact"] == "bilateral"
     assert s["status_xi_star"] == "fell" and s["fell_with_xi0"]
     assert "step" in s["reason_xi_star"] and s["steps_xi_star"] < 5
     assert (tmp_path / "figures" / "phase_portraits.png").exists()
+
+
+def test_bilateral_reaches_the_rollout_and_the_json_says_so(monkeypatch, capsys, tmp_path):
+    """``--bilateral`` walks past violations, ``simulate`` without it stops at the first, and
+    the JSON and the figures say which. The ground is asked for 1 MN (limits every walk breaks
+    at once, the dynamics unchanged), so this holds whichever gait is committed."""
+    from walkbmi.hybrid.admissibility import Limits
+
+    strict = Limits(normal_force_N=1e6)
+    monkeypatch.setattr(Limits, "physical", classmethod(lambda cls, mu: strict))
+    runs = {}
+    for flags in ([], ["--bilateral"]):
+        out = tmp_path / ("bilateral" if flags else "unilateral")
+        assert main(["simulate", "--out", str(out), "--steps", "2", "--no-xi0", "--json",
+                     *flags]) == 0
+        runs[bool(flags)] = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        assert (out / "figures" / "phase_portraits.png").stat().st_size > 0
+        assert json.loads((out / "simulate.json").read_text())["contact"] == \
+            runs[bool(flags)]["contact"]
+    uni, bil = runs[False], runs[True]
+    assert (uni["contact"], uni["contact_xi_star"]) == ("unilateral", "unilateral")
+    assert (bil["contact"], bil["contact_xi_star"]) == ("bilateral", "bilateral")
+    assert uni["status_xi_star"] == "inadmissible" and uni["steps_xi_star"] == 0
+    assert "min_normal_force_N" in uni["reason_xi_star"]
+    assert bil["status_xi_star"] == "completed" and bil["steps_xi_star"] == 2
+    assert bil["violating_steps_xi_star"] == [0, 1]
 
 
 def test_every_registered_stage_has_its_subcommand_and_options():

@@ -9,7 +9,7 @@ import pytest
 from walkbmi.cli import main
 from walkbmi.coordinates import N_Q, NON_TRANSLATIONAL, TRANSLATION
 from walkbmi.hybrid.admissibility import GROUND_TOL
-from walkbmi.robustness import (CONTACT_MODEL, SamplingError, Study, StudyContext, StudyError,
+from walkbmi.robustness import (CONTACT_MODELS, SamplingError, Study, StudyContext, StudyError,
                                 basin_radius, outcome, perturbed_start, read_rows,
                                 run_study, sample_rng, summarize, wilson_interval, write_rows)
 from walkbmi.robustness.sampler import SWING_POINTS
@@ -152,6 +152,27 @@ def test_rows_of_other_settings_are_refused(context, uninterrupted, tmp_path):
     assert computed == 0 and len(rows) == 8
 
 
+def test_the_contact_model_is_part_of_the_fingerprint(context, uninterrupted, tmp_path):
+    """Rows of one contact model are never mixed with or reused for the other."""
+    assert not context.study.bilateral  # the default: unilateral
+    path = tmp_path / "robustness.parquet"
+    write_rows(path, uninterrupted)
+    bilateral = StudyContext(context.orbit, context.xis, Study(**SMALL, bilateral=True),
+                             x_start=context.x_start, rollout=context.rollout)
+    assert bilateral.fingerprint != context.fingerprint
+    assert bilateral.study.contact_model == CONTACT_MODELS[True] != context.study.contact_model
+    with pytest.raises(StudyError, match="contact model"):
+        run_study(bilateral, path)
+    # and the other way round: a bilateral rows file is refused by a unilateral study
+    other = tmp_path / "bilateral.parquet"
+    write_rows(other, uninterrupted.assign(fingerprint=bilateral.fingerprint))
+    read_rows(other, bilateral.fingerprint)
+    with pytest.raises(StudyError, match="another study"):
+        run_study(context, other)
+    with pytest.raises(StudyError, match="bilateral must be"):
+        Study(**SMALL, bilateral="yes")
+
+
 # --- classification and aggregation ----------------------------------------------------------
 
 def test_a_fall_is_classified_with_its_cause():
@@ -200,6 +221,7 @@ def _table(cells):
 
 
 def test_summary_of_a_hand_made_table():
+    """A bilateral study's table (an inadmissible walk completes and may converge)."""
     S, F = "success", "fell"
     amplitudes = (0.01, 0.02, 0.04, 0.08)
     cells = {("xi_star", 0.01): [S] * 10, ("xi_star", 0.02): [S] * 9 + [F],
@@ -207,7 +229,7 @@ def test_summary_of_a_hand_made_table():
              ("xi0", 0.01): [S] * 5 + [F] * 5, ("xi0", 0.02): [S] * 4 + [F] * 6,
              ("xi0", 0.04): [S] * 10, ("xi0", 0.08): [F] * 10,
              ("xi0", 0.16): [F] * 10}                       # not in the study: ignored
-    s = summarize(_table(cells), Study(n=10, amplitudes=amplitudes, steps=10))
+    s = summarize(_table(cells), Study(n=10, amplitudes=amplitudes, steps=10, bilateral=True))
     assert s["success_xi_star"] == [1.0, 0.9, 0.6, 0.9]
     assert s["success_xi0"] == [0.5, 0.4, 1.0, 0.0]
     # r90 stops at the first amplitude below 90 % (0.04), though 0.08 is back at 90 %
@@ -218,9 +240,14 @@ def test_summary_of_a_hand_made_table():
                                     "xi0": {"fell: why": 21}}
     assert s["outcomes"]["xi0"]["0.02"] == {"fell": 6, "success": 4}
     assert s["converged_bilateral_xi_star"] == [1.0, 0.9, 0.6, 1.0]  # the inadmissible one too
-    assert s["complete"] and s["contact_model"] == CONTACT_MODEL
+    assert s["complete"] and (s["contact"], s["contact_model"]) == ("bilateral",
+                                                                    CONTACT_MODELS[True])
     partial = summarize(_table(cells).iloc[1:], Study(n=10, amplitudes=amplitudes, steps=10))
     assert not partial["complete"] and partial["samples_xi_star"][0] == 9
+    # a unilateral walk stops at its first violation: "converged, violations ignored" would
+    # only repeat the success fraction, so a unilateral summary has no such key
+    assert partial["contact"] == "unilateral" and partial["contact_model"] == CONTACT_MODELS[False]
+    assert not any(k.startswith("converged_bilateral") for k in partial)
 
 
 def test_basin_radius_reads_the_ladder_from_below():
@@ -291,7 +318,8 @@ def test_cli_json_keys_rows_and_figure(capsys, tmp_path):
                 "steps", "seed", "contact_model", "rows_file", "seconds"):
         assert key in s, key
     assert (s["amplitudes"], s["n"], s["steps"], s["seed"]) == ([0.01], 1, 2, 4)
-    assert s["contact_model"].startswith("bilateral") and s["computed_samples"] == 2
+    assert (s["contact"], s["contact_model"]) == ("unilateral", CONTACT_MODELS[False])
+    assert s["computed_samples"] == 2
     rows = pd.read_parquet(s["rows_file"])
     assert sorted(rows["controller"]) == ["xi0", "xi_star"] and set(rows["seed"]) == {4}
     assert (tmp_path / "figures" / "robustness.png").stat().st_size > 0
@@ -299,3 +327,5 @@ def test_cli_json_keys_rows_and_figure(capsys, tmp_path):
     assert main(argv) == 0  # resumed: nothing left to compute
     again = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert again["computed_samples"] == 0 and again["success_xi0"] == s["success_xi0"]
+    # --bilateral is another study: its rows would not be comparable, so the file is refused
+    _fails(capsys, [*argv, "--bilateral"], "another study", "--bilateral")

@@ -114,11 +114,20 @@ def test_packaged_design_is_stable_and_walks(orbit, rollout, poincare_jacobian):
 
 
 def test_a_fall_is_a_result_not_a_crash(orbit, rollout):
+    """A push too large for the controller: with bilateral contacts (held whatever the ground
+    would have to carry) the walk goes on until the robot falls; with unilateral contacts it
+    ends no later, at its first violated condition."""
     from walkbmi.validation import Perturbation, validate
 
-    res = validate(orbit, xi0(), n_steps=5, rollout=rollout,
-                   perturbation=Perturbation(yaw_deg=10, roll_deg=5, pitch_deg=5,
-                                             torso_rate=1.0, joint_rate=1.0))
+    push = Perturbation(yaw_deg=10, roll_deg=5, pitch_deg=5, torso_rate=1.0, joint_rate=1.0)
+    res = validate(orbit, xi0(), n_steps=5, rollout=rollout, perturbation=push, bilateral=True)
+    assert res.contact == "bilateral"
     assert res.status == "fell" and res.steps < 5
     assert "step" in res.reason and ("ground" in res.reason or "torso" in res.reason
                                      or "non-finite" in res.reason)
+    uni = validate(orbit, xi0(), n_steps=5, rollout=rollout, perturbation=push)
+    assert uni.contact == "unilateral" and uni.status in ("inadmissible", "fell")
+    assert uni.steps <= res.steps and uni.trajectory.segments[-1].t[-1] <= \
+        res.trajectory.segments[-1].t[-1]
+    if uni.status == "inadmissible":
+        assert uni.reason.endswith("unilateral contact") and uni.violations
