@@ -324,7 +324,8 @@ def write_reference_figures(out: Path, replay_steps: int = 10, progress=None,
     k0 = traj.segments[0].step
     segments = [s for s in traj.segments if s.step - k0 < replay_steps]
     times, q_world = world_configurations(segments, fps=REPLAY_FPS, model=model)
-    caption = (f"walkbmi: xi* from the perturbed start, steps 0-{replay_steps - 1} "
+    shown = segments[-1].step - k0  # a unilateral walk may end before replay_steps
+    caption = (f"walkbmi: xi* from the perturbed start, steps 0-{shown} "
                f"(rho(A) = {summary['rho_xi_star']:.3f}); "
                f"{admissibility_note(star.violations, replay_steps, star.contact)}")
     write_html(files["replay"], model.params, times, q_world, caption=caption)
