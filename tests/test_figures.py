@@ -78,7 +78,8 @@ def test_replay_page_is_small_offline_and_animated(written):
     keys = anims[0]["animations"][0]["clip"]["tracks"][0]["keys"]
     assert len(keys) == summary["replay_frames"] >= 5 * summary["replay_steps"]  # >= 5 a step
     # the page says what the walk is and whether it is admissible
-    assert f"steps 0-{summary['replay_steps'] - 1}" in html and "bilateral contacts" in html
+    assert f"steps 0-{summary['replay_steps'] - 1}" in html
+    assert f"{summary['contact']} contacts" in html
 
 
 def test_numbers_are_the_packaged_ones(written):

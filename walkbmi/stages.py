@@ -422,7 +422,7 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
 
 def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
               max_iterations: int = BMI_DEFAULTS.max_iterations, w: float = BMI_DEFAULTS.w,
-              mu: float = BMI_DEFAULTS.mu, log=None) -> dict:
+              mu: float = BMI_DEFAULTS.mu, screen_n: int = 16, log=None) -> dict:
     """The iterative BMI from xi0 on the orbit in ``out`` (or the packaged one).
 
     It resumes from ``out/bmi_checkpoint.npz``. The defaults are
@@ -444,6 +444,10 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
         Weight of -gamma against the step size in the cost (19); must be positive.
     mu : float
         Weight of the feedback-gain penalty.
+    screen_n : int
+        Random perturbed starts of the admissibility screen
+        (:class:`walkbmi.robustness.AdmissibilityScreen`, unilateral walks): an iterate that
+        lowers their admissible success rate is rejected. 0 turns the screen off (rho alone).
     log : callable, optional
         Receives a line per iteration.
 
@@ -457,8 +461,9 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
         ``gain_deviation_Nm`` (rms feedback-gain change from xi0 along the orbit, per iterate),
         ``decoupling_conditioning`` (smallest sigma_min/sigma_max of H_i E_i per phase at xi*),
         ``orbit_drift`` (max |P(x*, xi*) - x*|: the orbit's invariance, Assumption 3),
-        ``orbit_control_error_Nm`` (largest |Gamma(x, xi*) - Gamma(x, xi0)| along the orbit) and
-        ``xi_file``.
+        ``orbit_control_error_Nm`` (largest |Gamma(x, xi*) - Gamma(x, xi0)| along the orbit),
+        ``admissible_rate`` (the screen's rate per iterate; empty without a screen),
+        ``screen`` (its settings, or None) and ``xi_file``.
 
     Raises
     ------
@@ -493,13 +498,21 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
 
     if not w > 0:
         raise ValueError(f"weight w must be positive, got {w}")
+    if screen_n < 0:
+        raise ValueError(f"screen_n must be >= 0 (0: no screen), got {screen_n}")
     out = check_writable(out)
     model = BipedModel(data)
     orbit = _load_orbit_for(model, out)
     pj = PoincareJacobian.from_orbit(orbit)
     t0 = time.perf_counter()
+    screen = None
+    if screen_n:
+        from walkbmi.robustness.screen import AdmissibilityScreen
+
+        screen = AdmissibilityScreen(orbit, n=screen_n)
     hist = run_bmi(Sensitivity(pj), rho_target=rho_target, max_iterations=max_iterations, w=w,
-                   mu=mu, checkpoint_dir=out, progress=log, fingerprint=orbit_fingerprint(orbit))
+                   mu=mu, checkpoint_dir=out, progress=log, fingerprint=orbit_fingerprint(orbit),
+                   screen=screen)
     xi_star = np.asarray(hist.xi[-1])
     th = theorem1_check(hist.Ahat, pj.jacobian(xi_star))
     gains = [float(np.linalg.norm(gain_deviation(pj, x, hist.xi[0])[0])) for x in hist.xi]
@@ -518,6 +531,8 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
                "decoupling_conditioning": conditioning(pj, xi_star),
                "orbit_drift": drift["fixed_point_error"],
                "orbit_control_error_Nm": drift["control_error"],
+               "admissible_rate": hist.admissible_rate,
+               "screen": screen.settings() if screen is not None else None,
                "xi_file": str(out / XI_FILE)}
     save_xi(out / XI_FILE, xi_star, orbit, rho=hist.rho[-1], rho_xi0=hist.rho[0],
             iterations=summary["iterations"], rho_history=hist.rho, weight=w, gain_penalty=mu,
@@ -908,7 +923,10 @@ STAGES = {s.name: s for s in (
                           type=float),
                    Option("--gain-penalty", "mu", "mu of the feedback-gain penalty "
                                                   "(default %(default)s; 0 = the paper's cost)",
-                          type=float))),
+                          type=float),
+                   Option("--screen", "screen_n", "perturbed unilateral walks an iterate must "
+                                                  "not make less admissible (default "
+                                                  "%(default)s; 0 = rho alone)", type=int))),
     Stage("simulate", "closed-loop walk from a perturbed start, xi* vs xi0", simulate_stage,
           inputs=(ORBIT_FILE, XI_FILE),
           outputs=(summary_file("simulate"), TRAJECTORY_FILE, *_SIMULATE_FIGURES),

@@ -62,6 +62,9 @@ class BMIHistory:
         The current trust region.
     orbit : str
         Fingerprint of the orbit the run belongs to (:func:`walkbmi.control.orbit_fingerprint`).
+    admissible_rate : list of float
+        The admissibility screen's success rate of every iterate (empty when the run had no
+        screen; see :func:`run_bmi`).
 
     Examples
     --------
@@ -82,6 +85,7 @@ class BMIHistory:
     Ahat: list = field(default_factory=list)
     W: list = field(default_factory=list)
     rejected: list = field(default_factory=list)  # (iteration, eta_max, rho_true)
+    admissible_rate: list = field(default_factory=list)  # screen(xi) of every iterate
     eta_max: float = D.eta_max
     orbit: str = ""  # fingerprint of the orbit the run belongs to (walkbmi.control.xifile)
 
@@ -109,7 +113,7 @@ class BMIHistory:
                   "W": np.array(self.W).reshape(-1, 21, 21)}
         meta = {k: getattr(self, k) for k in ("rho", "rho_predicted", "gamma", "eta", "seconds",
                                               "sensitivity_seconds", "sdp_seconds", "rejected",
-                                              "eta_max", "orbit")}
+                                              "eta_max", "orbit", "admissible_rate")}
         write_npz(path, meta=np.array(json.dumps(meta)), **arrays)
 
     @classmethod
@@ -197,7 +201,8 @@ def theorem1_check(Ahats, A_final) -> dict:
 def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
             max_iterations: int = D.max_iterations, w: float = D.w, eta_max: float = D.eta_max,
             eta_cap: float = D.eta_cap, kappa: float | None = D.kappa, mu: float = D.mu,
-            checkpoint_dir=None, progress=None, fingerprint: str = "") -> BMIHistory:
+            checkpoint_dir=None, progress=None, fingerprint: str = "",
+            screen=None) -> BMIHistory:
     """Iterate BMI steps from ``xi_start`` (xi0) until rho(A) <= rho_target.
 
     The defaults are :data:`walkbmi.bmi.settings.BMI_DEFAULTS`. The conditioning cones
@@ -232,6 +237,11 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
     fingerprint : str
         The orbit's fingerprint, recorded in the checkpoint: a checkpoint of another orbit is
         not resumed.
+    screen : callable, optional
+        ``screen(xi) -> float``, the admissible success rate of the walks under ``xi`` (e.g.
+        :class:`walkbmi.robustness.AdmissibilityScreen`). A step is accepted only if it lowers
+        rho **and** does not lower this rate below the current iterate's; otherwise it is
+        rejected and the trust region halved, as for rho.
 
     Returns
     -------
@@ -284,6 +294,10 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
         A = pj.jacobian(xi)
         hist = BMIHistory(xi=[xi], rho=[float(np.abs(np.linalg.eigvals(A)).max())],
                           eta_max=eta_max, orbit=fingerprint)
+    if screen is not None and len(hist.admissible_rate) < len(hist.xi):
+        hist.admissible_rate = [float(screen(np.asarray(x))) for x in hist.xi]
+        if progress:
+            progress(f"admissible success of the start: {hist.admissible_rate[-1]:.3f}")
     it = len(hist.xi) - 1
     while hist.rho[-1] > rho_target and it < max_iterations:
         t0 = time.perf_counter()
@@ -309,13 +323,20 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
                 continue
             xi_new = xi + step.dxi
             rho_new = float(np.abs(np.linalg.eigvals(pj.jacobian(xi_new))).max())
+            why = f"rho {rho_new:.4f}"
             if rho_new < hist.rho[-1]:
-                break
+                if screen is None:
+                    break
+                rate_new = float(screen(xi_new))
+                if rate_new >= hist.admissible_rate[-1]:
+                    break
+                why = (f"admissible success {rate_new:.3f} < {hist.admissible_rate[-1]:.3f} "
+                       f"(rho {rho_new:.4f})")
             hist.rejected.append((it, hist.eta_max, rho_new))
             # halve the step actually taken (eta_max may not have been the active bound)
             shrunk = min(hist.eta_max, step.eta) / 2
             if progress:
-                progress(f"iteration {it + 1}: step rejected (rho {rho_new:.4f}), trust region "
+                progress(f"iteration {it + 1}: step rejected ({why}), trust region "
                          f"eta_max {hist.eta_max:.3g} -> {shrunk:.3g}")
             hist.eta_max = shrunk
             if hist.eta_max < 1e-6:
@@ -326,6 +347,8 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
         it += 1
         hist.xi.append(xi_new)
         hist.rho.append(rho_new)
+        if screen is not None:
+            hist.admissible_rate.append(rate_new)
         hist.rho_predicted.append(step.rho_predicted)
         hist.gamma.append(step.gamma)
         hist.eta.append(step.eta)

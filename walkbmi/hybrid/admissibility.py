@@ -433,10 +433,10 @@ def check_sample(model, phase: int, q, lam, limits) -> dict:
 
 def is_worse(name: str, value, than) -> bool:
     """Whether ``value`` of quantity ``name`` is less admissible than ``than`` (None: yes).
-    The friction ratio is bad when high, every other quantity when low."""
+    Friction ratios and the landing tilt are bad when high, every other quantity when low."""
     if than is None:
         return True
-    return value > than if name.endswith("friction_ratio") else value < than
+    return value > than if name.endswith(("friction_ratio", "landing_tilt_m")) else value < than
 
 
 def merge_extremes(into: dict, new: dict) -> dict:

@@ -7,6 +7,8 @@ shared by both controllers; :func:`run_sample` walks one with the compiled rollo
 classifies it (:func:`outcome`); :func:`run_study` maps it over the samples not yet in the
 Parquet rows file (resumable); :func:`summarize` turns the rows into success fractions with
 Wilson intervals and basin radii. ``walkbmi robustness`` is the stage.
+:class:`AdmissibilityScreen` is a small fixed sample of the same distribution that the BMI
+(:func:`walkbmi.bmi.run_bmi`) uses to refuse iterates that make the walk less admissible.
 
 Contacts are unilateral by default (``Study(bilateral=False)``): the first violation of an
 admissibility condition of :mod:`walkbmi.hybrid.admissibility` (a contact that would pull, slip
@@ -19,13 +21,14 @@ part of the study's fingerprint, and every summary says which one it used
 """
 from walkbmi.robustness.runner import (StudyContext, outcome, read_rows, run_sample, run_study,
                                        serial_map, write_rows)
+from walkbmi.robustness.screen import SCREEN_DEFAULTS, AdmissibilityScreen
 from walkbmi.robustness.sampler import (SamplingError, admissible_rates,
                                         perturbed_start, sample_rng)
 from walkbmi.robustness.study import (CONTACT_MODELS, DEFAULT_AMPLITUDES, Sample, Study,
                                       StudyError, parse_amplitudes)
 from walkbmi.robustness.summary import basin_radius, summarize, wilson_interval
 
-__all__ = ["CONTACT_MODELS", "DEFAULT_AMPLITUDES", "Sample", "SamplingError", "Study",
+__all__ = ["AdmissibilityScreen", "CONTACT_MODELS", "SCREEN_DEFAULTS", "DEFAULT_AMPLITUDES", "Sample", "SamplingError", "Study",
            "StudyContext", "StudyError", "admissible_rates", "basin_radius",
            "outcome", "parse_amplitudes", "perturbed_start", "read_rows", "run_sample",
            "run_study", "sample_rng", "serial_map", "summarize", "wilson_interval",
