@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from walkbmi.gait.gaitfile import GaitFileError, default_gait_path, load_gait, save_gait
-from walkbmi.gait.generate import verify_exact
+from walkbmi.gait.generate import gait_options, verify_exact
+from walkbmi.hybrid.admissibility import check_segment
 from walkbmi.gait.nlp import GaitOptions, GaitSolveError, solve_gait
 from walkbmi.gait.verify import input_interpolant
 
@@ -24,13 +25,37 @@ def test_default_gait_is_periodic_under_resimulation(verification):
     assert min(verification["impact_energy_loss_J"]) >= 0
 
 
-def test_default_gait_is_admissible(verification, gait):
-    opts = gait.metadata["options"]
+def test_default_gait_keeps_its_margins_in_resimulation(verification, gait, model):
+    """Every design margin holds on the exact orbit, re-simulated with the hybrid simulator's
+    own guards and resets: contact wrench, both impulses, released toes."""
+    lim = gait_options(gait).limits(model)
+    assert verification["admissible"] and verification["physically_admissible"]
     assert verification["violations"] == []
-    # each toe carries at least half the margin in toe-roll
-    assert verification["min_normal_force_N"] >= 0.9 * opts["normal_margin"] / 2
-    assert verification["max_friction_ratio"] <= opts["mu"]
-    assert verification["min_cop_margin_m"] >= 0
+    assert verification["min_normal_force_N"] >= lim.normal_force_N
+    assert verification["max_friction_ratio"] <= lim.friction_ratio
+    assert verification["min_cop_margin_m"] >= lim.cop_margin_m
+    impacts = verification["impacts"]
+    assert set(impacts) == {"toe strike", "swing-heel strike"}
+    for imp in impacts.values():
+        assert imp["normal_impulse_Ns"] >= lim.normal_impulse_Ns
+        assert imp["impulse_friction_ratio"] <= lim.impulse_friction_ratio
+    assert impacts["toe strike"]["impulse_cop_margin_m"] >= lim.impulse_cop_margin_m
+    assert impacts["toe strike"]["landing_tilt_m"] <= lim.ground_tolerance_m
+    for toe in ("st_rt", "st_lt"):
+        assert impacts["swing-heel strike"][f"{toe}_separation_velocity_mps"] \
+            >= lim.separation_mps
+
+
+def test_default_gait_margins_are_independent_of_the_check(gait, model):
+    """The same margins from the samples stored in the gait file (forces recomputed there by
+    the dynamics), checked sample by sample with check_segment: no sample breaks a limit."""
+    lim = gait_options(gait).limits(model)
+    for i in (1, 2, 3):
+        ph = gait.phases[i]
+        xs = np.hstack([ph["q"], ph["qd"]])
+        viol, ext = check_segment(model, i, 0, ph["t"], xs, ph["lam"], lim)
+        assert viol == [], [str(v) for v in viol]
+        assert ext["min_normal_force_N"] >= lim.normal_force_N
 
 
 def test_default_gait_walks_at_the_requested_speed(gait, model):

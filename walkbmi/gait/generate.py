@@ -201,6 +201,9 @@ def margin_shortfall(report: dict, limits) -> dict:
         if impact["impulse_cop_margin_m"] is not None:
             short("impulse_cop_margin_m", impact["impulse_cop_margin_m"],
                   limits.impulse_cop_margin_m)
+        for name, vz in impact.items():
+            if name.endswith("_separation_velocity_mps"):
+                short("separation_mps", vz, limits.separation_mps)
     return out
 
 
@@ -217,7 +220,8 @@ def _solve_and_polish(model, opts, progress, log):
     inputs = nlp_inputs(sol)
     t1 = time.perf_counter()
     pol = polish_periodic(hybrid, starts, inputs, sol.durations[1],
-                          progress=(lambda it, r: log(f"polish {it}: residual {r:.2e}")))
+                          progress=(lambda it, r: log(f"polish {it}: residual {r:.2e}")),
+                          durations=sol.durations)
     polish_seconds = time.perf_counter() - t1
     phases, durations, theta = exact_samples(hybrid, pol["starts"], inputs, sol.durations[1])
     gait_inputs = {i: {"t": sol.phases[i]["t"] - sol.phases[i]["t"][0], "u": sol.phases[i]["u"]}

@@ -96,7 +96,8 @@ class GaitOptions:
         The old stance toes leave the ground at least this fast after heel strike (m/s).
     extra_margins : dict
         Added on top of the margins in the NLP only (``normal_force_N``, ``friction_ratio``
-        (subtracted), ``cop_margin_m``, ``impulse_friction_ratio``, ``impulse_cop_margin_m``):
+        (subtracted), ``cop_margin_m``, ``impulse_friction_ratio`` (subtracted),
+        ``impulse_cop_margin_m``, ``separation_mps``):
         what :func:`walkbmi.gait.make_gait` adds when the polish lost some of a margin. By
         default 1 mm on both CoP margins, a reserve for the polish's loss (0.2-0.4 mm measured
         at 0.8 m/s).
@@ -119,11 +120,11 @@ class GaitOptions:
     >>> from walkbmi.gait import GaitOptions
     >>> opts = GaitOptions(speed=0.9)
     >>> opts.speed, opts.intervals, opts.torque_limits["knee"]
-    (0.9, (4, 10, 6), 200.0)
+    (0.9, (8, 10, 6), 200.0)
     """
 
     speed: float = 0.8
-    intervals: tuple = (4, 10, 6)
+    intervals: tuple = (8, 10, 6)  # 4 heel-roll ones lost 0.6-1.6 mm of CoP margin in the polish
     durations_guess: tuple = (0.08, 0.30, 0.17)
     duration_bounds: tuple = ((0.06, 0.20), (0.15, 0.50), (0.10, 0.30))
     step_length_bounds: tuple = (0.40, 0.80)
@@ -176,7 +177,8 @@ class GaitOptions:
         lim = self.limits(model)
         extra = self.extra_margins
         unknown = set(extra) - {"normal_force_N", "friction_ratio", "cop_margin_m",
-                                "impulse_friction_ratio", "impulse_cop_margin_m"}
+                                "impulse_friction_ratio", "impulse_cop_margin_m",
+                                "separation_mps"}
         if unknown:
             raise GaitSolveError(f"unknown extra_margins {sorted(unknown)}")
         return dataclasses.replace(
@@ -186,7 +188,8 @@ class GaitOptions:
             impulse_friction_ratio=(lim.impulse_friction_ratio
                                     - extra.get("impulse_friction_ratio", 0.0)),
             impulse_cop_margin_m=(lim.impulse_cop_margin_m
-                                  + extra.get("impulse_cop_margin_m", 0.0)))
+                                  + extra.get("impulse_cop_margin_m", 0.0)),
+            separation_mps=lim.separation_mps + extra.get("separation_mps", 0.0))
 
 
 @dataclass

@@ -27,9 +27,11 @@ class PolishError(RuntimeError):
     """Newton's method on the periodicity conditions did not converge."""
 
 
-def phase_flow(hybrid, i, x0, u_of_t, duration=None, rtol=1e-11, dense=False):
+def phase_flow(hybrid, i, x0, u_of_t, duration=None, rtol=1e-11, dense=False,
+               max_time: float = 3.0):
     """Integrate phase ``i`` from ``x0`` under open-loop inputs until its guard (phases 1, 3)
-    or for ``duration`` (phase 2). Returns (end state, end time, solution)."""
+    or for ``duration`` (phase 2); a guard not reached within ``max_time`` is a
+    :class:`PolishError`. Returns (end state, end time, solution)."""
     dom = hybrid.domains[i]
 
     def rhs(t, x):
@@ -37,31 +39,34 @@ def phase_flow(hybrid, i, x0, u_of_t, duration=None, rtol=1e-11, dense=False):
         return np.concatenate([x[N_Q:], qdd])
 
     guard = None if duration is not None else hybrid.guards[i]
-    return flow_to_guard(rhs, x0, guard, duration, rtol=rtol, dense=dense, max_time=3.0,
+    return flow_to_guard(rhs, x0, guard, duration, rtol=rtol, dense=dense, max_time=max_time,
                          error=lambda msg: PolishError(f"phase {i}: {msg}"))
 
 
-def _maps(hybrid, gait_inputs, T2):
+def _maps(hybrid, gait_inputs, T2, max_times):
     def m1(x):
-        xe, _, _ = phase_flow(hybrid, 1, x, gait_inputs[1])
+        xe, _, _ = phase_flow(hybrid, 1, x, gait_inputs[1], max_time=max_times[0])
         return hybrid.reset(1, xe)[0]
 
     def m2(x):
         return phase_flow(hybrid, 2, x, gait_inputs[2], duration=T2)[0]
 
     def m3(x):
-        xe, _, _ = phase_flow(hybrid, 3, x, gait_inputs[3])
+        xe, _, _ = phase_flow(hybrid, 3, x, gait_inputs[3], max_time=max_times[2])
         return hybrid.reset(3, xe)[0]
     return m1, m2, m3
 
 
 def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=20,
-                    fd_step=1e-7, progress=None):
+                    fd_step=1e-7, progress=None, durations=None):
     """Newton on the multiple-shooting periodicity conditions.
 
     The Jacobian is formed once by finite differences (84 phase integrations) and then updated
     by Broyden's rank-one formula, refreshed by finite differences if progress stalls; the best
-    iterate is kept. The attainable residual is set by the integrator (rtol 1e-11) and the
+    iterate is kept. A step that does not lower the residual, or whose phase misses its guard,
+    is halved (twice) before it counts as a stall; a phase gets at most twice its collocation
+    duration to reach its guard (an open-loop flow that misses it diverges, and integrating
+    it at rtol 1e-11 for seconds took minutes). The attainable residual is set by the integrator (rtol 1e-11) and the
     instability of the open-loop gait, about 1e-7 for the default gait: iterations go on
     towards ``target`` until they stall, and the result is accepted if it is below ``tol``.
 
@@ -73,13 +78,17 @@ def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=
         phase -> callable ``u(t)`` of phase time.
     T2 : float
         Duration of the flat-foot phase.
+    durations : sequence of 3 float, optional
+        The collocation's phase durations (s), which bound the time to each guard (3 s each
+        when omitted).
 
     Returns
     -------
     dict
         ``starts`` (polished), ``residual`` (max abs), ``iterations``, ``history``.
     """
-    maps = _maps(hybrid, inputs, T2)
+    max_times = [3.0] * 3 if durations is None else [2.0 * T + 0.05 for T in durations]
+    maps = _maps(hybrid, inputs, T2, max_times)
     n = 2 * N_Q
     z = np.concatenate([starts[1], starts[2], starts[3]])
 
@@ -111,10 +120,24 @@ def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=
         if J is None:
             J = fd_jacobian(z)
         dz = np.linalg.lstsq(J, -r, rcond=None)[0]
-        z_new = z + dz
-        r_new = residual(z_new)
+        for halving in range(3):  # the full step, then halves
+            if halving:
+                dz = dz / 2
+            try:
+                r_new = residual(z + dz)
+            except PolishError:  # a phase missed its guard: too long a step
+                r_new = None
+            if r_new is not None and np.max(np.abs(r_new)) < best[0]:
+                break
+        if r_new is None:
+            history.append(float("inf"))
+            stalls += 1
+            J = None if stalls == 1 else J
+            if stalls > 1:
+                break
+            continue
         J = J + np.outer(r_new - r - J @ dz, dz) / (dz @ dz)  # Broyden
-        z, r = z_new, r_new
+        z, r = z + dz, r_new
         history.append(float(np.max(np.abs(r))))
         if progress is not None:
             progress(it, history[-1])

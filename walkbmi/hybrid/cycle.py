@@ -244,7 +244,8 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
         x_minus = seg.x[-1]
         if phase == 1 and on_section is not None:
             on_section(step, x_minus)
-        ev, res = hybrid.transition(phase, step, float(seg.t[-1]), x_minus)
+        ev, res = hybrid.transition(phase, step, float(seg.t[-1]), x_minus,
+                                    unilateral=check_admissibility and not bilateral)
         traj.events.append(ev)
         if check_admissibility and res is not None:
             viol = hybrid.impact_violations(phase, step, ev, res)

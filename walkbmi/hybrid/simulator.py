@@ -20,7 +20,7 @@ from scipy.integrate import solve_ivp
 
 from walkbmi.coordinates import IDX, N_Q, N_U
 from walkbmi.hybrid import guards as G
-from walkbmi.hybrid.admissibility import Limits
+from walkbmi.hybrid.admissibility import Limits, Violation
 from walkbmi.hybrid.cycle import Event, Segment, Trajectory, walk
 from walkbmi.hybrid.domains import PhaseStateError, walking_domains
 from walkbmi.hybrid.impacts import heel_strike_impact, toe_strike_impact
@@ -133,7 +133,7 @@ class HybridModel:
             return np.array(x, dtype=float), None
         return self.impacts[i](x)
 
-    def transition(self, phase: int, step: int, t: float, x_minus):
+    def transition(self, phase: int, step: int, t: float, x_minus, unilateral: bool = False):
         """The reset at the end of ``phase`` as an :class:`Event` (with the impact's impulse and
         energy loss), and the :class:`ImpactResult` (None for the identity reset).
 
@@ -147,11 +147,15 @@ class HybridModel:
             Time of the guard crossing (s).
         x_minus : array_like (28,)
             The state on the guard.
+        unilateral : bool
+            Resolve a toe strike whose flat impulse would pull at a toe as heel-and-toe, then
+            flat (:mod:`walkbmi.hybrid.landing`); the flat impact otherwise.
 
         Returns
         -------
         event : Event
         result : walkbmi.hybrid.impacts.ImpactResult or None
+            A :class:`walkbmi.hybrid.landing.SequentialLanding` for a sequential toe strike.
 
         Examples
         --------
@@ -160,6 +164,13 @@ class HybridModel:
         ('toe strike', (1, 2), 8.707)
         """
         x_plus, res = self.reset(phase, x_minus)
+        if unilateral and phase == 1:
+            from walkbmi.hybrid.landing import sequential_toe_strike
+
+            seq = sequential_toe_strike(self, x_minus, res)
+            if seq is not None:
+                res = seq
+                x_plus = np.concatenate([np.asarray(x_minus)[:N_Q], seq.qd_plus])
         ev = Event(self.guards[phase].name, phase, self.next_phase(phase), t, step, x_minus,
                    x_plus)
         if res is not None:
@@ -199,7 +210,16 @@ class HybridModel:
         []
         """
         from walkbmi.hybrid.impulses import impulsive_wrench
+        from walkbmi.hybrid.landing import SequentialLanding
 
+        if isinstance(res, SequentialLanding):
+            tilt = max(abs(self.model.point(p, ev.x_minus[:N_Q])[2])
+                       for p in ("st_h", "st_rt", "st_lt"))
+            out = res.violations(self.limits, ev.t, step)
+            if tilt > self.limits.ground_tolerance_m:
+                out.append(Violation(ev.t, phase, step, "toe strike landing_tilt_m", tilt,
+                                     self.limits.ground_tolerance_m))
+            return out
         w = impulsive_wrench(self.model, self.impacts[phase], ev.x_minus, res, ev.t, step)
         return w.violations(self.limits)
 
