@@ -123,6 +123,48 @@ class Linearization:
         >>> F_x.shape, bool(np.allclose(F_u, g[14:]))
         ((14, 28), True)
         """
+        sol, qdd, _ = self._kkt_solve(i, x, u)
+        return sol[:N_Q, :N_X], sol[:N_Q, N_X:], qdd
+
+    def open_loop_forces(self, i, x, u):
+        """``d lam / dx`` (k x 28) and ``d lam / du`` (k x 8) of the constraint forces of (4).
+
+        The lower rows of the same KKT solve as :meth:`open_loop` (``k`` the phase's number of
+        constraints: 3, 6, 5).
+
+        Parameters
+        ----------
+        i : int
+            Phase.
+        x : array_like (28,)
+        u : array_like (8,)
+
+        Returns
+        -------
+        Lam_x : numpy.ndarray (k, 28)
+            ``d lam / dx`` at fixed ``u``.
+        Lam_u : numpy.ndarray (k, 8)
+            ``d lam / du``.
+        lam : numpy.ndarray (k,)
+            The constraint forces at (x, u).
+
+        Examples
+        --------
+        ``lam`` is affine in u, so ``Lam_u`` is exact for any change of the input:
+
+        >>> x, u = orbit.x_star, np.zeros(8)
+        >>> Lam_x, Lam_u, lam = pj.lin.open_loop_forces(1, x, u)
+        >>> du = np.linspace(-1.0, 1.0, 8)
+        >>> _, lam_moved = orbit.closed_loop.hybrid.domains[1].dynamics(x[:14], x[14:], u + du)
+        >>> Lam_x.shape, bool(np.allclose(lam_moved - lam, Lam_u @ du, rtol=0, atol=1e-9))
+        ((3, 28), True)
+        """
+        sol, _, lam = self._kkt_solve(i, x, u)
+        return sol[N_Q:, :N_X], sol[N_Q:, N_X:], lam
+
+    def _kkt_solve(self, i, x, u):
+        """``d(qdd, lam) / d(x, u)`` ((14 + k) x 36) by one KKT solve, and ``qdd``, ``lam``."""
+        x = np.asarray(x, dtype=float)
         q, qd = x[:N_Q], x[N_Q:]
         qdd, lam = self.hybrid.domains[i].dynamics(q, qd, u)
         tq, tqd, jl, cq, cqd, J, D = self._kkt_pieces(i)(q, qd, qdd, lam)
@@ -134,8 +176,7 @@ class Linearization:
         rhs[N_Q:, :N_Q] = -cq
         rhs[N_Q:, N_Q:N_X] = -cqd
         rhs[:N_Q, N_X:] = self.B
-        sol = np.linalg.solve(K, rhs)[:N_Q]
-        return sol[:, :N_X], sol[:, N_X:], qdd
+        return np.linalg.solve(K, rhs), qdd, lam
 
     def pieces(self, i, x):
         """(F_x 28x28, F_u 28x8, W 14x28, E_u 14x8, extra) at an orbit state x.
