@@ -9,13 +9,18 @@ For a section error ``z`` (the 21 coordinates of :mod:`walkbmi.poincare.section`
 
 **Where.** At the toe strike (its impulse on the foot, and the heights of the landing toes), at
 every grid point of the Gauss-Legendre scheme of :class:`PoincareJacobian` in each phase (the
-ends of its Gauss steps, phase start included: ``len(pj.steps[i]) + 1`` instants per phase), at
-the swing-heel strike (its impulse on the heel and the released toes' separation velocities)
+ends of its Gauss steps, phase start included) but the breakpoints of the desired evolution
+(``len(pj.steps[i]) + 1`` minus the interior breakpoints: 13, 31 and 19 instants on the
+packaged orbit), at the swing-heel strike (its impulse on the heel and the released toes' separation velocities)
 and at mid swing (the swing foot's three points at the grid point nearest the middle of the
 flat-foot phase, where the gait NLP asks for clearance). Interior instants are at a fixed time
 since the phase began; the last instant of a phase is its guard crossing (the deviation there
 is the saltation-projected one, so it compares with the perturbed crossing state, whatever
-its time), and so are the impulses' pre-impact states.
+its time), and so are the impulses' pre-impact states. The breakpoints are left out because
+the feedback gain ``Gamma_x`` jumps there (each piece of ``q_d(theta)`` is its own fit, and the
+pieces' third derivatives differ), so a condition that depends on the input has a kink in
+``z`` at that instant: its one-sided gradients differ (by up to 6 % on the packaged orbit), and
+the neighbouring grid points, a Gauss step away, cover it.
 
 **What.** The state deviation is ``Phi_i(t, 0)`` from the phase's entry deviation (the
 products of :class:`PoincareJacobian`'s Gauss steps and impact Jacobians); the input's is
@@ -222,7 +227,8 @@ def _impact_function(model, impact, limits):
 class _Phase:
     """The xi-independent data of one phase's sample instants (N + 1 of them)."""
 
-    times: np.ndarray  # (N + 1,) phase times of the samples
+    times: np.ndarray  # (N + 1,) phase times of the grid points
+    keep: np.ndarray  # (N + 1,) bool: the grid points that are sample instants (not breaks)
     names: list  # condition names (r)
     value: np.ndarray  # (N + 1, r)
     g_x: np.ndarray  # (N + 1, r, 28): d g / dx at fixed u (forces and stance points)
@@ -307,6 +313,10 @@ class ContactLinearization:
         pj, model, lin = self.pj, self.model, self.pj.lin
         rec = pj.record
         times = np.concatenate([[0.0], np.cumsum(pj.steps[i])])
+        # at a breakpoint of the desired evolution Gamma_x jumps (the pieces' fits differ in
+        # their third theta-derivative), so a condition there has a kink in z: no sample
+        breaks = pj._break_times(i)[1:-1]
+        keep = np.array([not np.any(np.isclose(t, breaks, rtol=0, atol=1e-12)) for t in times])
         states = [rec["sol"][i].sol(t) for t in times[:-1]] + [rec["x_minus"][i]]
         support = PHASE_SUPPORT[i]
         k = self.hybrid.domains[i].n_constraints
@@ -326,7 +336,7 @@ class ContactLinearization:
             values.append(g.ravel())
             g_x.append(gx)
             g_u.append(dg_lam @ Lam_u)
-        return _Phase(times, names, np.array(values), np.array(g_x), np.array(g_u),
+        return _Phase(times, keep, names, np.array(values), np.array(g_x), np.array(g_u),
                       stack_pieces(pieces))
 
     def _make_labels(self):
@@ -339,7 +349,7 @@ class ContactLinearization:
         out += [("toe strike", 1, 0.0, self.duration[1], n, "m") for n, _, _ in self.landing]
         for i in STEP_ORDER:
             ph = self.phases[i]
-            for t in ph.times:
+            for t in ph.times[ph.keep]:
                 out += [(f"phase {i}", i, start[i] + t, t, n, "m" if n.startswith("cop") else "N")
                         for n in ph.names]
             if i == 3:
@@ -443,7 +453,7 @@ class ContactLinearization:
     def _rows(self, G) -> ContactRows:
         lab = self._labels
         value = np.concatenate([self.impacts[1][0], [v for _, v, _ in self.landing]]
-                               + sum(([self.phases[i].value.ravel()]
+                               + sum(([self.phases[i].value[self.phases[i].keep].ravel()]
                                       + ([self.impacts[3][0]] if i == 3 else [])
                                       for i in STEP_ORDER), [])
                                + [[v for _, v, _ in self.clearance]])
@@ -488,11 +498,12 @@ class ContactLinearization:
                         drho = np.einsum("ab,kbc->kac", salt[i], drho)
                 c = ph.g_x[n] + ph.g_u[n] @ f.Gx[n]
                 dg = None
-                if derivatives:
+                if derivatives and ph.keep[n]:
                     dg = through(c, drho)
                     dGx = _expand(i, f.Ug[n], f.Wr[n])  # (n_p, 8, 28) d Gamma_x / d xi_i
                     dg[:, :, sl] += np.einsum("ru,kua,ab->rbk", ph.g_u[n], dGx, rho)
-                emit(c @ rho, dg)
+                if ph.keep[n]:
+                    emit(c @ rho, dg)
                 if i == 2 and n == self.mid:
                     mid_rho = rho
                     mid_drho = None if not derivatives else drho.copy()
