@@ -104,7 +104,7 @@ def _simulated_step(contact, rows, x0, xi) -> dict:
         times = np.unique(rows.phase_time[rows.select(where)])
         inner = np.unique(np.append(times[:-1], t_mid)) if i == 2 else times[:-1]
         f = cl.rhs(i)
-        fixed = solve_ivp(lambda _t, s: f(s, xi)[0], (0.0, inner[-1]), x, method="DOP853",
+        fixed = solve_ivp(lambda _t, s, f=f: f(s, xi)[0], (0.0, inner[-1]), x, method="DOP853",
                           rtol=RTOL, atol=RTOL, t_eval=inner).y.T
         x_end = _guard_crossing(cl, i, x, xi)
         for t, s in zip(list(inner) + [times[-1]], list(fixed) + [x_end]):

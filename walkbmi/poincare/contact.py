@@ -10,10 +10,10 @@ For a section error ``z`` (the 21 coordinates of :mod:`walkbmi.poincare.section`
 **Where.** At the toe strike (its impulse on the foot, and the heights of the landing toes), at
 every grid point of the Gauss-Legendre scheme of :class:`PoincareJacobian` in each phase (the
 ends of its Gauss steps, phase start included) but the breakpoints of the desired evolution
-(``len(pj.steps[i]) + 1`` minus the interior breakpoints: 13, 31 and 19 instants on the
-packaged orbit), at the swing-heel strike (its impulse on the heel and the released toes' separation velocities)
-and at mid swing (the swing foot's three points at the grid point nearest the middle of the
-flat-foot phase, where the gait NLP asks for clearance). Interior instants are at a fixed time
+(``len(pj.steps[i]) + 1`` minus the interior breakpoints), at the swing-heel strike (its
+impulse on the heel and the released toes' separation velocities) and at mid swing (the swing
+foot's three points at the grid point nearest the middle of the flat-foot phase, where the
+gait NLP asks for clearance). Interior instants are at a fixed time
 since the phase began; the last instant of a phase is its guard crossing (the deviation there
 is the saltation-projected one, so it compares with the perturbed crossing state, whatever
 its time), and so are the impulses' pre-impact states. The breakpoints are left out because
@@ -144,10 +144,12 @@ class ContactRows:
         --------
         >>> from walkbmi.control.params import xi0
         >>> from walkbmi.poincare import ContactLinearization
-        >>> rows = ContactLinearization(pj).rows(xi0())
+        >>> contact = ContactLinearization(pj)
+        >>> rows, contact_time = contact.rows(xi0()), contact.duration[2]
         >>> j = rows.name.index("friction", rows.where.index("phase 3"))
-        >>> print(rows.label(j))
-        phase 3 t=0.3400 s: friction (N)
+        >>> label = rows.label(j)          # phase 3 begins when the flat-foot phase ends
+        >>> label == f"phase 3 t={contact_time:.4f} s: friction (N)"
+        True
         """
         return f"{self.where[j]} t={self.time[j]:.4f} s: {self.name[j]} ({self.unit[j]})"
 
@@ -279,7 +281,7 @@ class ContactLinearization:
         self.model, self.hybrid = cl.model, cl.hybrid
         self.limits = limits if limits is not None else Limits.physical(self.hybrid.mu)
         self.clearance_m = float(clearance_m)
-        lin, rec, model = pj.lin, pj.record, self.model
+        rec, model = pj.record, self.model
         self.duration = {i: float(rec["duration"][i]) for i in (1, 2, 3)}
         self.phases = {}
         for i in STEP_ORDER:
@@ -344,7 +346,7 @@ class ContactLinearization:
         T2, T3 = self.duration[2], self.duration[3]
         start = {2: 0.0, 3: T2, 1: T2 + T3}
         out = []
-        g, _, names, units = self.impacts[1]
+        _, _, names, units = self.impacts[1]
         out += [("toe strike", 1, 0.0, self.duration[1], n, u) for n, u in zip(names, units)]
         out += [("toe strike", 1, 0.0, self.duration[1], n, "m") for n, _, _ in self.landing]
         for i in STEP_ORDER:
@@ -439,9 +441,9 @@ class ContactLinearization:
         >>> ph2, sl = contact.rows(xi0()).select("phase 2"), phase_slices()
         >>> bool(np.all(Gbar[ph2][:, :, sl[1]] == 0)), bool(np.all(Gbar[ph2][:, :, sl[3]] == 0))
         (True, True)
-        >>> dxi = 1e-6 * np.cos(np.arange(275))
+        >>> dxi = 1e-7 * np.cos(np.arange(275))     # the second-order rest is ~2e-7 of it
         >>> moved = contact.rows(xi0() + dxi).gradient
-        >>> bool(np.allclose(moved - G, Gbar @ dxi, rtol=0, atol=1e-6 * np.abs(Gbar @ dxi).max()))
+        >>> bool(np.allclose(moved - G, Gbar @ dxi, rtol=0, atol=1e-5 * np.abs(Gbar @ dxi).max()))
         True
         """
         t0 = time.perf_counter()
@@ -452,68 +454,88 @@ class ContactLinearization:
 
     def _rows(self, G) -> ContactRows:
         lab = self._labels
-        value = np.concatenate([self.impacts[1][0], [v for _, v, _ in self.landing]]
-                               + sum(([self.phases[i].value[self.phases[i].keep].ravel()]
-                                      + ([self.impacts[3][0]] if i == 3 else [])
-                                      for i in STEP_ORDER), [])
-                               + [[v for _, v, _ in self.clearance]])
+        parts = [self.impacts[1][0], [v for _, v, _ in self.landing]]
+        for i in STEP_ORDER:
+            parts.append(self.phases[i].value[self.phases[i].keep].ravel())
+            if i == 3:
+                parts.append(self.impacts[3][0])
+        parts.append([v for _, v, _ in self.clearance])
+        value = np.concatenate(parts)
         return ContactRows(value, G, [w for w, *_ in lab], np.array([p for _, p, *_ in lab]),
                            np.array([t for _, _, t, *_ in lab]),
                            np.array([t for *_, t, _, _ in lab]), [n for *_, n, _ in lab],
                            [u for *_, u in lab])
 
     def _compute(self, xi, derivatives: bool):
-        """Gradients (m x 21) and, with ``derivatives``, Gbar (m x 21 x 275), in row order."""
+        """Gradients (m x 21) and, with ``derivatives``, Gbar (m x 21 x 275), in row order.
+
+        ``rho`` (28 x 21) is the state deviation per unit z at the current instant and
+        ``drho`` (28 x 275 x 21) its xi-derivative; only the parameters of the phases already
+        passed (``active``, a contiguous range in the step order 2, 3, 1) can be nonzero.
+        """
         mats = unpack(xi)
         steps, factors, salt = self._entry_chain(mats, xi)
         pj, nz = self.pj, section.DIM
         slices = phase_slices()
         grads, dgrads = [], []
+        active = slice(slices[2].start, slices[2].start)
 
         def emit(g, dg=None):
             grads.append(g)
             if derivatives:
-                dgrads.append(np.zeros((g.shape[0], nz, N_XI)) if dg is None else dg)
+                out = np.zeros((g.shape[0], nz, N_XI))
+                if dg is not None:
+                    out[:, :, active] = dg
+                dgrads.append(out)
+
+        def left(M, drho):
+            """M @ drho for a matrix M (r x 28), over the active parameters: (r, n_a, 21)."""
+            return (M @ drho.reshape(N_X, -1)).reshape(M.shape[0], -1, nz)
 
         def through(c, drho):
-            """d(c rho) for rows c (r x 28) of a fixed vector: (r x 21 x 275)."""
-            return np.einsum("ra,kab->rbk", c, drho)
+            """d(c rho) for fixed rows c (r x 28): (r, 21, n_a)."""
+            return left(c, drho).transpose(0, 2, 1)
 
         # toe strike at x* (the section state itself): no xi
         _, dg1, _, _ = self.impacts[1]
         emit(dg1 @ pj.T)
         emit(np.array([d for _, _, d in self.landing]) @ pj.T)
         rho = pj.D12 @ pj.T  # entry deviation of phase 2 per unit z (28 x 21)
-        drho = np.zeros((N_XI, N_X, nz)) if derivatives else None
+        drho = np.zeros((N_X, 0, nz))
         mid_rho = mid_drho = None
         for i in STEP_ORDER:
             ph, f = self.phases[i], factors[i]
             S, QU, WZ = steps[i]
             sl = slices[i]
+            if derivatives:  # this phase's parameters join the active range
+                lo, hi = min(active.start, sl.start), max(active.stop, sl.stop)
+                grown = np.zeros((N_X, hi - lo, nz))
+                grown[:, active.start - lo:active.stop - lo] = drho
+                drho, active = grown, slice(lo, hi)
+            own = slice(sl.start - active.start, sl.stop - active.start)  # within active
             n_steps = S.shape[0]
             for n in range(n_steps + 1):
                 if n == n_steps:  # the guard crossing
                     rho = salt[i] @ rho
                     if derivatives:
-                        drho = np.einsum("ab,kbc->kac", salt[i], drho)
+                        drho = left(salt[i], drho)
                 c = ph.g_x[n] + ph.g_u[n] @ f.Gx[n]
-                dg = None
-                if derivatives and ph.keep[n]:
-                    dg = through(c, drho)
-                    dGx = _expand(i, f.Ug[n], f.Wr[n])  # (n_p, 8, 28) d Gamma_x / d xi_i
-                    dg[:, :, sl] += np.einsum("ru,kua,ab->rbk", ph.g_u[n], dGx, rho)
                 if ph.keep[n]:
+                    dg = None
+                    if derivatives:
+                        dg = through(c, drho)
+                        dGx = _expand(i, f.Ug[n], f.Wr[n])  # (n_p, 8, 28) d Gamma_x / d xi_i
+                        dg[:, :, own] += ((ph.g_u[n] @ dGx) @ rho).transpose(1, 2, 0)
                     emit(c @ rho, dg)
                 if i == 2 and n == self.mid:
-                    mid_rho = rho
-                    mid_drho = None if not derivatives else drho.copy()
+                    mid_rho, mid_drho = rho, drho
                 if n < n_steps:
                     if derivatives:
-                        step = np.einsum("ab,kbc->kac", S[n], drho)
+                        step = left(S[n], drho)
                         for s in range(3):  # dS_n rho = sum_stages (Q U)(W Z rho), rank 1
                             V = np.zeros((WZ.shape[2], N_X))
                             V[:, :nz] = WZ[n, s] @ rho  # padded to the 28 columns of _expand
-                            step[sl] += _expand(i, QU[n, s], V)[:, :, :nz]
+                            step[:, own] += _expand(i, QU[n, s], V)[:, :, :nz].transpose(1, 0, 2)
                         drho = step
                     rho = S[n] @ rho
             if i == 3:  # the heel strike at the guard crossing, then its reset
@@ -521,8 +543,12 @@ class ContactLinearization:
                 emit(dg3 @ rho, through(dg3, drho) if derivatives else None)
                 rho = pj.D31 @ rho
                 if derivatives:
-                    drho = np.einsum("ab,kbc->kac", pj.D31, drho)
+                    drho = left(pj.D31, drho)
         Jc = np.array([d for _, _, d in self.clearance])
+        if derivatives:  # phase 2's parameters only, at mid swing
+            mid = np.zeros((N_X, active.stop - active.start, nz))
+            mid[:, slices[2].start - active.start:slices[2].stop - active.start] = mid_drho
+            mid_drho = mid
         emit(Jc @ mid_rho, through(Jc, mid_drho) if derivatives else None)
         G = np.concatenate(grads)
         return G, (np.concatenate(dgrads) if derivatives else None)
