@@ -204,8 +204,9 @@ def test_gradients_match_a_resimulated_step(contact, xi_generic, model, poincare
     Richardson's ``(4 D(h) - D(2h)) / 3`` of the central differences ``D`` with h = 1e-3
     cancels their O(h^2) error (6e-6 of the flat-foot forces' largest gradient at h = 1e-3
     alone); what remains is round-off: the toe-roll contact forces carry ~1e-4 N of it (the
-    compiled phase-3 dynamics), 3e-6 of their gradients after dividing by 2h. Measured: at most
-    8e-6 of each row group's largest gradient entry (phase 3), 3e-7 elsewhere."""
+    compiled phase-3 dynamics), 3e-6 of their gradients after dividing by 2h. Measured (seeds 0,
+    1): at most 3.5e-6 of each row group's largest gradient entry (phase 3's CoP), 6e-7
+    elsewhere."""
     pj = poincare_jacobian
     rows = contact.rows(xi_generic)
     rng = np.random.default_rng(seed)

@@ -13,11 +13,11 @@ ends of its Gauss steps, phase start included) but the breakpoints of the desire
 (``len(pj.steps[i]) + 1`` minus the interior breakpoints), at the swing-heel strike (its
 impulse on the heel and the released toes' separation velocities) and at mid swing (the swing
 foot's three points at the grid point nearest the middle of the flat-foot phase, where the
-gait NLP asks for clearance). Interior instants are at a fixed time
-since the phase began; the last instant of a phase is its guard crossing (the deviation there
-is the saltation-projected one, so it compares with the perturbed crossing state, whatever
-its time), and so are the impulses' pre-impact states. The breakpoints are left out because
-the feedback gain ``Gamma_x`` jumps there (each piece of ``q_d(theta)`` is its own fit, and the
+gait NLP asks for clearance). Interior instants are at a fixed time since the phase began;
+the last instant of a phase is its guard crossing (the deviation there is the
+saltation-projected one, so it compares with the perturbed crossing state, whatever its time),
+and so are the impulses' pre-impact states. The breakpoints are left out because the feedback
+gain ``Gamma_x`` jumps there (each piece of ``q_d(theta)`` is its own fit, and the
 pieces' third derivatives differ), so a condition that depends on the input has a kink in
 ``z`` at that instant: its one-sided gradients differ (by up to 6 % on the packaged orbit), and
 the neighbouring grid points, a Gauss step away, cover it.
@@ -49,6 +49,10 @@ derivative of the discretized ``gradient`` (forward mode through the same Gauss 
 rank-1 factors of ``d Gamma_x / d xi`` of :func:`closed_loop_factors`, as
 :mod:`walkbmi.poincare.sensitivity` does for A-bar): each parameter moves the rows of its own
 phase and, through the entry deviations, the rows after it in the step (2, 3, heel strike, 1).
+
+**In a design.** Over an ellipsoid of section errors ``{z = L w : |w| <= 1}`` a row holds to
+first order iff ``|L^T gradient_j| <= value_j``; with ``gradient_j + Gbar_j dxi`` it is a
+second-order cone in ``dxi`` for a fixed ``L``.
 """
 from __future__ import annotations
 
@@ -259,8 +263,8 @@ class ContactLinearization:
 
     Examples
     --------
-    About 0.4 s to set up (one KKT solve and the closed-loop pieces per instant); then
-    ``rows(xi)`` takes tens of milliseconds and ``rows_jacobian(xi)`` under a second:
+    About 0.3 s to set up (one KKT solve and the closed-loop pieces per instant); then
+    ``rows(xi)`` takes about 25 ms and ``rows_jacobian(xi)`` about 0.15 s:
 
     >>> from walkbmi.control.params import xi0
     >>> from walkbmi.poincare import ContactLinearization
