@@ -8,6 +8,7 @@ import pytest
 
 from walkbmi.control.params import N_XI, unpack, xi0
 from walkbmi.coordinates import IDX, N_Q
+from walkbmi.hybrid.admissibility import GROUND_TOL
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +57,7 @@ def test_fall_margins_match_the_point_heights(orbit, model, rng):
         q = x[:N_Q]
         pts = ["st_h"] if i == 3 else []
         pts += [f"sw_{k}" for k in ("h", "rt", "lt") if not (i == 3 and k == "h")]
-        expected = [x[IDX["z"]] - hybrid.fall_height] + [model.point(p, q)[2] + 1e-4 for p in pts]
+        expected = [x[IDX["z"]] - hybrid.fall_height] + [model.point(p, q)[2] + GROUND_TOL for p in pts]
         np.testing.assert_allclose(fm.values(x), expected, atol=1e-14)
         assert len(fm.names) == len(expected)
         assert all(p in n for p, n in zip(pts, fm.names[1:]))

@@ -422,7 +422,8 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
 
 def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
               max_iterations: int = BMI_DEFAULTS.max_iterations, w: float = BMI_DEFAULTS.w,
-              mu: float = BMI_DEFAULTS.mu, screen_n: int = 16, log=None) -> dict:
+              mu: float = BMI_DEFAULTS.mu, screen_n: int = 16, admissibility: bool = True,
+              log=None) -> dict:
     """The iterative BMI from xi0 on the orbit in ``out`` (or the packaged one).
 
     It resumes from ``out/bmi_checkpoint.npz``. The defaults are
@@ -448,6 +449,11 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
         Random perturbed starts of the admissibility screen
         (:class:`walkbmi.robustness.AdmissibilityScreen`, unilateral walks): an iterate that
         lowers their admissible success rate is rejected. 0 turns the screen off (rho alone).
+    admissibility : bool
+        Keep the first-order admissibility rows along a step
+        (:class:`walkbmi.poincare.ContactLinearization`, the ground's own limits) within their
+        margins over the certified ellipsoid through the screen's first section errors
+        (needs the screen).
     log : callable, optional
         Receives a line per iteration.
 
@@ -510,9 +516,15 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
         from walkbmi.robustness.screen import AdmissibilityScreen
 
         screen = AdmissibilityScreen(orbit, n=screen_n)
+    contact = design_errors = None
+    if admissibility and screen is not None:
+        from walkbmi.poincare.contact import ContactLinearization
+
+        contact = ContactLinearization(pj)
+        design_errors = screen.section_errors
     hist = run_bmi(Sensitivity(pj), rho_target=rho_target, max_iterations=max_iterations, w=w,
                    mu=mu, checkpoint_dir=out, progress=log, fingerprint=orbit_fingerprint(orbit),
-                   screen=screen)
+                   screen=screen, contact=contact, design_errors=design_errors)
     xi_star = np.asarray(hist.xi[-1])
     th = theorem1_check(hist.Ahat, pj.jacobian(xi_star))
     gains = [float(np.linalg.norm(gain_deviation(pj, x, hist.xi[0])[0])) for x in hist.xi]
@@ -532,6 +544,7 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
                "orbit_drift": drift["fixed_point_error"],
                "orbit_control_error_Nm": drift["control_error"],
                "admissible_rate": hist.admissible_rate,
+               "admissible_radius": hist.admissible_radius,
                "screen": screen.settings() if screen is not None else None,
                "xi_file": str(out / XI_FILE)}
     save_xi(out / XI_FILE, xi_star, orbit, rho=hist.rho[-1], rho_xi0=hist.rho[0],
@@ -926,7 +939,9 @@ STAGES = {s.name: s for s in (
                           type=float),
                    Option("--screen", "screen_n", "perturbed unilateral walks an iterate must "
                                                   "not make less admissible (default "
-                                                  "%(default)s; 0 = rho alone)", type=int))),
+                                                  "%(default)s; 0 = rho alone)", type=int),
+                   Option("--no-admissibility", "admissibility", "drop the first-order "
+                          "admissibility cones from the BMI step", action="store_false"))),
     Stage("simulate", "closed-loop walk from a perturbed start, xi* vs xi0", simulate_stage,
           inputs=(ORBIT_FILE, XI_FILE),
           outputs=(summary_file("simulate"), TRAJECTORY_FILE, *_SIMULATE_FIGURES),

@@ -65,6 +65,9 @@ class BMIHistory:
     admissible_rate : list of float
         The admissibility screen's success rate of every iterate (empty when the run had no
         screen; see :func:`run_bmi`).
+    admissible_radius : list of float
+        Per accepted step with admissibility rows, ``r / r_design``: the certified
+        ellipsoid's size relative to the one through the design section errors.
 
     Examples
     --------
@@ -86,6 +89,7 @@ class BMIHistory:
     W: list = field(default_factory=list)
     rejected: list = field(default_factory=list)  # (iteration, eta_max, rho_true)
     admissible_rate: list = field(default_factory=list)  # screen(xi) of every iterate
+    admissible_radius: list = field(default_factory=list)  # r / r_design of accepted steps
     eta_max: float = D.eta_max
     orbit: str = ""  # fingerprint of the orbit the run belongs to (walkbmi.control.xifile)
 
@@ -113,7 +117,8 @@ class BMIHistory:
                   "W": np.array(self.W).reshape(-1, 21, 21)}
         meta = {k: getattr(self, k) for k in ("rho", "rho_predicted", "gamma", "eta", "seconds",
                                               "sensitivity_seconds", "sdp_seconds", "rejected",
-                                              "eta_max", "orbit", "admissible_rate")}
+                                              "eta_max", "orbit", "admissible_rate",
+                                              "admissible_radius")}
         write_npz(path, meta=np.array(json.dumps(meta)), **arrays)
 
     @classmethod
@@ -202,7 +207,7 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
             max_iterations: int = D.max_iterations, w: float = D.w, eta_max: float = D.eta_max,
             eta_cap: float = D.eta_cap, kappa: float | None = D.kappa, mu: float = D.mu,
             checkpoint_dir=None, progress=None, fingerprint: str = "",
-            screen=None) -> BMIHistory:
+            screen=None, contact=None, design_errors=None) -> BMIHistory:
     """Iterate BMI steps from ``xi_start`` (xi0) until rho(A) <= rho_target.
 
     The defaults are :data:`walkbmi.bmi.settings.BMI_DEFAULTS`. The conditioning cones
@@ -240,8 +245,20 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
     screen : callable, optional
         ``screen(xi) -> float``, the admissible success rate of the walks under ``xi`` (e.g.
         :class:`walkbmi.robustness.AdmissibilityScreen`). A step is accepted only if it lowers
-        rho **and** does not lower this rate below the current iterate's; otherwise it is
-        rejected and the trust region halved, as for rho.
+        rho (or widens the certified admissible radius, below) **and** does not lower this
+        rate below the current iterate's; otherwise it is rejected and the trust region
+        halved, as for rho.
+    contact : walkbmi.poincare.ContactLinearization, optional
+        The first-order admissibility rows along a step; with ``design_errors`` each step keeps
+        them within their margins over the ellipsoid it certifies
+        (:class:`walkbmi.bmi.step.AdmissibilityTerms`). Rows the unilateral model does not
+        impose (the flat toe-strike impulse's CoP: such a landing goes heel and toe first,
+        :mod:`walkbmi.hybrid.landing`) and rows without margin on the orbit are left out. A
+        step that widens the certified radius by 2 % may raise rho by up to
+        :data:`ADMISSIBILITY_RHO_SLACK`.
+    design_errors : callable, optional
+        ``design_errors(xi) -> Z`` (21, k): section errors the certified ellipsoid should
+        contain (e.g. :meth:`walkbmi.robustness.AdmissibilityScreen.section_errors`).
 
     Returns
     -------
@@ -310,11 +327,12 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
                             "pass kappa=None, mu=0.0")
         decoupling = relative_gains(pj, xi, every=D.decoupling_every) if kappa else None
         gains = gain_deviation(pj, xi, hist.xi[0]) if mu > 0 else None
+        terms = admissibility_terms(contact, xi, design_errors) if contact is not None else None
         sdp = 0.0
         while True:
             try:
                 step = bmi_step(A, Abar, w=w, eta_max=hist.eta_max, decoupling=decoupling,
-                                kappa=kappa, gains=gains, mu=mu)
+                                kappa=kappa, gains=gains, mu=mu, contact=terms)
                 sdp += step.sdp_seconds
             except BMIError:
                 if hist.eta_max < 1e-6:
@@ -324,7 +342,7 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
             xi_new = xi + step.dxi
             rho_new = float(np.abs(np.linalg.eigvals(pj.jacobian(xi_new))).max())
             why = f"rho {rho_new:.4f}"
-            if rho_new < hist.rho[-1]:
+            if rho_new < hist.rho[-1] or _more_admissible(step, rho_new, hist.rho[-1]):
                 if screen is None:
                     break
                 rate_new = float(screen(xi_new))
@@ -350,6 +368,8 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
         if screen is not None:
             hist.admissible_rate.append(rate_new)
         hist.rho_predicted.append(step.rho_predicted)
+        if step.admissible_radius is not None:
+            hist.admissible_radius.append(step.admissible_radius)
         hist.gamma.append(step.gamma)
         hist.eta.append(step.eta)
         hist.Ahat.append(A + Abar @ step.dxi)
@@ -360,7 +380,55 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
         if path is not None:
             hist.save(path)
         if progress:
+            extra = ""
+            if step.admissible_radius is not None:
+                extra += (f", first-order admissible up to {step.admissible_radius:.3g} x the "
+                          "design errors")
+            if screen is not None:
+                extra += f", admissible success {hist.admissible_rate[-1]:.3f}"
             progress(f"iteration {it}: rho {hist.rho[-2]:.4f} -> {rho_new:.4f} (predicted "
                      f"{step.rho_predicted:.4f}), gamma {step.gamma:.4f}, |dxi|^2 {step.eta:.3g},"
-                     f" {hist.seconds[-1]:.1f} s")
+                     f" {hist.seconds[-1]:.1f} s{extra}")
     return hist
+
+
+def admissibility_terms(contact, xi, design_errors):
+    """The :class:`walkbmi.bmi.step.AdmissibilityTerms` of ``contact`` at ``xi`` (see
+    :func:`run_bmi` for the rows left out).
+
+    Parameters
+    ----------
+    contact : walkbmi.poincare.ContactLinearization
+    xi : ndarray, shape (275,)
+    design_errors : callable
+        ``design_errors(xi) -> Z`` (21, k).
+
+    Returns
+    -------
+    walkbmi.bmi.step.AdmissibilityTerms
+    """
+    from walkbmi.bmi.step import AdmissibilityTerms
+
+    rows = contact.rows(xi)
+    G, Gbar = contact.rows_jacobian(xi)
+    keep = [j for j in range(len(rows.value))
+            if rows.value[j] > 0 and not (rows.where[j] == "toe strike"
+                                          and rows.name[j].startswith("cop"))]
+    if design_errors is None:
+        raise TypeError("contact rows need design_errors (the section errors to certify)")
+    Z = np.asarray(design_errors(xi), dtype=float)
+    return AdmissibilityTerms(rows.value[keep], G[keep], Gbar[keep], Z,
+                              labels=[rows.label(j) for j in keep])
+
+
+def _more_admissible(step, rho_new, rho) -> bool:
+    """A step with admissibility rows that widens the first-order admissible scale by 2 % or more
+    may cost rho up to 0.01 (the first-order model keeps it; the truth may differ), if the
+    walk stays stable."""
+    r, r0 = step.admissible_radius, step.admissible_radius_start
+    return (r is not None and r0 is not None and r >= 1.02 * r0
+            and rho_new <= min(rho + ADMISSIBILITY_RHO_SLACK, 0.999))
+
+
+#: how much rho a step that widens the certified admissible radius may cost
+ADMISSIBILITY_RHO_SLACK = 0.01

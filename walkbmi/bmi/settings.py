@@ -38,6 +38,13 @@ class BMISettings:
         Margin of the W-block: W certifies ``rho(Ahat) + delta``.
     margin : float
         Strictness margin of the LMI (20).
+    admissibility_weight : float
+        Weight of the admissibility term ``s / s_design`` in the cost (see
+        :mod:`walkbmi.bmi.step`): 10 makes the certified admissible radius the step's first
+        aim while it is short of the design radius.
+    admissibility_rows : int
+        The most-binding rows of :class:`walkbmi.poincare.ContactLinearization` kept as cones
+        in each step (the others have room to spare at the step's start).
 
     Examples
     --------
@@ -60,6 +67,8 @@ class BMISettings:
     tol: float = 0.5
     delta: float = 1e-3
     margin: float = 1e-9
+    admissibility_weight: float = 10.0
+    admissibility_rows: int = 60
 
 
 #: the settings of the packaged design (``walkbmi design``)

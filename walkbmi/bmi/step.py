@@ -17,21 +17,23 @@ Two additions to the paper's problem, both convex in dxi, both optional:
 
 Strictness of (20) is an explicit margin; (22) is the sign of gamma checked by the caller.
 
-The product Ahat W is bilinear in (dxi, W). We alternate two convex blocks:
+**Designing for the ground** (optional, ``contact``): the step also keeps the first-order
+deviations of the admissibility conditions along a step (:class:`AdmissibilityTerms`, from
+:class:`walkbmi.poincare.ContactLinearization`) within their margins for the design section
+errors ``Z`` (the first section errors of perturbed walks, whose phase-2 start is where the
+walks break the ground's limits). A condition ``g_j = value_j + (G_j + Gbar_j dxi) z`` keeps
+``|(G_j + Gbar_j dxi) z_s| <= t value_j`` for every design error ``z_s``: linear in
+``(dxi, t)``. ``t <= 1`` means every design error keeps every condition to first order; the
+cost gains ``weight * max(t, 1)``, and ``gamma`` is kept at least the start's
+(``1 - (rho(A) + delta)^2``), so admissibility is not bought with rho and gamma is what the
+cost improves once ``t <= 1``. ``admissible_radius = 1 / t``: how far the design errors could
+be scaled and still keep every condition to first order.
 
-* W-block: with dxi fixed, the best W solves ``Ahat W Ahat^T <= (1 - gamma) W``; we take the
-  discrete Lyapunov solution for ``Ahat / (rho(Ahat) + delta)`` (closed form), which attains
-  ``gamma = 1 - (rho(Ahat) + delta)^2``, within ``delta`` of the supremum ``1 - rho(Ahat)^2``;
-* dxi-block: with W fixed, (20)-(21) is an LMI in (dxi, gamma, eta): one SDP.
-
-Convergence property: every dxi-block starts feasible at the previous dxi (so no step can make
-the objective worse than the previous block's value, up to the W-block's margin ``delta``), and
-the alternation stops when the objective improves by less than ``tol`` (in units of
-``-w gamma + eta``: 0.5 with w = 1000 means gamma gains less than 5e-4): a partial optimum of
-the BMI (no block can improve), the guarantee of alternating methods; unlike the inner convex
-approximation of Tran Dinh et al. it does not certify a KKT point. gamma may be negative at an
-unstable start (rho(A) > 1), and is required positive only for success. A failed or
-infeasible SDP raises :class:`BMIError` with the solvers' statuses, never a silent zero step.
+Why the design errors and not the whole invariant ellipsoid ``{z_b^T W^-1 z_b <= r^2}`` of the
+rho certificate (the cone ``r |L^T D (G_j + Gbar_j dxi)| <= value_j``): that ellipsoid is very
+elongated, and on the packaged orbit the one through the design errors is 230 times larger than
+the one the rows admit at xi0; those cones asked for the impossible, and the steps they made
+lowered the screen's success. The design errors are the points of it the walks actually meet.
 """
 from __future__ import annotations
 
@@ -53,6 +55,62 @@ class BMIError(RuntimeError):
     >>> issubclass(BMIError, RuntimeError)
     True
     """
+
+
+@dataclass
+class AdmissibilityTerms:
+    """First-order admissibility rows for the BMI step (see the module doc).
+
+    Parameters
+    ----------
+    value : ndarray, shape (m,)
+        Each condition's margin on the orbit (its physical unit).
+    G : ndarray, shape (m, n)
+        Its gradient in the section coordinates at the current xi.
+    Gbar : ndarray, shape (m, n, p)
+        The gradients' derivatives with respect to xi.
+    Z : ndarray, shape (n, k)
+        Design section errors, in the coordinates of A (not balanced).
+    weight : float
+        Weight of ``max(t, 1)`` in the cost.
+    labels : list of str, optional
+        What each row is, for the reports.
+
+    Examples
+    --------
+    >>> from walkbmi.bmi.step import AdmissibilityTerms
+    >>> t = AdmissibilityTerms(np.ones(2), np.zeros((2, 3)), np.zeros((2, 3, 4)), np.eye(3))
+    >>> t.value.shape, t.weight
+    ((2,), 1.0)
+    """
+
+    value: np.ndarray
+    G: np.ndarray
+    Gbar: np.ndarray
+    Z: np.ndarray
+    weight: float = D.admissibility_weight
+    labels: list = None
+
+
+def _admissibility_constraints(dxi, t, terms, rows):
+    """``|(G_j + Gbar_j dxi) z_s| <= t value_j`` for the ``rows`` most binding conditions at
+    ``dxi = 0`` and every design error ``z_s`` (see the module doc)."""
+    a = terms.G @ terms.Z  # (m, k)
+    need = np.max(np.abs(a), axis=1) / terms.value
+    keep = np.argsort(-need)[:rows]
+    B = np.einsum("jnp,nk->jkp", terms.Gbar[keep], terms.Z)  # (r, k, p)
+    r, k, p = B.shape
+    dev = a[keep].ravel() + B.reshape(r * k, p) @ dxi
+    bound = np.repeat(terms.value[keep], k)
+    return [dev <= bound * t, -dev <= bound * t, t >= 0]
+
+
+def admissible_radius(terms, dxi) -> float:
+    """``1 / t`` at ``dxi`` over every row: how far the design errors could be scaled and keep
+    every condition to first order (>= 1: they do)."""
+    g = terms.G + np.einsum("jnk,k->jn", terms.Gbar, dxi)
+    t = float(np.max(np.abs(g @ terms.Z).max(axis=1) / terms.value))
+    return 1.0 / t
 
 
 @dataclass
@@ -78,6 +136,11 @@ class StepResult:
         W/dxi alternations done.
     status : str
         The last SDP's solver status.
+    admissible_radius : float or None
+        With ``contact``: ``1 / t`` at the step (>= 1: every design section error keeps every
+        admissibility condition to first order).
+    admissible_radius_start : float or None
+        The same at the step's start (dxi = 0, its Lyapunov W).
 
     Examples
     --------
@@ -95,6 +158,8 @@ class StepResult:
     sdp_seconds: float
     alternations: int
     status: str
+    admissible_radius: float | None = None
+    admissible_radius_start: float | None = None
 
 
 def lyapunov_W(A, delta=D.delta):
@@ -163,10 +228,16 @@ def balance(A, Abar):
     >>> bool(np.allclose(np.linalg.eigvals(Ab), np.linalg.eigvals(A)))
     True
     """
-    _, (scale, _) = sla.matrix_balance(A, permute=False, separate=True)
+    scale = balance_scale(A)
     Di = 1.0 / scale
     return (Di[:, None] * A * scale[None, :],
             Di[:, None, None] * Abar * scale[None, :, None])
+
+
+def balance_scale(A) -> np.ndarray:
+    """The diagonal ``D`` of :func:`balance` (``z = D z_b``)."""
+    _, (scale, _) = sla.matrix_balance(A, permute=False, separate=True)
+    return scale
 
 
 def _decoupling_cones(dxi, decoupling, kappa):
@@ -184,11 +255,15 @@ def _decoupling_cones(dxi, decoupling, kappa):
 
 
 def dxi_block(A, Abar, W, w, eta_max, margin=D.margin, solver="CLARABEL", decoupling=None,
-              kappa=D.kappa, gains=None, mu=D.mu):
+              kappa=D.kappa, gains=None, mu=D.mu, contact=None,
+              contact_rows=D.admissibility_rows, gamma_floor=None):
     """The LMI in (dxi, gamma, eta) for fixed W. Returns (dxi, gamma, eta, seconds, status).
 
     ``decoupling``: the per-phase relative gains of :func:`walkbmi.bmi.conditioning.relative_gains`;
-    when given, each step keeps ``|dH E (H E)^-1|_F <= kappa`` along the orbit."""
+    when given, each step keeps ``|dH E (H E)^-1|_F <= kappa`` along the orbit. ``contact``: an
+    :class:`AdmissibilityTerms` adds the admissibility constraints and the cost
+    ``weight * max(t, 1)`` (module doc); ``gamma_floor`` keeps
+    ``gamma`` at least that (the start's), so admissibility is not bought with rho."""
     import cvxpy as cp
 
     n, _, p = Abar.shape
@@ -207,6 +282,12 @@ def dxi_block(A, Abar, W, w, eta_max, margin=D.margin, solver="CLARABEL", decoup
     if decoupling:
         cons += _decoupling_cones(dxi, decoupling, kappa)
     objective = -gamma + eta / w  # (19) divided by w: better scaled
+    if contact is not None:
+        t = cp.Variable()
+        cons += _admissibility_constraints(dxi, t, contact, contact_rows)
+        objective = objective + contact.weight * cp.maximum(t, 1)
+        if gamma_floor is not None:
+            cons.append(gamma >= gamma_floor)
     if gains is not None and mu > 0:
         c, R = gains  # compressed by compress_least_squares
         objective = objective + mu * cp.sum_squares(c + R @ dxi)
@@ -242,7 +323,8 @@ def compress_least_squares(c, L):
 
 
 def bmi_step(A, Abar, w=D.w, eta_max=D.eta_max, max_alternations=D.max_alternations, tol=D.tol,
-             delta=D.delta, decoupling=None, kappa=D.kappa, gains=None, mu=D.mu) -> StepResult:
+             delta=D.delta, decoupling=None, kappa=D.kappa, gains=None, mu=D.mu,
+             contact=None) -> StepResult:
     """Solve (19)-(22) locally by alternating the W and dxi blocks (see module docstring).
 
     The defaults are :data:`walkbmi.bmi.settings.BMI_DEFAULTS`. The gain penalty acts only
@@ -274,6 +356,9 @@ def bmi_step(A, Abar, w=D.w, eta_max=D.eta_max, max_alternations=D.max_alternati
         ``(c, L)`` of :func:`walkbmi.bmi.conditioning.gain_deviation` for the gain penalty.
     mu : float
         Weight of the gain penalty.
+    contact : AdmissibilityTerms, optional
+        First-order admissibility rows in the section coordinates of ``A``: the step keeps them
+        within their margins for the design section errors (module doc).
 
     Returns
     -------
@@ -310,15 +395,24 @@ def bmi_step(A, Abar, w=D.w, eta_max=D.eta_max, max_alternations=D.max_alternati
     best = None
     sdp_seconds = 0.0
     status = "?"
+    gamma_floor = radius_start = None
     for it in range(1, max_alternations + 1):
         Ahat = A + Abar @ dxi
         W, _ = lyapunov_W(Ahat, delta)
+        if contact is not None and it == 1:  # the start's certificate: not to be lost
+            rho0 = float(np.max(np.abs(np.linalg.eigvals(A))))
+            gamma_floor = 1 - (rho0 + delta) ** 2 - 1e-6
+            radius_start = admissible_radius(contact, dxi)
         dxi, gamma, eta, s, status = dxi_block(A, Abar, W, w, eta_max, decoupling=decoupling,
-                                                    kappa=kappa, gains=gains, mu=mu)
+                                                    kappa=kappa, gains=gains, mu=mu,
+                                                    contact=contact,
+                                                    gamma_floor=gamma_floor)
         sdp_seconds += s
         obj = -w * gamma + eta
         if penalized:
             obj += w * mu * float(np.sum((gains[0] + gains[1] @ dxi) ** 2))
+        if contact is not None:
+            obj += w * contact.weight * max(1.0 / admissible_radius(contact, dxi), 1.0)
         if best is not None and obj > best[0] - tol:
             if obj < best[0]:
                 best = (obj, dxi, gamma, eta, W)
@@ -326,4 +420,6 @@ def bmi_step(A, Abar, w=D.w, eta_max=D.eta_max, max_alternations=D.max_alternati
         best = (obj, dxi, gamma, eta, W)
     _, dxi, gamma, eta, W = best
     rho_pred = float(np.max(np.abs(np.linalg.eigvals(A + Abar @ dxi))))
-    return StepResult(dxi, gamma, eta, W, rho_pred, sdp_seconds, it, status)
+    radius = admissible_radius(contact, dxi) if contact is not None else None
+    return StepResult(dxi, gamma, eta, W, rho_pred, sdp_seconds, it, status, radius,
+                      radius_start)

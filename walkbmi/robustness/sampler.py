@@ -17,8 +17,9 @@ The distribution, for amplitude ``a`` and the sample's own generator
   admissible velocities (:func:`walkbmi.hybrid.simulator.project_velocity`) would shrink and
   spread over the translational rates;
 * **validity** (rejection sampling): every swing point (heel and toes) at least
-  ``-GROUND_TOL`` high (the tolerance of :mod:`walkbmi.hybrid.admissibility`; the nominal
-  start has one swing toe 4 micrometres below the plane), a swing point within ``GROUND_TOL``
+  ``-GROUND_TOL`` high (the sole's compliance of :mod:`walkbmi.hybrid.admissibility`, 1 mm;
+  the nominal start has one swing toe a few micrometres below the plane), a swing point within
+  ``GROUND_TOL``
   of the ground not moving down, and the stance toes not past the toe-strike guard. A ``d``
   that fails is drawn again, then an ``e`` that fails; after ``max_tries`` draws of either,
   :class:`SamplingError`. So the directions are uniform on the part of the sphere that gives a

@@ -19,7 +19,7 @@ from walkbmi.robustness.sampler import perturbed_start, sample_rng
 from walkbmi.validation import orbit_start
 
 #: the screen's defaults: starts, amplitude (rad), steps per walk, seed
-SCREEN_DEFAULTS = {"n": 16, "amplitude": 0.005, "steps": 10, "seed": 1}
+SCREEN_DEFAULTS = {"n": 16, "amplitude": 0.001, "steps": 10, "seed": 1}
 
 
 @dataclass
@@ -97,6 +97,32 @@ class AdmissibilityScreen:
                     np.linalg.LinAlgError) as exc:  # the controller lost the robot: a fall
                 out.append(("fell", f"{type(exc).__name__}: {exc}"))
         return out
+
+    def section_errors(self, xi) -> np.ndarray:
+        """The section error ``sigma(x_0) - sigma(x*)`` of each start's first toe strike.
+
+        These are the errors the BMI's certified ellipsoid should contain
+        (:func:`walkbmi.bmi.run_bmi`'s ``design_errors``): the perturbation at the step's
+        start carried through its heel-roll phase under ``xi``.
+
+        Parameters
+        ----------
+        xi : ndarray, shape (275,)
+
+        Returns
+        -------
+        ndarray, shape (21, n)
+        """
+        from walkbmi.poincare import section
+
+        z_star = section.to_coordinates(self.orbit.x_star)
+        out = []
+        for x0 in self.starts:
+            first = []
+            self.rollout.simulate(x0, xi, 1, check_admissibility=False,
+                                  on_section=lambda _k, x: first.append(x))
+            out.append(section.to_coordinates(first[0]) - z_star)
+        return np.array(out).T
 
     def __call__(self, xi) -> float:
         """The fraction of the starts that walk ``steps`` steps admissibly under ``xi``."""
