@@ -212,7 +212,8 @@ def test_controller_errors_name_the_phase(model, domains, rng):
 def test_fall_is_a_reported_result(model, domains, rng):
     hm = HybridModel(model)
     x = _state(model, domains[1], rng, speed=0.0)
-    traj = hm.simulate(x, lambda p, t, x: np.zeros(N_U), n_steps=1)  # limp robot
+    # bilateral: the limp robot's contacts would pull first, and the fall is what is tested
+    traj = hm.simulate(x, lambda p, t, x: np.zeros(N_U), n_steps=1, bilateral=True)
     assert traj.status in ("fell", "missed guard")
     last = traj.segments[-1].phase
     assert traj.reason.startswith(f"step 0 phase {last}: ") and traj.steps_completed == 0
@@ -227,7 +228,9 @@ def test_demo_step_goes_through_all_phases(model, monkeypatch):
     from demo_walker import demo_walk_start
 
     hybrid, x0, controller = demo_walk_start(model)
-    traj = hybrid.simulate(x0, controller, n_steps=1)
+    # bilateral: the demo's PD walker is not admissible (its impacts pull); the cycle's
+    # mechanics are what is tested here
+    traj = hybrid.simulate(x0, controller, n_steps=1, bilateral=True)
     assert traj.status == "completed", traj.reason
     assert [e.kind for e in traj.events] == ["toe strike", "heel lift", "swing-heel strike"]
     for e, (src, dst) in zip(traj.events, ((1, 2), (2, 3), (3, 1))):

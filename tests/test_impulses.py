@@ -97,7 +97,15 @@ def test_impulse_and_wrench_match_pinocchio(model, hyb, pre_impact, ref, phase):
     # the normal split is F_z times the barycentric coordinates of the CoP
     bary = np.linalg.solve(np.vstack([np.ones(3), np.column_stack([heel, rt, lt])[:2]]),
                            np.r_[1.0, cop])
-    _close(w.point_impulses[:, 2], F[2] * bary, tol=1e-6)  # the toes are ~4 um off the plane
+    # exact for coplanar points only: the foot points are a few micrometres off the plane, and
+    # the tangential impulse's moment over that height moves the split by ~|F_xy| dz / (F_z h)
+    dz = max(abs(p[2]) for p in (heel, rt, lt))
+    e1, e2 = rt[:2] - heel[:2], lt[:2] - heel[:2]
+    h = abs(e1[0] * e2[1] - e1[1] * e2[0]) / max(
+        np.linalg.norm(rt[:2] - heel[:2]), np.linalg.norm(lt[:2] - rt[:2]),
+        np.linalg.norm(heel[:2] - lt[:2]))  # the triangle's least height
+    _close(w.point_impulses[:, 2], F[2] * bary,
+           tol=10 * np.hypot(F[0], F[1]) * dz / (F[2] * h) + 1e-9)
     # and the whole split carries exactly Pinocchio's wrench
     f = w.point_impulses
     _close(f.sum(axis=0), F)
@@ -130,16 +138,17 @@ def test_momentum_balance(model, hyb, pre_impact, ref, phase):
 
 
 def test_cop_inside_iff_every_point_pushes(model, hyb, pre_impact):
-    """For random landings of the same foot configuration (phase-1 velocities), the CoP margin
-    and the least per-point normal impulse have the same sign; both signs occur."""
+    """For random landings of the same foot configuration (phase-1 velocities, perturbations
+    from 1 mm/s to 1 m/s), the CoP margin and the least per-point normal impulse have the same
+    sign; both signs occur."""
     from walkbmi.hybrid.simulator import project_velocity
 
     rng = np.random.default_rng(7)
     x = pre_impact[1]
     q = x[:N_Q]
     signs = []
-    for _ in range(12):
-        qd = project_velocity(hyb.domains[1], q, x[N_Q:] + rng.normal(scale=1.0, size=N_Q))
+    for scale in np.geomspace(1e-3, 1.0, 12):  # small changes keep the CoP in, large ones don't
+        qd = project_velocity(hyb.domains[1], q, x[N_Q:] + rng.normal(scale=scale, size=N_Q))
         w = impulsive_wrench(model, hyb.impacts[1], np.r_[q, qd])
         if w.normal_impulse <= 0:
             assert w.cop_margin == -np.inf

@@ -422,7 +422,7 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
 
 def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
               max_iterations: int = BMI_DEFAULTS.max_iterations, w: float = BMI_DEFAULTS.w,
-              mu: float = BMI_DEFAULTS.mu, screen_n: int = 16, admissibility: bool = True,
+              mu: float = BMI_DEFAULTS.mu, screen_n: int = 16, admissibility: bool = False,
               log=None) -> dict:
     """The iterative BMI from xi0 on the orbit in ``out`` (or the packaged one).
 
@@ -452,8 +452,10 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
     admissibility : bool
         Keep the first-order admissibility rows along a step
         (:class:`walkbmi.poincare.ContactLinearization`, the ground's own limits) within their
-        margins over the certified ellipsoid through the screen's first section errors
-        (needs the screen).
+        margins for the screen's first section errors (needs the screen). Off by default:
+        measured on the packaged orbit, its steps raised the first-order admissible scale of
+        those errors (to 0.85 in the first step) but not the screen's success, at 2.5 times
+        the time per iteration (see the closing note of issue 12).
     log : callable, optional
         Receives a line per iteration.
 
@@ -940,8 +942,9 @@ STAGES = {s.name: s for s in (
                    Option("--screen", "screen_n", "perturbed unilateral walks an iterate must "
                                                   "not make less admissible (default "
                                                   "%(default)s; 0 = rho alone)", type=int),
-                   Option("--no-admissibility", "admissibility", "drop the first-order "
-                          "admissibility cones from the BMI step", action="store_false"))),
+                   Option("--admissibility", "admissibility", "keep first-order admissibility "
+                          "rows within their margins for the screen's section errors",
+                          action="store_true"))),
     Stage("simulate", "closed-loop walk from a perturbed start, xi* vs xi0", simulate_stage,
           inputs=(ORBIT_FILE, XI_FILE),
           outputs=(summary_file("simulate"), TRAJECTORY_FILE, *_SIMULATE_FIGURES),

@@ -382,8 +382,8 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
         if progress:
             extra = ""
             if step.admissible_radius is not None:
-                extra += (f", first-order admissible up to {step.admissible_radius:.3g} x the "
-                          "design errors")
+                extra += (f", first-order admissible up to {step.admissible_radius_start:.3g}"
+                          f" -> {step.admissible_radius:.3g} x the design errors")
             if screen is not None:
                 extra += f", admissible success {hist.admissible_rate[-1]:.3f}"
             progress(f"iteration {it}: rho {hist.rho[-2]:.4f} -> {rho_new:.4f} (predicted "

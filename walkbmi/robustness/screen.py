@@ -19,7 +19,7 @@ from walkbmi.robustness.sampler import perturbed_start, sample_rng
 from walkbmi.validation import orbit_start
 
 #: the screen's defaults: starts, amplitude (rad), steps per walk, seed
-SCREEN_DEFAULTS = {"n": 16, "amplitude": 0.001, "steps": 10, "seed": 1}
+SCREEN_DEFAULTS = {"n": 16, "amplitude": 0.001, "steps": 5, "seed": 1}
 
 
 @dataclass
