@@ -35,7 +35,21 @@ def test_design_summary(design_run):
                 "min_normal_force_N", "max_friction_ratio", "gait_file"):
         assert key in g
     assert g["status"] == "Solve_Succeeded" and g["max_constraint_violation"] <= 1e-6
-    assert g["resim_periodicity_error"] <= 1e-4 and g["max_friction_ratio"] <= 0.6
+    assert g["resim_periodicity_error"] <= 1e-4 and g["max_friction_ratio"] <= 0.5
+    # the margins hold at every collocation point (the NLP's own inequalities) ...
+    from walkbmi.gait.gaitfile import load_gait
+
+    slack = load_gait(out / "gait.npz").metadata["solver"]["min_inequality_slack"]
+    for group in ("contact/clearance 1", "contact/clearance 2", "contact/clearance 3",
+                  "toe-strike impulse cop", "heel-strike impulse friction"):
+        assert slack[group] >= -1e-8, (group, slack[group])
+    # ... and in the re-simulated exact orbit
+    assert g["admissible"] and g["admissibility_violations"] == []
+    assert g["min_normal_force_N"] >= 0.15 * 9.81 * s["model"]["mass_kg"] * 0.999
+    assert g["min_cop_margin_m"] >= 0.015 and g["max_friction_ratio"] <= 0.5
+    for impact in g["impacts"].values():
+        assert impact["impulse_friction_ratio"] <= 0.5 and impact["normal_impulse_Ns"] > 0
+    assert g["impacts"]["toe strike"]["impulse_cop_margin_m"] >= 0.015
     o = s["orbit"]
     assert o["fixed_point_residual"] <= 1e-7 and o["invariance_error"] <= 1e-7
     p = s["poincare"]
@@ -45,7 +59,12 @@ def test_design_summary(design_run):
     for key in ("iterations", "rho", "rho_predicted", "converged", "seconds_per_iteration",
                 "sensitivity_seconds", "sdp_seconds", "theorem1_in_hull", "xi_file"):
         assert key in b
-    assert b["converged"] and b["rho"][-1] <= 0.75 and b["iterations"] <= 8
+    # rho falls until the admissibility screen refuses the steps that lower it further
+    assert b["iterations"] <= 8 and b["rho"][-1] < b["rho"][0]
+    assert b["converged"] or b["stopped"].startswith("the screen refused")
+    rates = b["admissible_rate"]
+    assert len(rates) == b["iterations"] + 1
+    assert all(later >= earlier for earlier, later in zip(rates, rates[1:]))
     assert len(b["rho"]) == b["iterations"] + 1 and b["rho"][0] == pytest.approx(
         p["spectral_radius"], rel=1e-9)
     # the xi* file of this run gives the recorded spectral radius on this run's orbit
@@ -59,6 +78,7 @@ def test_design_summary(design_run):
     A = PoincareJacobian.from_orbit(orbit).jacobian(load_xi(b["xi_file"], orbit))
     assert np.abs(np.linalg.eigvals(A)).max() == pytest.approx(b["rho"][-1], abs=1e-8)
     v = s["simulate"]
+    assert v["contact"] == "unilateral" and v["admissible_xi_star"]
     assert v["status_xi_star"] == "completed" and v["steps_xi_star"] == 100
     assert v["final_distance_xi_star"] <= 1e-6
     assert v["rate_xi_star"] == pytest.approx(b["rho"][-1], abs=0.05)

@@ -118,7 +118,8 @@ def _design_report(s: dict) -> str:
                                           s["stage_seconds"].items())),
         f"  spectral radius rho(A): {b['rho'][0]:.4f} (xi0) -> {b['rho'][-1]:.4f} (xi*) in "
         f"{b['iterations']} BMI iterations",
-        f"  {sim['steps']} steps with xi*: {sim['status_xi_star']} ({sim['reason_xi_star'] or 'ok'})"
+        f"  {sim['steps']} steps, {sim.get('contact', 'unilateral')} contacts, with xi*: "
+        f"{sim['status_xi_star']} ({sim['reason_xi_star'] or 'ok'})"
         f", distance to the orbit {_fmt(sim['final_distance_xi_star'])}; with xi0: "
         f"{sim.get('status_xi0')} ({sim.get('reason_xi0') or 'ok'}), distance "
         f"{_fmt(sim.get('final_distance_xi0'))}",

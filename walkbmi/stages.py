@@ -471,6 +471,7 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
         ``orbit_drift`` (max |P(x*, xi*) - x*|: the orbit's invariance, Assumption 3),
         ``orbit_control_error_Nm`` (largest |Gamma(x, xi*) - Gamma(x, xi0)| along the orbit),
         ``admissible_rate`` (the screen's rate per iterate; empty without a screen),
+        ``stopped`` (why the iteration ended before ``rho_target``, or empty),
         ``screen`` (its settings, or None) and ``xi_file``.
 
     Raises
@@ -545,7 +546,7 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
                "decoupling_conditioning": conditioning(pj, xi_star),
                "orbit_drift": drift["fixed_point_error"],
                "orbit_control_error_Nm": drift["control_error"],
-               "admissible_rate": hist.admissible_rate,
+               "admissible_rate": hist.admissible_rate, "stopped": hist.stopped,
                "admissible_radius": hist.admissible_radius,
                "screen": screen.settings() if screen is not None else None,
                "xi_file": str(out / XI_FILE)}

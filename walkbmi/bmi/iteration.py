@@ -66,8 +66,11 @@ class BMIHistory:
         The admissibility screen's success rate of every iterate (empty when the run had no
         screen; see :func:`run_bmi`).
     admissible_radius : list of float
-        Per accepted step with admissibility rows, ``r / r_design``: the certified
-        ellipsoid's size relative to the one through the design section errors.
+        Per accepted step with admissibility rows, how far the design section errors could
+        be scaled and keep every condition to first order (:mod:`walkbmi.bmi.step`).
+    stopped : str
+        Why the iteration ended before ``rho_target`` (the screen refused every step); empty
+        otherwise.
 
     Examples
     --------
@@ -90,6 +93,7 @@ class BMIHistory:
     rejected: list = field(default_factory=list)  # (iteration, eta_max, rho_true)
     admissible_rate: list = field(default_factory=list)  # screen(xi) of every iterate
     admissible_radius: list = field(default_factory=list)  # r / r_design of accepted steps
+    stopped: str = ""  # why the iteration ended before rho_target (empty: it did not)
     eta_max: float = D.eta_max
     orbit: str = ""  # fingerprint of the orbit the run belongs to (walkbmi.control.xifile)
 
@@ -118,7 +122,7 @@ class BMIHistory:
         meta = {k: getattr(self, k) for k in ("rho", "rho_predicted", "gamma", "eta", "seconds",
                                               "sensitivity_seconds", "sdp_seconds", "rejected",
                                               "eta_max", "orbit", "admissible_rate",
-                                              "admissible_radius")}
+                                              "admissible_radius", "stopped")}
         write_npz(path, meta=np.array(json.dumps(meta)), **arrays)
 
     @classmethod
@@ -245,9 +249,11 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
     screen : callable, optional
         ``screen(xi) -> float``, the admissible success rate of the walks under ``xi`` (e.g.
         :class:`walkbmi.robustness.AdmissibilityScreen`). A step is accepted only if it lowers
-        rho (or widens the certified admissible radius, below) **and** does not lower this
+        rho (or widens the first-order admissible scale, below) **and** does not lower this
         rate below the current iterate's; otherwise it is rejected and the trust region
-        halved, as for rho.
+        halved, as for rho. When the screen has refused :data:`SCREEN_REFUSALS` steps in a row
+        (the trust region shrunk eightfold), the iteration stops there (``hist.stopped`` says
+        so): rho and the admissible success are in conflict at this iterate.
     contact : walkbmi.poincare.ContactLinearization, optional
         The first-order admissibility rows along a step; with ``design_errors`` each step keeps
         them within their margins over the ellipsoid it certifies
@@ -329,6 +335,7 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
         gains = gain_deviation(pj, xi, hist.xi[0]) if mu > 0 else None
         terms = admissibility_terms(contact, xi, design_errors) if contact is not None else None
         sdp = 0.0
+        refusals = 0
         while True:
             try:
                 step = bmi_step(A, Abar, w=w, eta_max=hist.eta_max, decoupling=decoupling,
@@ -342,12 +349,14 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
             xi_new = xi + step.dxi
             rho_new = float(np.abs(np.linalg.eigvals(pj.jacobian(xi_new))).max())
             why = f"rho {rho_new:.4f}"
+            screened = False
             if rho_new < hist.rho[-1] or _more_admissible(step, rho_new, hist.rho[-1]):
                 if screen is None:
                     break
                 rate_new = float(screen(xi_new))
                 if rate_new >= hist.admissible_rate[-1]:
                     break
+                screened = True
                 why = (f"admissible success {rate_new:.3f} < {hist.admissible_rate[-1]:.3f} "
                        f"(rho {rho_new:.4f})")
             hist.rejected.append((it, hist.eta_max, rho_new))
@@ -357,8 +366,18 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
                 progress(f"iteration {it + 1}: step rejected ({why}), trust region "
                          f"eta_max {hist.eta_max:.3g} -> {shrunk:.3g}")
             hist.eta_max = shrunk
+            refusals = refusals + 1 if screened else 0
+            if refusals >= SCREEN_REFUSALS:
+                break  # the steps that lower rho cost admissible walks: stop here
             if hist.eta_max < 1e-6:
                 raise BMIError("no step within the trust region lowers the spectral radius")
+        if refusals >= SCREEN_REFUSALS:
+            hist.stopped = (f"the screen refused {refusals} steps in a row (trust region "
+                            f"down to |dxi|^2 <= {hist.eta_max:.3g}): lowering rho below "
+                            f"{hist.rho[-1]:.4f} cost admissible walks")
+            if progress:
+                progress(f"stopped: {hist.stopped}")
+            break
         predicted_gain = hist.rho[-1] - step.rho_predicted
         if predicted_gain > 0 and hist.rho[-1] - rho_new >= 0.5 * predicted_gain:
             hist.eta_max = min(2 * hist.eta_max, eta_cap)
@@ -429,6 +448,9 @@ def _more_admissible(step, rho_new, rho) -> bool:
     return (r is not None and r0 is not None and r >= 1.02 * r0
             and rho_new <= min(rho + ADMISSIBILITY_RHO_SLACK, 0.999))
 
+
+#: consecutive steps refused by the screen (each halving the trust region) that end the run
+SCREEN_REFUSALS = 3
 
 #: how much rho a step that widens the certified admissible radius may cost
 ADMISSIBILITY_RHO_SLACK = 0.01

@@ -167,13 +167,34 @@ class GaitOptions:
         >>> from walkbmi.gait import GaitOptions
         >>> lim = GaitOptions().limits(model)
         >>> round(lim.normal_force_N, 1), lim.impulse_cop_margin_m, lim.separation_mps
-        (103.0, 0.015, 0.02)
+        (110.4, 0.015, 0.02)
         """
         return Limits.design(model, self.normal_force_fraction, self.cop_margin,
                              self.friction_ratio, self.toe_lift_speed)
 
     def nlp_limits(self, model) -> Limits:
-        """:meth:`limits` with ``extra_margins`` added: what the NLP imposes."""
+        """:meth:`limits` with ``extra_margins`` added: what the NLP imposes.
+
+        Parameters
+        ----------
+        model : BipedModel
+            Its weight scales the normal-force margin.
+
+        Returns
+        -------
+        walkbmi.hybrid.admissibility.Limits
+
+        Raises
+        ------
+        GaitSolveError
+            If ``extra_margins`` names an unknown margin.
+
+        Examples
+        --------
+        >>> from walkbmi.gait import GaitOptions
+        >>> GaitOptions().nlp_limits(model).cop_margin_m  # 1.5 cm and the polish's reserve
+        0.016
+        """
         lim = self.limits(model)
         extra = self.extra_margins
         unknown = set(extra) - {"normal_force_N", "friction_ratio", "cop_margin_m",

@@ -86,7 +86,7 @@ class Limits:
     (0.6, 0.0)
     >>> d = Limits.design(model)
     >>> round(d.normal_force_N, 1), d.cop_margin_m, d.friction_ratio
-    (103.0, 0.015, 0.5)
+    (110.4, 0.015, 0.5)
     """
 
     normal_force_N: float = 0.0
