@@ -383,7 +383,7 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
     >>> from walkbmi.stages import STAGES, poincare_stage
     >>> summary = poincare_stage(Path("out"))                             # doctest: +SKIP
     >>> round(summary["spectral_radius"], 4)                               # doctest: +SKIP
-    0.9422
+    0.9664
     >>> STAGES["poincare"].outputs
     ('poincare.json', 'A.npy')
     """
@@ -488,7 +488,7 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
     >>> from walkbmi.stages import bmi_stage
     >>> summary = bmi_stage(Path("out"))                                  # doctest: +SKIP
     >>> [round(r, 4) for r in summary["rho"]]                              # doctest: +SKIP
-    [0.9422, 0.8933, 0.8287, 0.7474]
+    [0.9664, 0.9196, 0.8537]
     >>> try:
     ...     bmi_stage(Path(tempfile.mkdtemp()), w=0.0)
     ... except ValueError as exc:

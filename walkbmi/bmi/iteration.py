@@ -78,7 +78,7 @@ class BMIHistory:
     >>> from walkbmi.control import default_bmi_history_path
     >>> hist = BMIHistory.load(default_bmi_history_path())
     >>> [round(r, 4) for r in hist.rho], len(hist.Ahat), hist.Ahat[0].shape
-    ([0.9422, 0.8933, 0.8287, 0.7474], 3, (21, 21))
+    ([0.9664, 0.9196, 0.8537], 2, (21, 21))
     """
     xi: list = field(default_factory=list)  # xi^0, xi^1, ...
     rho: list = field(default_factory=list)  # rho(A(xi^l))
@@ -299,7 +299,7 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
     >>> from walkbmi.poincare.sensitivity import Sensitivity
     >>> hist = run_bmi(Sensitivity(pj))                                   # doctest: +SKIP
     >>> round(hist.rho[-1], 4)                                             # doctest: +SKIP
-    0.7474
+    0.8537
     """
     pj = sensitivity.pj
     path = Path(checkpoint_dir) / "bmi_checkpoint.npz" if checkpoint_dir else None

@@ -334,7 +334,7 @@ def solve_gait(model, opts: GaitOptions | None = None, progress=None, guess=None
     >>> from walkbmi.gait import GaitOptions, solve_gait
     >>> sol = solve_gait(model)  # doctest: +SKIP
     >>> sol.stats["return_status"], sol.durations.round(3)  # doctest: +SKIP
-    ('Solve_Succeeded', array([0.06 , 0.34 , 0.1  ]))
+    ('Solve_Succeeded', array([0.129, 0.271, 0.1  ]))
 
     (skipped: IPOPT takes 30-50 s). A request the bounds cannot meet fails at once:
 

@@ -291,7 +291,7 @@ def hip_ahead_of_heel(model, x) -> float:
     --------
     >>> from walkbmi.hybrid.guards import hip_ahead_of_heel
     >>> round(hip_ahead_of_heel(model, orbit.x_star), 4)     # at toe strike: hips behind
-    -0.0739
+    -0.0345
     """
     guard = model.__dict__.get("_theta_guard")
     if guard is None:  # built once per model: controllers call this at every rhs evaluation

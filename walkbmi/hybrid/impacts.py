@@ -75,7 +75,7 @@ class ImpactResult:
     --------
     >>> x_plus, res = hybrid.impacts[1](orbit.x_star)
     >>> res.impulse.shape, round(res.kinetic_energy_loss, 3), res.residual < 1e-12
-    ((6,), 8.707, True)
+    ((6,), 1.132, True)
     """
 
     qd_plus: np.ndarray

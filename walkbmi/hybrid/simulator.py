@@ -161,7 +161,7 @@ class HybridModel:
         --------
         >>> ev, res = hybrid.transition(1, 0, 0.06, orbit.x_star)
         >>> ev.kind, (ev.source, ev.target), round(ev.kinetic_energy_loss, 3)
-        ('toe strike', (1, 2), 8.707)
+        ('toe strike', (1, 2), 1.132)
         """
         x_plus, res = self.reset(phase, x_minus)
         if unilateral and phase == 1:
@@ -279,7 +279,7 @@ class HybridModel:
         --------
         One step of the orbit's closed loop from its section state. That state is on the
         toe-strike guard already, so the first heel-roll segment has zero length; the step ends
-        with the swing-heel strike 0.44 s later.
+        with the swing-heel strike 0.371 s later.
 
         >>> from walkbmi.control.params import xi0
         >>> cl = orbit.closed_loop
@@ -288,7 +288,7 @@ class HybridModel:
         >>> traj.status, [s.phase for s in traj.segments], traj.admissible
         ('completed', [1, 2, 3], True)
         >>> [e.kind for e in traj.events], round(traj.events[-1].t, 3)
-        (['toe strike', 'heel lift', 'swing-heel strike'], 0.44)
+        (['toe strike', 'heel lift', 'swing-heel strike'], 0.371)
         """
         def integrate(phase, step, t0, x):
             return self._integrate_phase(phase, step, t0, x, controller, rtol, atol,
