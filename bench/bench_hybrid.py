@@ -94,7 +94,8 @@ def integrate_phase(hybrid, phase, x0, controller, max_time=2.0):
 def main() -> dict:
     model = BipedModel()
     hybrid, x0, controller = demo_walk_start(model)
-    traj = hybrid.simulate(x0, controller, n_steps=1, rtol=RTOL, atol=ATOL)  # warm-up, reference
+    # bilateral: the demo walker is not admissible (its toe strike would pull); timing only
+    traj = hybrid.simulate(x0, controller, n_steps=1, rtol=RTOL, atol=ATOL, bilateral=True)
     if traj.status != "completed":
         raise SystemExit(f"demo step did not complete: {traj.status} {traj.reason}")
     seg = {s.phase: s for s in traj.segments}
@@ -128,12 +129,13 @@ def main() -> dict:
 
     # 3. one full step, with and without the admissibility report; several steps in a row
     t_step, tr = best_of(lambda: hybrid.simulate(x0, controller, n_steps=1, rtol=RTOL,
-                                                 atol=ATOL))
+                                                 atol=ATOL, bilateral=True))
     n_rhs = sum(s.rhs_evaluations for s in tr.segments)
     t_bare, _ = best_of(lambda: hybrid.simulate(x0, controller, n_steps=1, rtol=RTOL, atol=ATOL,
-                                                check_admissibility=False))
+                                                check_admissibility=False, bilateral=True))
     t_multi, trm = best_of(lambda: hybrid.simulate(x0, controller, n_steps=MULTI_STEPS,
-                                                   rtol=RTOL, atol=ATOL), repeats=2)
+                                                   rtol=RTOL, atol=ATOL, bilateral=True),
+                           repeats=2)
     steps_done = max(trm.steps_completed, 1)
     per_step_multi = t_multi / steps_done
     results.update({

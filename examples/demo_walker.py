@@ -9,7 +9,7 @@ part of the library: put this folder on ``sys.path`` to import it (see ``example
 >>> from walkbmi.model import BipedModel
 >>> from demo_walker import demo_walk_start
 >>> hybrid, x0, controller = demo_walk_start(BipedModel())
->>> traj = hybrid.simulate(x0, controller, n_steps=1)
+>>> traj = hybrid.simulate(x0, controller, n_steps=1, bilateral=True)  # not admissible
 >>> traj.status, [e.kind for e in traj.events]
 ('completed', ['toe strike', 'heel lift', 'swing-heel strike'])
 

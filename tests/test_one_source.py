@@ -131,10 +131,12 @@ def test_gain_derivative_factors_are_the_xi_derivative_of_gamma_x(pj):
         Gx, dG = gain_derivatives(i, node, unpack(xi))
         assert dG.shape == (sl.stop - sl.start, 8, 2 * N_Q)
         for k in rng.choice(sl.stop - sl.start, 6, replace=False):
+            # h = 1e-4: |Gamma_x| reaches ~6e3 (K_P / eps^2), so h = 1e-6 left a round-off
+            # of eps |Gamma_x| / h ~ 1e-6; at 1e-4 it is ~1e-8 and the truncation ~1e-9
             e = np.zeros(N_XI)
-            e[sl.start + k] = 1e-6
+            e[sl.start + k] = 1e-4
             fd = (gain_derivatives(i, node, unpack(xi + e))[0]
-                  - gain_derivatives(i, node, unpack(xi - e))[0]) / 2e-6
+                  - gain_derivatives(i, node, unpack(xi - e))[0]) / 2e-4
             np.testing.assert_allclose(dG[k], fd, atol=1e-6 * max(1.0, np.abs(fd).max()))
 
 

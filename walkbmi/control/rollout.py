@@ -28,6 +28,7 @@ from walkbmi.control.params import check_xi
 from walkbmi.control.phasing import THETA_INDEX
 from walkbmi.coordinates import N_Q
 from walkbmi.hybrid.cycle import Segment, Trajectory, walk
+from walkbmi.hybrid.guards import ON_GUARD_TOL
 
 
 class Rollout:
@@ -121,6 +122,10 @@ class Rollout:
             # alone would miss it), as in HybridModel.simulate
             seg = Segment(i, step_index, t0 + np.array(ts), np.array(xs), None, None)
             return seg, "fell", f"{fallen} (at the start of the phase)"
+        if abs(g_prev) <= ON_GUARD_TOL:  # starts on its guard (the section state x*), as in
+            # HybridModel.simulate: its sign is round-off, and either sign must end the phase
+            return Segment(i, step_index, t0 + np.array(ts), np.array(xs), None, None), \
+                "guard", ""
         while True:
             out = step(x, xi, self.h)
             xn, g, falls = out

@@ -37,6 +37,11 @@ from walkbmi.coordinates import IDX
 from walkbmi.hybrid.admissibility import GROUND_TOL
 
 
+#: a state this close (m) to a guard's surface is on it: a phase that starts there (a walk from
+#: the section state x*) ends at once, whatever the round-off sign of the value
+ON_GUARD_TOL = 1e-12
+
+
 def _state_sx(model) -> ca.SX:
     return ca.vertcat(model.q_sx, model.qd_sx)
 

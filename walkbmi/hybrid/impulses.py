@@ -172,8 +172,8 @@ class ImpulsiveWrench:
         return float(np.hypot(*self.landing_velocity[:2]))
 
     def summary(self) -> dict:
-        """The figures as plain floats, keyed as issue 12 names them for ``walkbmi gait --json``'s ``impacts`` (not reported
-        there yet).
+        """The figures as plain floats (the ``impacts`` of ``walkbmi gait --json`` and of
+        :func:`walkbmi.gait.verify_exact`).
 
         Returns
         -------

@@ -315,6 +315,11 @@ class HybridModel:
             lam0 = dom.dynamics(x0[:N_Q], x0[N_Q:], u0)[1]
             return (Segment(phase, step, np.array([t0]), x0[None, :], u0[None, :],
                             lam0[None, :], 0), "fell", f"{fallen} (at the start of the phase)")
+        if abs(guard.value(x0)) <= G.ON_GUARD_TOL:  # starts on its guard (the section state x*)
+            u0 = self._controller_call(controller, phase, 0.0, x0)
+            lam0 = dom.dynamics(x0[:N_Q], x0[N_Q:], u0)[1]
+            return (Segment(phase, step, np.array([t0]), x0[None, :], u0[None, :],
+                            lam0[None, :], 0), "guard", "")
         events = [G.as_solve_ivp_event(guard.value, guard.direction)]
         events += [G.as_solve_ivp_event(lambda x, k=k: falls.values(x)[k], -1)
                    for k in range(len(falls.names))]
