@@ -1,8 +1,9 @@
 """Figures and the replay: stick figures (``stick``), one phase-colour scheme (``style``), the
 paper's Fig. 2 phase portraits and the Poincare distance decay (``portraits``), figures of the
-model, gait and BMI run (``figures``), the repository's reference figures (``reference``), and
+model, gait and BMI run (``figures``), the BMI's design for the ground (``design``), the repository's reference figures (``reference``), and
 the Meshcat replay written as offline HTML (``replay``, from the scene tree of ``scene`` and
 the server-less page of ``page``)."""
+from walkbmi.viz.design import binding_rows, binding_rows_figure, screen_history_figure
 from walkbmi.viz.figures import bmi_history_figure, gait_figure, model_figure, save_figure
 from walkbmi.viz.page import StaticWindow, with_caption, write_page
 from walkbmi.viz.reference import admissibility_note, write_reference_figures
@@ -15,10 +16,11 @@ from walkbmi.viz.stick import draw, draw_side, skeleton, standing_configuration
 from walkbmi.viz.style import (joined_segments, mark_impacts, offset_spans, phase_legend,
                                phase_spans, plot_per_phase, shade_phases)
 
-__all__ = ["StaticWindow", "admissibility_note", "animation", "bmi_history_figure",
+__all__ = ["StaticWindow", "admissibility_note", "animation", "binding_rows", "binding_rows_figure", "bmi_history_figure",
            "body_paths", "build_scene", "decay_plot", "draw", "draw_side", "gait_figure",
            "joined_segments", "joint_transforms", "load_replay", "mark_impacts",
            "model_figure", "offset_spans", "phase_legend", "phase_portraits", "phase_spans",
-           "plot_per_phase", "replay_html", "robustness_figure", "save_figure", "set_camera", "shade_phases",
+           "plot_per_phase", "replay_html", "robustness_figure", "save_figure", "screen_history_figure", "set_camera",
+           "shade_phases",
            "skeleton", "standing_configuration", "with_caption", "write_html", "write_page",
            "write_reference_figures"]
