@@ -96,21 +96,23 @@ def test_xi_file_roundtrip_and_refusals(orbit, tmp_path):
 
 @pytest.mark.slow
 def test_packaged_design_is_stable_and_walks(orbit, rollout, poincare_jacobian):
-    """The committed xi* (documented in its metadata) has rho(A) <= 0.75, as recorded, and a
-    100-step run from the documented perturbed start converges to <= 1e-6 at the rate rho."""
+    """The committed xi* (documented in its metadata) has the recorded rho(A) < rho(A(xi0)),
+    and a 100-step unilateral run from the documented perturbed start keeps every step
+    admissible and converges to <= 1e-6 at the rate rho."""
+    from walkbmi.control.params import xi0
     from walkbmi.control.xifile import default_xi_path, load_xi, xi_metadata
     from walkbmi.validation import validate
 
     xi = load_xi(default_xi_path(), orbit)
     rho = np.abs(np.linalg.eigvals(poincare_jacobian.jacobian(xi))).max()
-    assert rho <= 0.75
+    assert rho < np.abs(np.linalg.eigvals(poincare_jacobian.jacobian(xi0()))).max() < 1
     assert rho == pytest.approx(xi_metadata(default_xi_path())["rho"], abs=1e-6)
     res = validate(orbit, xi, n_steps=100, rollout=rollout)
-    assert res.status == "completed" and res.steps == 100
+    assert res.contact == "unilateral"
+    assert res.status == "completed" and res.steps == 100, res.reason
+    assert res.admissible and res.violations == []
     assert res.final_distance <= 1e-6
     assert res.rate == pytest.approx(rho, abs=0.05)
-    late = [v for v in res.violations if v.step >= 20]
-    assert not late, late  # transients aside, every step is admissible
 
 
 def test_a_fall_is_a_result_not_a_crash(orbit, rollout):

@@ -784,7 +784,8 @@ def replay_stage(out: Path, data=None, fps: float = 30.0) -> dict:
     >>> from walkbmi.stages import replay_stage
     >>> from walkbmi.validation import save_trajectory
     >>> out = Path(tempfile.mkdtemp())
-    >>> traj = hybrid.simulate(gait.x_start, gait.open_loop_controller(), n_steps=1)
+    >>> traj = hybrid.simulate(gait.x_start, gait.open_loop_controller(), n_steps=1,
+    ...                        bilateral=True)  # open loop, guard thresholds not the gait's
     >>> save_trajectory(out / "closed_loop.npz", traj)
     >>> summary = replay_stage(out, fps=15.0)
     >>> Path(summary["replay_file"]).name, summary["frames"] > 5

@@ -280,7 +280,7 @@ class ValidationResult:
         >>> from walkbmi.validation import validate
         >>> summary = validate(orbit, xi0(), n_steps=1, bilateral=True).summary("_xi0")
         >>> summary["contact_xi0"], summary["steps_xi0"], summary["violating_steps_xi0"]
-        ('bilateral', 1, [0])
+        ('bilateral', 1, [])
         """
         keys = ("status", "reason", "steps", "rate", "final_distance", "admissible", "extremes",
                 "seconds", "distances", "contact")

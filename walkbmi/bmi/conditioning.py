@@ -53,7 +53,7 @@ def conditioning(pj, xi) -> dict:
     >>> from walkbmi.bmi import conditioning
     >>> from walkbmi.control import xi0
     >>> {i: round(c, 4) for i, c in conditioning(pj, xi0()).items()}
-    {1: 0.0021, 2: 0.0012, 3: 0.0013}
+    {1: 0.0021, 2: 0.0013, 3: 0.0014}
     """
     out = {}
     for i in (1, 2, 3):
@@ -86,7 +86,7 @@ def relative_gains(pj, xi, every: int = 3) -> list:
     >>> from walkbmi.bmi import relative_gains
     >>> from walkbmi.control import xi0
     >>> [(offset, rows, C.shape) for offset, rows, C in relative_gains(pj, xi0())]
-    [(0, 8, (16, 11, 8)), (88, 7, (40, 11, 7)), (187, 8, (24, 11, 8))]
+    [(0, 8, (32, 11, 8)), (88, 7, (40, 11, 7)), (187, 8, (24, 11, 8))]
     """
     nt = list(NON_TRANSLATIONAL)
     out = []
@@ -135,7 +135,7 @@ def gain_deviation(pj, xi, xi_ref, every: int = 9):
     >>> from walkbmi.control import xi0
     >>> c, L = gain_deviation(pj, xi0(), xi0())
     >>> c.shape, L.shape, float(np.abs(c).max())
-    ((6272,), (6272, 275), 0.0)
+    ((7392,), (7392, 275), 0.0)
     """
     from walkbmi.control.params import N_XI, phase_slices
     from walkbmi.poincare.sensitivity import gain_derivatives

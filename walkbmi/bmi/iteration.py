@@ -146,7 +146,7 @@ class BMIHistory:
         >>> from walkbmi.control import default_bmi_history_path, orbit_fingerprint
         >>> hist = BMIHistory.load(default_bmi_history_path())
         >>> len(hist.xi), hist.orbit == orbit_fingerprint(orbit)
-        (4, True)
+        (3, True)
         """
         with np.load(path) as z:
             meta = json.loads(str(z["meta"]))

@@ -252,7 +252,7 @@ class DesiredEvolution:
         >>> arrays = np.load(resources.files("walkbmi.control") / "data" / "orbit_default.npz")
         >>> desired = DesiredEvolution.from_arrays(arrays)  # the packaged orbit's fit
         >>> [desired.q_d[i].breaks[0].round(4) for i in (1, 2, 3)]  # theta at each phase start
-        [-0.1353, -0.0739, 0.1584]
+        [-0.1428, -0.0345, 0.1556]
         """
         q_d, rate = {}, {}
         for i in (1, 2, 3):

@@ -30,7 +30,7 @@ def theta(x):
     --------
     >>> from walkbmi.control import theta
     >>> round(float(theta(gait.x_start)), 4)  # hips behind the heel at the start of a step
-    -0.1353
+    -0.1428
     """
     return x[THETA_INDEX]
 

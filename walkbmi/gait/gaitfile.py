@@ -72,7 +72,7 @@ class Gait:
     >>> from walkbmi.gait import default_gait_path, load_gait
     >>> gait = load_gait(default_gait_path(), model)
     >>> gait.durations.round(3), round(gait.metadata["step_length_m"], 3)
-    (array([0.06, 0.34, 0.1 ]), 0.4)
+    (array([0.129, 0.271, 0.1  ]), 0.4)
     >>> gait.phases[2]["q"].shape, gait.phases[2]["lam"].shape  # flat foot: force and moment
     ((61, 14), (61, 6))
     """

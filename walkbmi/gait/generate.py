@@ -287,7 +287,7 @@ def verify_exact(model, gait: Gait, rtol: float = 1e-11, limits=None) -> dict:
     >>> report["status"], bool(report["periodicity_error"] < 1e-4)
     ('completed', True)
     >>> np.round(report["durations_s"], 3)
-    array([0.06, 0.34, 0.1 ])
+    array([0.129, 0.271, 0.1  ])
     """
     if limits is None:
         limits = gait_options(gait).limits(model)

@@ -118,6 +118,12 @@ class Limits:
         Returns
         -------
         Limits
+
+        Examples
+        --------
+        >>> from walkbmi.hybrid.admissibility import Limits
+        >>> Limits.physical(0.8).impulse_friction_ratio
+        0.8
         """
         return cls(friction_ratio=mu, impulse_friction_ratio=mu)
 
@@ -142,6 +148,12 @@ class Limits:
         Returns
         -------
         Limits
+
+        Examples
+        --------
+        >>> from walkbmi.hybrid.admissibility import Limits
+        >>> Limits.design(model, cop_margin_m=0.02).impulse_cop_margin_m
+        0.02
         """
         weight = model.params.mass_kg * model.params["g"]
         return cls(normal_force_N=weight_fraction * weight, friction_ratio=friction_ratio,
@@ -482,7 +494,7 @@ def check_segment(model, phase, step, ts, xs, lams, limits) -> tuple[list, dict]
     >>> _, lam = hybrid.domains[1].dynamics(x[:14], x[14:], np.zeros(8))
     >>> viol, ext = check_segment(model, 1, 0, [0.0], [x], [lam], 0.01)
     >>> [v.quantity for v in viol], round(ext["friction_ratio"], 3)
-    (['friction_ratio'], 0.393)
+    (['friction_ratio'], 0.255)
     """
     worst: dict = {}
     extremes: dict = {}

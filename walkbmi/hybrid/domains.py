@@ -325,7 +325,7 @@ class Domain:
         --------
         >>> ratio = hybrid.domains[1].check_rank(orbit.x_star[:14])
         >>> round(ratio, 3)
-        0.587
+        0.591
         """
         J, _ = self.jacobian(q)
         s = np.linalg.svd(J, compute_uv=False)

@@ -103,7 +103,7 @@ class Guard(Transition):
     >>> g.name, (g.source, g.target), g.direction, g.threshold
     ('heel lift', (2, 3), 1, 0.05)
     >>> round(g.measure(orbit.x_star), 4), round(g.value(orbit.x_star), 4)
-    (-0.0739, -0.1239)
+    (-0.0345, -0.0845)
     """
 
     direction: int
@@ -130,7 +130,7 @@ class Guard(Transition):
         Examples
         --------
         >>> round(hybrid.guards[3].measure(orbit.x_star), 4)   # swing heel height (m)
-        0.0643
+        0.0698
         """
         return float(self._fn(x)[0][0])
 
@@ -248,7 +248,7 @@ def heel_lift(model, theta: float) -> Guard:
     >>> from walkbmi.hybrid.guards import heel_lift
     >>> g = heel_lift(model, 0.2)
     >>> g.name, g.direction, round(g.value(orbit.x_star), 4)
-    ('heel lift', 1, -0.2739)
+    ('heel lift', 1, -0.2345)
     """
     return Guard("heel lift", 2, 3, model, +1, _theta_sx(model), float(theta))
 
@@ -271,7 +271,7 @@ def swing_heel_strike(model, ground_height: float = 0.0) -> Guard:
     >>> from walkbmi.hybrid.guards import swing_heel_strike
     >>> g = swing_heel_strike(model, ground_height=0.01)
     >>> g.name, g.direction, round(g.value(orbit.x_star), 4)
-    ('swing-heel strike', -1, 0.0543)
+    ('swing-heel strike', -1, 0.0598)
     """
     return Guard("swing-heel strike", 3, 1, model, -1, _point_sx(model, "sw_h")[2],
                  float(ground_height))

@@ -412,7 +412,7 @@ def flow_to_guard(rhs, x0, guard=None, duration=None, rtol=1e-11, dense=False,
     >>> xdot[2] = -1.0                                  # base height z
     >>> x_end, t_end, _ = flow_to_guard(lambda t, x: xdot, orbit.x_star, hybrid.guards[3])
     >>> round(t_end, 4), abs(hybrid.guards[3].value(x_end)) < 1e-12
-    (0.0643, True)
+    (0.0698, True)
     """
     events = None
     if guard is not None:

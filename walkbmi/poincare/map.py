@@ -55,7 +55,7 @@ def closed_loop_flow(closed_loop, i, x0, xi, rtol=1e-11, dense=False, max_time=2
     >>> x2 = cl.hybrid.reset(1, orbit.x_star)[0]
     >>> x_end, T, _ = closed_loop_flow(cl, 2, x2, xi0())
     >>> round(T, 4), round(orbit.durations[2], 4)
-    (0.34, 0.34)
+    (0.2711, 0.2711)
     """
     f = closed_loop.rhs(i)
     return flow_to_guard(lambda _t, x: f(x, xi)[0], x0, closed_loop.hybrid.guards[i],

@@ -68,7 +68,7 @@ class Orbit:
     >>> from walkbmi.poincare import default_orbit_path, load_orbit
     >>> orbit = load_orbit(default_orbit_path(), HybridModel(model))
     >>> orbit.x_star.shape, {i: round(T, 3) for i, T in sorted(orbit.durations.items())}
-    ((28,), {1: 0.06, 2: 0.34, 3: 0.1})
+    ((28,), {1: 0.129, 2: 0.271, 3: 0.1})
     """
 
     x_star: np.ndarray

@@ -84,6 +84,14 @@ class AdmissibilityScreen:
         Returns
         -------
         list of (str, str)
+
+        Examples
+        --------
+        >>> from walkbmi.control import xi0
+        >>> from walkbmi.robustness.screen import AdmissibilityScreen
+        >>> screen = AdmissibilityScreen(orbit, n=1, steps=1)
+        >>> [status for status, _ in screen.outcomes(xi0())]
+        ['completed']
         """
         from walkbmi.control.virtual import SingularDecouplingError
         from walkbmi.hybrid.domains import SingularConstraintError
@@ -112,6 +120,13 @@ class AdmissibilityScreen:
         Returns
         -------
         ndarray, shape (21, n)
+
+        Examples
+        --------
+        >>> from walkbmi.control import xi0
+        >>> from walkbmi.robustness.screen import AdmissibilityScreen
+        >>> AdmissibilityScreen(orbit, n=2, steps=1).section_errors(xi0()).shape
+        (21, 2)
         """
         from walkbmi.poincare import section
 
@@ -129,6 +144,18 @@ class AdmissibilityScreen:
         return float(np.mean([status == "completed" for status, _ in self.outcomes(xi)]))
 
     def settings(self) -> dict:
-        """The screen's settings, for the records."""
+        """The screen's settings, for the records.
+
+        Returns
+        -------
+        dict
+            ``n``, ``amplitude``, ``steps``, ``seed``.
+
+        Examples
+        --------
+        >>> from walkbmi.robustness.screen import AdmissibilityScreen
+        >>> AdmissibilityScreen(orbit, n=1, steps=1).settings()
+        {'n': 1, 'amplitude': 0.001, 'steps': 1, 'seed': 1}
+        """
         return {"n": self.n, "amplitude": self.amplitude, "steps": self.steps,
                 "seed": self.seed}
