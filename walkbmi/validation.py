@@ -58,7 +58,7 @@ class Perturbation:
     """
 
     # a fifth of the first design's perturbation: under unilateral contact the gait's basin
-    # is about 1 mrad (walkbmi robustness), and 5 times this start ends the xi* walk in step 1
+    # is about 1 mrad (walkbmi robustness), and 2.5 times this start ends the xi* walk in step 1
     yaw_deg: float = 0.06
     roll_deg: float = 0.01
     pitch_deg: float = 0.02

@@ -57,7 +57,8 @@ class BMIHistory:
         The Lyapunov matrices, in the balanced coordinates of each step
         (:func:`walkbmi.bmi.balance`).
     rejected : list of tuple
-        ``(iteration, eta_max, rho_true)`` of every rejected step.
+        ``(iteration, eta_max, rho_true)`` of every rejected step, with the screen's admissible
+        success rate as a fourth entry when the screen refused it.
     eta_max : float
         The current trust region.
     orbit : str
@@ -359,7 +360,8 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
                 screened = True
                 why = (f"admissible success {rate_new:.3f} < {hist.admissible_rate[-1]:.3f} "
                        f"(rho {rho_new:.4f})")
-            hist.rejected.append((it, hist.eta_max, rho_new))
+            hist.rejected.append((it, hist.eta_max, rho_new) if not screened
+                                 else (it, hist.eta_max, rho_new, rate_new))
             # halve the step actually taken (eta_max may not have been the active bound)
             shrunk = min(hist.eta_max, step.eta) / 2
             if progress:
@@ -377,6 +379,8 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
                             f"{hist.rho[-1]:.4f} cost admissible walks")
             if progress:
                 progress(f"stopped: {hist.stopped}")
+            if path is not None:  # the refusals and the reason belong to the record
+                hist.save(path)
             break
         predicted_gain = hist.rho[-1] - step.rho_predicted
         if predicted_gain > 0 and hist.rho[-1] - rho_new >= 0.5 * predicted_gain:
