@@ -488,7 +488,7 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
     >>> from walkbmi.stages import bmi_stage
     >>> summary = bmi_stage(Path("out"))                                  # doctest: +SKIP
     >>> [round(r, 4) for r in summary["rho"]]                              # doctest: +SKIP
-    [0.9664, 0.9196, 0.8537]
+    [0.9664, 0.9209, 0.8582]
     >>> try:
     ...     bmi_stage(Path(tempfile.mkdtemp()), w=0.0)
     ... except ValueError as exc:

@@ -79,7 +79,7 @@ class BMIHistory:
     >>> from walkbmi.control import default_bmi_history_path
     >>> hist = BMIHistory.load(default_bmi_history_path())
     >>> [round(r, 4) for r in hist.rho], len(hist.Ahat), hist.Ahat[0].shape
-    ([0.9664, 0.9196, 0.8537], 2, (21, 21))
+    ([0.9664, 0.9209, 0.8582], 2, (21, 21))
     """
     xi: list = field(default_factory=list)  # xi^0, xi^1, ...
     rho: list = field(default_factory=list)  # rho(A(xi^l))
@@ -300,7 +300,7 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
     >>> from walkbmi.poincare.sensitivity import Sensitivity
     >>> hist = run_bmi(Sensitivity(pj))                                   # doctest: +SKIP
     >>> round(hist.rho[-1], 4)                                             # doctest: +SKIP
-    0.8537
+    0.8582
     """
     pj = sensitivity.pj
     path = Path(checkpoint_dir) / "bmi_checkpoint.npz" if checkpoint_dir else None

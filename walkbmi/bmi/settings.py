@@ -64,7 +64,9 @@ class BMISettings:
     eta_cap: float = 64.0
     decoupling_every: int = 6
     max_alternations: int = 8
-    tol: float = 0.5
+    # 2 (gamma gains < 2e-3): on the packaged orbit a step takes 2 alternations instead of 6,
+    # 8 s instead of 24, and its rho differs by 1e-3 (0.9209 against 0.9196 in the first step)
+    tol: float = 2.0
     delta: float = 1e-3
     margin: float = 1e-9
     admissibility_weight: float = 10.0

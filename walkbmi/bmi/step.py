@@ -34,6 +34,22 @@ rho certificate (the cone ``r |L^T D (G_j + Gbar_j dxi)| <= value_j``): that ell
 elongated, and on the packaged orbit the one through the design errors is 230 times larger than
 the one the rows admit at xi0; those cones asked for the impossible, and the steps they made
 lowered the screen's success. The design errors are the points of it the walks actually meet.
+
+The product Ahat W is bilinear in (dxi, W). We alternate two convex blocks:
+
+* W-block: with dxi fixed, the best W solves ``Ahat W Ahat^T <= (1 - gamma) W``; we take the
+  discrete Lyapunov solution for ``Ahat / (rho(Ahat) + delta)`` (closed form), which attains
+  ``gamma = 1 - (rho(Ahat) + delta)^2``, within ``delta`` of the supremum ``1 - rho(Ahat)^2``;
+* dxi-block: with W fixed, (20)-(21) is an LMI in (dxi, gamma, eta): one SDP.
+
+Convergence property: every dxi-block starts feasible at the previous dxi (so no step can make
+the objective worse than the previous block's value, up to the W-block's margin ``delta``), and
+the alternation stops when the objective improves by less than ``tol`` (in units of
+``-w gamma + eta``: 2 with w = 1000 means gamma gains less than 2e-3): a partial optimum of
+the BMI (no block can improve), the guarantee of alternating methods; unlike the inner convex
+approximation of Tran Dinh et al. it does not certify a KKT point. gamma may be negative at an
+unstable start (rho(A) > 1), and is required positive only for success. A failed or
+infeasible SDP raises :class:`BMIError` with the solvers' statuses, never a silent zero step.
 """
 from __future__ import annotations
 
