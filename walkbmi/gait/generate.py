@@ -13,7 +13,7 @@ from walkbmi.gait.gaitfile import FORMAT, Gait
 from walkbmi.gait.nlp import GaitOptions, solve_gait
 from walkbmi.gait.polish import nlp_inputs, phase_flow, polish_periodic
 from walkbmi.gait.verify import verify_gait
-from walkbmi.hybrid.admissibility import check_segment
+from walkbmi.hybrid.admissibility import Limits, check_segment
 from walkbmi.hybrid.impulses import impulsive_wrench
 from walkbmi.hybrid.simulator import HybridModel
 
@@ -294,7 +294,7 @@ def verify_exact(model, gait: Gait, rtol: float = 1e-11, limits=None) -> dict:
     hybrid = HybridModel(model, heel_lift_theta=gait.heel_lift_theta, limits=limits)
     traj = hybrid.simulate(gait.x_start, gait.open_loop_controller(), n_steps=1, rtol=rtol,
                            atol=rtol, samples_per_phase=SAMPLES_PER_PHASE, bilateral=True)
-    physical = HybridModel(model, heel_lift_theta=gait.heel_lift_theta)
+    physical = Limits.physical(hybrid.mu)
     impacts, physical_violations = {}, []
     for ev in traj.events:
         if ev.impulse is None:
@@ -302,10 +302,10 @@ def verify_exact(model, gait: Gait, rtol: float = 1e-11, limits=None) -> dict:
         res = hybrid.impacts[ev.source](ev.x_minus)[1]
         w = impulsive_wrench(model, hybrid.impacts[ev.source], ev.x_minus, res, ev.t, ev.step)
         impacts[ev.kind] = w.summary()
-        physical_violations += w.violations(physical.limits)
+        physical_violations += w.violations(physical)
     for seg in traj.segments:
         physical_violations += check_segment(model, seg.phase, seg.step, seg.t, seg.x, seg.lam,
-                                             physical.limits)[0]
+                                             physical)[0]
     out = {"status": traj.status, "reason": traj.reason,
            "violations": [str(v) for v in traj.violations],
            "admissible": traj.status == "completed" and not traj.violations,

@@ -20,7 +20,7 @@ from scipy.integrate import solve_ivp
 
 from walkbmi.coordinates import IDX, N_Q, N_U
 from walkbmi.hybrid import guards as G
-from walkbmi.hybrid.admissibility import Limits, Violation
+from walkbmi.hybrid.admissibility import Limits
 from walkbmi.hybrid.cycle import Event, Segment, Trajectory, walk
 from walkbmi.hybrid.domains import PhaseStateError, walking_domains
 from walkbmi.hybrid.impacts import heel_strike_impact, toe_strike_impact
@@ -212,14 +212,12 @@ class HybridModel:
         from walkbmi.hybrid.impulses import impulsive_wrench
         from walkbmi.hybrid.landing import SequentialLanding
 
-        if isinstance(res, SequentialLanding):
-            tilt = max(abs(self.model.point(p, ev.x_minus[:N_Q])[2])
-                       for p in ("st_h", "st_rt", "st_lt"))
-            out = res.violations(self.limits, ev.t, step)
-            if tilt > self.limits.ground_tolerance_m:
-                out.append(Violation(ev.t, phase, step, "toe strike landing_tilt_m", tilt,
-                                     self.limits.ground_tolerance_m))
-            return out
+        if isinstance(res, SequentialLanding):  # its impulses, and the landing's tilt
+            flat = impulsive_wrench(self.model, self.impacts[phase], ev.x_minus, t=ev.t,
+                                    step=step)
+            tilt = [v for v in flat.violations(self.limits)
+                    if v.quantity.endswith("landing_tilt_m")]
+            return res.violations(self.limits, ev.t, step) + tilt
         w = impulsive_wrench(self.model, self.impacts[phase], ev.x_minus, res, ev.t, step)
         return w.violations(self.limits)
 

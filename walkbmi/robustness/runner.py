@@ -201,6 +201,29 @@ def outcome(trajectory, distances, steps: int) -> dict:
     return row
 
 
+def lost_robot_errors() -> tuple:
+    """The errors that mean the controller has lost the robot, counted as a fall.
+
+    Far from the orbit the decoupling matrix of the virtual constraints or the contact
+    constraint matrix can become singular.
+
+    Returns
+    -------
+    tuple of exception types
+        For an ``except`` clause.
+
+    Examples
+    --------
+    >>> from walkbmi.robustness.runner import lost_robot_errors
+    >>> [e.__name__ for e in lost_robot_errors()]
+    ['SingularDecouplingError', 'SingularConstraintError', 'LinAlgError']
+    """
+    from walkbmi.control.virtual import SingularDecouplingError
+    from walkbmi.hybrid.domains import SingularConstraintError
+
+    return SingularDecouplingError, SingularConstraintError, np.linalg.LinAlgError
+
+
 def run_sample(context: StudyContext, sample) -> dict:
     """One task: walk ``sample`` and return its row (a pure function of its arguments).
 
@@ -227,9 +250,7 @@ def run_sample(context: StudyContext, sample) -> dict:
     >>> row["steps_completed"], row["outcome"] in ("inadmissible", "not converged")
     (1, True)
     """
-    from walkbmi.control.virtual import SingularDecouplingError
     from walkbmi.hybrid.cycle import Trajectory
-    from walkbmi.hybrid.domains import SingularConstraintError
     t0 = time.perf_counter()
     x0 = context.start(sample)
     distances = []
@@ -237,9 +258,7 @@ def run_sample(context: StudyContext, sample) -> dict:
         traj, distances = walk_from(context.orbit, context.rollout, x0,
                                     context.xis[sample.controller], context.study.steps,
                                     bilateral=context.study.bilateral)
-    except (SingularDecouplingError, SingularConstraintError, np.linalg.LinAlgError) as exc:
-        # far from the orbit the decoupling or constraint matrix can become singular: the
-        # controller has lost the robot, which is a fall
+    except lost_robot_errors() as exc:
         traj = Trajectory(status="fell", steps_completed=0,
                           reason=f"{type(exc).__name__}: {exc}")
     row = {"fingerprint": context.fingerprint, "controller": sample.controller,

@@ -93,16 +93,14 @@ class AdmissibilityScreen:
         >>> [status for status, _ in screen.outcomes(xi0())]
         ['completed']
         """
-        from walkbmi.control.virtual import SingularDecouplingError
-        from walkbmi.hybrid.domains import SingularConstraintError
+        from walkbmi.robustness.runner import lost_robot_errors
 
         out = []
         for x0 in self.starts:
             try:
                 traj = self.rollout.simulate(x0, xi, self.steps)
                 out.append((traj.status, traj.reason))
-            except (SingularDecouplingError, SingularConstraintError,
-                    np.linalg.LinAlgError) as exc:  # the controller lost the robot: a fall
+            except lost_robot_errors() as exc:  # the controller lost the robot: a fall
                 out.append(("fell", f"{type(exc).__name__}: {exc}"))
         return out
 
