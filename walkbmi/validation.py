@@ -359,7 +359,7 @@ def orbit_start(orbit, xi=None) -> np.ndarray:
 
 
 def walk_from(orbit, rollout, x0, xi, n_steps: int, progress: bool = False,
-              bilateral: bool = False):
+              bilateral: bool = False, disturbance=None):
     """Walk ``n_steps`` steps from the phase-1 state ``x0`` and record, on every crossing of
     S_{1->2}, the distance ``|sigma(x_k) - sigma(x*)|`` in the 21 section coordinates.
 
@@ -383,6 +383,8 @@ def walk_from(orbit, rollout, x0, xi, n_steps: int, progress: bool = False,
     bilateral : bool
         Hold the contacts whatever the ground would have to carry and record the violations;
         by default (unilateral) the first violation ends the walk as ``"inadmissible"``.
+    disturbance : walkbmi.hybrid.disturbance.Disturbance, optional
+        Uneven ground and pushes (:func:`walkbmi.hybrid.cycle.walk`).
 
     Returns
     -------
@@ -403,7 +405,7 @@ def walk_from(orbit, rollout, x0, xi, n_steps: int, progress: bool = False,
     z_star = section.to_coordinates(orbit.x_star)
     distances = []
     traj = rollout.simulate(x0, xi, n_steps, start_phase=1, progress=progress,
-                            bilateral=bilateral,
+                            bilateral=bilateral, disturbance=disturbance,
                             on_section=lambda _k, x: distances.append(
                                 float(np.linalg.norm(section.to_coordinates(x) - z_star))))
     return traj, distances

@@ -107,17 +107,25 @@ class Rollout:
                 side = 1
         return s, xs
 
-    def _phase(self, i, step_index, t0, x, xi, max_time, tol=1e-13):
+    def _phase(self, i, step_index, t0, x, xi, max_time, tol=1e-13, guard_offset=0.0,
+               fall_offsets=None, t_stop=None):
         """Integrate phase i from x; returns (segment, status, reason) (see
-        :mod:`walkbmi.hybrid.cycle`)."""
-        step = self._steppers[i]
+        :mod:`walkbmi.hybrid.cycle` for the offsets and ``t_stop``)."""
+        compiled = self._steppers[i]
+        off = 0.0 if fall_offsets is None else np.asarray(fall_offsets, dtype=float)
+
+        def step(y, p, s):
+            xn, g, falls = compiled(y, p, s)
+            return xn, g - guard_offset, np.asarray(falls).ravel() - off
+
         direction = self.hybrid.guards[i].direction
         breaks = self._theta_breaks(i)
         ts, xs = [0.0], [x.copy()]
         t, n = 0.0, 0
-        g_prev = self.hybrid.guards[i].value(x)
+        g_prev = self.hybrid.guards[i].value(x) - guard_offset
         status, reason = "guard", ""
-        fallen = self.hybrid.fall_margins[i].first_negative(x)
+        low = np.flatnonzero(self.hybrid.fall_margins[i].values(x) - off < 0)
+        fallen = self.hybrid.fall_margins[i].names[low[0]] if low.size else None
         if fallen is not None:  # a phase that starts below a fall margin (the zero crossing
             # alone would miss it), as in HybridModel.simulate
             seg = Segment(i, step_index, t0 + np.array(ts), np.array(xs), None, None)
@@ -138,6 +146,11 @@ class Rollout:
                 xn, g, falls = out
             else:
                 s = self.h
+            stop = t_stop is not None and t + s >= t_stop
+            if stop:  # land on the push's instant
+                s = t_stop - t
+                out = step(x, xi, s)
+                xn, g, falls = out
             if direction * g.item() >= 0 and direction * g_prev < 0:  # guard crossed
                 s, out = self._shorten(step, x, xi, s,
                                        lambda y, o: -direction * float(
@@ -150,9 +163,14 @@ class Rollout:
             t += s
             n += 1
             x, g_prev = np.array(xn), g.item()
+            if stop and np.min(falls) >= 0:
+                status = "stop"
+                ts.append(t_stop)
+                xs.append(x.copy())
+                break
             if np.min(falls) < 0:
                 status = "fell"
-                reason = self._fall_reason(i, x)
+                reason = self.hybrid.fall_margins[i].names[int(np.argmin(falls))]
                 ts.append(t)
                 xs.append(x.copy())
                 break
@@ -186,7 +204,8 @@ class Rollout:
 
     def simulate(self, x0, xi, n_steps: int, start_phase: int = 1, max_phase_time: float = 2.0,
                  on_section=None, check_admissibility: bool = True,
-                 progress: bool = False, bilateral: bool = False) -> Trajectory:
+                 progress: bool = False, bilateral: bool = False,
+                 disturbance=None) -> Trajectory:
         """Walk ``n_steps`` steps from ``x0`` (a state of ``start_phase``).
 
         Parameters
@@ -207,6 +226,8 @@ class Rollout:
         bilateral : bool
             Carry on past violations (bilateral contacts); by default the first one ends the
             run as ``"inadmissible"``.
+        disturbance : walkbmi.hybrid.disturbance.Disturbance, optional
+            Uneven ground and pushes (:func:`walkbmi.hybrid.cycle.walk`).
 
         Returns
         -------
@@ -239,8 +260,9 @@ class Rollout:
         """
         xi = check_xi(xi)
         return walk(self.hybrid, x0,
-                    lambda i, k, t0, x: self._phase(i, k, t0, x, xi, max_phase_time),
+                    lambda i, k, t0, x, **options: self._phase(i, k, t0, x, xi, max_phase_time,
+                                                               **options),
                     n_steps, start_phase, on_section=on_section,
                     check_admissibility=check_admissibility,
                     forces=lambda seg: self._inputs_and_forces(seg, xi), progress=progress,
-                    bilateral=bilateral)
+                    bilateral=bilateral, disturbance=disturbance)

@@ -395,7 +395,7 @@ def in_triangle(p, a, b, c) -> float:
                  15)
 
 
-def check_sample(model, phase: int, q, lam, limits) -> dict:
+def check_sample(model, phase: int, q, lam, limits, swing_ground: float = 0.0) -> dict:
     """Admissibility quantities at one sample: name -> (value, limit, ok).
 
     Parameters
@@ -407,6 +407,10 @@ def check_sample(model, phase: int, q, lam, limits) -> dict:
         The phase's constraint forces of equation (4).
     limits : Limits or float
         The limits; a float is read as the friction coefficient of :meth:`Limits.physical`.
+    swing_ground : float
+        Height (m, <= 0) of the lowest ground under the swing foot on uneven ground
+        (:meth:`walkbmi.hybrid.disturbance.Disturbance.swing_ground`); the swing clearance is
+        measured from it.
 
     Returns
     -------
@@ -438,7 +442,7 @@ def check_sample(model, phase: int, q, lam, limits) -> dict:
     if phase == 3:
         heel_z = float(pts["st_h"][2])
         out["stance_heel_clearance_m"] = (heel_z, -tol, heel_z >= -tol)
-    swing_z = float(min(pts[f"sw_{k}"][2] for k in ("h", "rt", "lt")))
+    swing_z = float(min(pts[f"sw_{k}"][2] for k in ("h", "rt", "lt"))) - swing_ground
     out["swing_clearance_m"] = (swing_z, -tol, swing_z >= -tol)
     return out
 
@@ -459,7 +463,8 @@ def merge_extremes(into: dict, new: dict) -> dict:
     return into
 
 
-def check_segment(model, phase, step, ts, xs, lams, limits) -> tuple[list, dict]:
+def check_segment(model, phase, step, ts, xs, lams, limits,
+                  swing_ground: float = 0.0) -> tuple[list, dict]:
     """Check samples of one phase visit; return violations and the extreme values.
 
     Parameters
@@ -476,6 +481,8 @@ def check_segment(model, phase, step, ts, xs, lams, limits) -> tuple[list, dict]
     limits : Limits or float
         The limits (:class:`Limits`); a float is the friction coefficient of
         :meth:`Limits.physical`.
+    swing_ground : float
+        The lowest ground under the swing foot (m; :func:`check_sample`).
 
     Returns
     -------
@@ -499,7 +506,8 @@ def check_segment(model, phase, step, ts, xs, lams, limits) -> tuple[list, dict]
     worst: dict = {}
     extremes: dict = {}
     for t, x, lam in zip(ts, xs, lams):
-        for name, (value, limit, ok) in check_sample(model, phase, x[:N_Q], lam, limits).items():
+        for name, (value, limit, ok) in check_sample(model, phase, x[:N_Q], lam, limits,
+                                                     swing_ground).items():
             merge_extremes(extremes, {name: value})
             if ok:
                 continue

@@ -10,6 +10,13 @@ early, and the :class:`Trajectory`.
 A phase integrator is a callable ``integrate(phase, step, t0, x) -> (segment, status, reason)``
 with ``status`` one of ``"guard"`` (the segment ends on the phase's guard), ``"fell"`` or
 ``"missed guard"``, and ``reason`` the cause (no step/phase prefix, no time).
+
+A walk with a :class:`walkbmi.hybrid.disturbance.Disturbance` (uneven ground, pushes) also
+passes the keywords ``guard_offset`` (the phase's guard is crossed where ``guard.value(x) -
+guard_offset`` changes sign: the heel strike on a tile at another height), ``fall_offsets``
+(subtracted from the phase's fall margins: a swing foot over a lower tile) and ``t_stop`` (the
+phase-local time of a push: the integrator stops there with status ``"stop"``); on flat ground
+without pushes it passes none of them, so a plain four-argument integrator still walks.
 """
 from __future__ import annotations
 
@@ -118,6 +125,8 @@ class Trajectory:
         Why a run ended early (step, phase, cause and time).
     steps_completed : int
         Swing-heel strikes reached.
+    pushes : list of walkbmi.hybrid.disturbance.PushEvent
+        The pushes applied (not transitions: the phase goes on after a push).
 
     Examples
     --------
@@ -134,6 +143,7 @@ class Trajectory:
     status: str = "running"  # "completed", "fell", "missed guard", "inadmissible"
     reason: str = ""
     steps_completed: int = 0
+    pushes: list = field(default_factory=list)
 
     @property
     def admissible(self) -> bool:
@@ -161,7 +171,7 @@ class Trajectory:
 
 def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=None,
          check_admissibility: bool = True, forces=None, progress: bool = False,
-         bilateral: bool = False) -> Trajectory:
+         bilateral: bool = False, disturbance=None) -> Trajectory:
     """Walk ``n_steps`` steps of the hybrid cycle from ``x0`` (a state of ``start_phase``).
 
     Parameters
@@ -189,6 +199,9 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
         Carry on past violations (recorded in ``violations``): contacts that may pull.
         Otherwise (unilateral, the default) the first violation ends the run with status
         ``"inadmissible"``, the segment cut at the first violating sample.
+    disturbance : walkbmi.hybrid.disturbance.Disturbance, optional
+        Tile heights and pushes (see the module doc for what ``integrate`` must then accept).
+        A phase that a push splits is two segments of the same phase.
 
     Returns
     -------
@@ -221,14 +234,34 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=n_steps, desc="simulate", unit="step")
+    pending = None  # a push whose phase ended before its time: applied at the next start
+    pushed = set()
     while step < n_steps:
-        seg, status, reason = integrate(phase, step, t0, x)
+        if pending is not None:
+            x = _push(hybrid, traj, pending, step, phase, t0, x)
+            pending = None
+        push, options, swing_ground = None, {}, 0.0
+        if disturbance is not None and not disturbance.is_flat:
+            from walkbmi.hybrid.disturbance import fall_offsets
+
+            push = disturbance.push(step, phase)
+            if push is not None and (step, phase) in pushed:
+                push = None
+            if push is not None and push.t <= 0:  # at the phase's start: no integration to it
+                pushed.add((step, phase))
+                x, push = _push(hybrid, traj, push, step, phase, t0, x), None
+            swing_ground = disturbance.swing_ground(step)
+            options = {"guard_offset": disturbance.heel_strike_height(step) if phase == 3
+                       else 0.0,
+                       "fall_offsets": fall_offsets(hybrid, phase, swing_ground),
+                       "t_stop": None if push is None else push.t}
+        seg, status, reason = integrate(phase, step, t0, x, **options)
         traj.segments.append(seg)
         if check_admissibility:
             if forces is not None:
                 forces(seg)
             viol, ext = check_segment(hybrid.model, phase, step, seg.t, seg.x, seg.lam,
-                                      hybrid.limits)
+                                      hybrid.limits, swing_ground)
             traj.violations += viol
             merge_extremes(traj.extremes, ext)
             if viol and not bilateral:
@@ -237,15 +270,25 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
                 traj.status = "inadmissible"
                 traj.reason = _reason(first)
                 break
+        if status == "stop":  # the push's instant: the same phase goes on from the pushed state
+            pushed.add((step, phase))
+            t0 = float(seg.t[-1])
+            x = _push(hybrid, traj, push, step, phase, t0, seg.x[-1])
+            continue
         if status != "guard":
             traj.status = status
             traj.reason = f"step {step} phase {phase}: {reason} at t = {seg.t[-1]:.4f} s"
             break
+        if push is not None and (step, phase) not in pushed:
+            pushed.add((step, phase))
+            pending = push
         x_minus = seg.x[-1]
         if phase == 1 and on_section is not None:
             on_section(step, x_minus)
         ev, res = hybrid.transition(phase, step, float(seg.t[-1]), x_minus,
                                     unilateral=check_admissibility and not bilateral)
+        if phase == 3 and disturbance is not None and disturbance.heel_strike_height(step):
+            ev.x_plus = disturbance.shift_after_heel_strike(step, ev.x_plus)
         traj.events.append(ev)
         if check_admissibility and res is not None:
             viol = hybrid.impact_violations(phase, step, ev, res)
@@ -266,6 +309,15 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
     if bar is not None:
         bar.close()
     return traj
+
+
+def _push(hybrid, traj, push, step, phase, t, x) -> np.ndarray:
+    """Apply ``push`` at the state ``x`` of (step, phase), record it, return the new state."""
+    from walkbmi.hybrid.disturbance import PushEvent, apply_push
+
+    x_plus, lam = apply_push(hybrid, phase, x, push.impulse)
+    traj.pushes.append(PushEvent(push, step, phase, t, np.array(x), x_plus, lam))
+    return x_plus
 
 
 def _reason(v) -> str:

@@ -233,7 +233,8 @@ class HybridModel:
     def simulate(self, x0, controller, n_steps: int = 1, start_phase: int = 1,
                  rtol: float = 1e-10, atol: float = 1e-10, max_phase_time: float = 2.0,
                  samples_per_phase: int = 40, check_admissibility: bool = True,
-                 progress: bool = False, on_section=None, bilateral: bool = False) -> Trajectory:
+                 progress: bool = False, on_section=None, bilateral: bool = False,
+                 disturbance=None) -> Trajectory:
         """Integrate the hybrid cycle from ``x0`` (in ``start_phase``) for ``n_steps`` steps.
 
         Parameters
@@ -259,6 +260,8 @@ class HybridModel:
             Carry on past a violation (contacts that pull, slip or tip), recording it: a
             bilateral-contact run, for linear studies. By default the contacts are unilateral
             and the first violation ends the run as ``"inadmissible"``.
+        disturbance : walkbmi.hybrid.disturbance.Disturbance, optional
+            Uneven ground (a tile height per step) and pushes.
 
         Returns
         -------
@@ -288,14 +291,17 @@ class HybridModel:
         >>> [e.kind for e in traj.events], round(traj.events[-1].t, 3)
         (['toe strike', 'heel lift', 'swing-heel strike'], 0.371)
         """
-        def integrate(phase, step, t0, x):
+        def integrate(phase, step, t0, x, **offsets):
             return self._integrate_phase(phase, step, t0, x, controller, rtol, atol,
-                                         max_phase_time, samples_per_phase)
+                                         max_phase_time, samples_per_phase, **offsets)
         return walk(self, x0, integrate, n_steps, start_phase, on_section=on_section,
                     check_admissibility=check_admissibility, progress=progress,
-                    bilateral=bilateral)
+                    bilateral=bilateral, disturbance=disturbance)
 
-    def _integrate_phase(self, phase, step, t0, x0, controller, rtol, atol, max_time, n_samples):
+    def _integrate_phase(self, phase, step, t0, x0, controller, rtol, atol, max_time, n_samples,
+                         guard_offset=0.0, fall_offsets=None, t_stop=None):
+        """One phase with DOP853 (the guard and fall margins as terminal events; see
+        :mod:`walkbmi.hybrid.cycle` for the offsets and ``t_stop``)."""
         dom = self.domains[phase]
         count = [0]
 
@@ -307,40 +313,53 @@ class HybridModel:
             return np.concatenate([qd, qdd])
 
         guard, falls = self.guards[phase], self.fall_margins[phase]
-        fallen = falls.first_negative(x0)
+        off = np.zeros(len(falls.names)) if fall_offsets is None else np.asarray(fall_offsets)
+
+        def guard_value(x):
+            return guard.value(x) - guard_offset
+
+        def fall_values(x):
+            return falls.values(x) - off
+
+        low = np.flatnonzero(fall_values(x0) < 0)
+        fallen = falls.names[low[0]] if low.size else None
         if fallen is not None:  # already through the ground at the start of the phase
             u0 = self._controller_call(controller, phase, 0.0, x0)
             lam0 = dom.dynamics(x0[:N_Q], x0[N_Q:], u0)[1]
             return (Segment(phase, step, np.array([t0]), x0[None, :], u0[None, :],
                             lam0[None, :], 0), "fell", f"{fallen} (at the start of the phase)")
-        if abs(guard.value(x0)) <= G.ON_GUARD_TOL:  # starts on its guard (the section state x*)
+        if abs(guard_value(x0)) <= G.ON_GUARD_TOL:  # starts on its guard (the section state x*)
             u0 = self._controller_call(controller, phase, 0.0, x0)
             lam0 = dom.dynamics(x0[:N_Q], x0[N_Q:], u0)[1]
             return (Segment(phase, step, np.array([t0]), x0[None, :], u0[None, :],
                             lam0[None, :], 0), "guard", "")
-        events = [G.as_solve_ivp_event(guard.value, guard.direction)]
-        events += [G.as_solve_ivp_event(lambda x, k=k: falls.values(x)[k], -1)
+        events = [G.as_solve_ivp_event(guard_value, guard.direction)]
+        events += [G.as_solve_ivp_event(lambda x, k=k: fall_values(x)[k], -1)
                    for k in range(len(falls.names))]
         names = ["guard", *falls.names]
-        sol = solve_ivp(rhs, (t0, t0 + max_time), x0, method="DOP853", rtol=rtol, atol=atol,
+        t_final = t0 + (max_time if t_stop is None else min(max_time, t_stop))
+        sol = solve_ivp(rhs, (t0, t_final), x0, method="DOP853", rtol=rtol, atol=atol,
                         events=events, dense_output=True)
         if sol.status == -1:
             raise RuntimeError(f"step {step} phase {phase}: integration failed: {sol.message}")
-        hit, t_end = "timeout", sol.t[-1]
+        hit = "timeout" if t_stop is None or t_stop > max_time else "stop"
+        t_end = sol.t[-1]
         for k, te in enumerate(sol.t_events):
             if len(te):
                 hit, t_end = names[k], te[0]
                 break
         ts = np.linspace(t0, t_end, n_samples)
         xs = sol.sol(ts).T
-        if hit != "timeout":
+        if hit not in ("timeout", "stop"):
             xs[-1] = sol.y_events[k][0]
+        elif hit == "stop":
+            xs[-1] = sol.y[:, -1]
         us = np.array([self._controller_call(controller, phase, t - t0, x)
                        for t, x in zip(ts, xs)])
         lams = np.array([dom.dynamics(x[:N_Q], x[N_Q:], u)[1] for x, u in zip(xs, us)])
         seg = Segment(phase, step, ts, xs, us, lams, count[0])
-        if hit == "guard":
-            return seg, "guard", ""
+        if hit in ("guard", "stop"):
+            return seg, hit, ""
         if hit == "timeout":
             return seg, "missed guard", f"no {guard.name} within {max_time} s"
         return seg, "fell", hit

@@ -29,7 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from walkbmi.io import atomic_write
-from walkbmi.robustness.sampler import perturbed_start, sample_rng
+from walkbmi.robustness.sampler import (perturbed_start, push_disturbance, sample_rng,
+                                        terrain_disturbance)
 from walkbmi.validation import orbit_start, walk_from
 from walkbmi.robustness.study import CONVERGENCE_RATIO, Study, StudyError
 
@@ -39,7 +40,7 @@ OUTCOMES = ("success", "inadmissible", "fell", "missed guard", "not converged")
 COLUMNS = ("fingerprint", "controller", "amplitude", "index", "seed", "steps", "outcome",
            "status", "end_reason", "steps_completed", "steps_survived", "failure",
            "failure_quantity", "failure_value", "failure_limit", "failure_step", "failure_reason",
-           "initial_distance", "final_distance", "violations", "seconds")
+           "initial_distance", "final_distance", "violations", "disturbance", "seconds")
 _SORT = ["amplitude", "index", "controller"]
 
 
@@ -89,6 +90,8 @@ class StudyContext:
     def start(self, sample) -> np.ndarray:
         """The start of ``sample``: the same for both controllers (common random numbers).
 
+        The basin study perturbs the orbit's start; the terrain and push studies start on it.
+
         Parameters
         ----------
         sample : Sample
@@ -108,21 +111,55 @@ class StudyContext:
         >>> bool(np.array_equal(a, b))
         True
         """
+        if self.study.kind != "basin":
+            return self.x_start.copy()
         return perturbed_start(self.orbit.closed_loop.hybrid, self.x_start, sample.amplitude,
                                sample_rng(sample.seed, sample.amplitude, sample.index))
+
+    def disturbance(self, sample):
+        """The terrain or the push of ``sample`` (None for the basin study): the same for both
+        controllers.
+
+        Parameters
+        ----------
+        sample : Sample
+            The sample.
+
+        Returns
+        -------
+        walkbmi.hybrid.disturbance.Disturbance or None
+            From the sample's own generator (:func:`walkbmi.robustness.sample_rng`).
+
+        Examples
+        --------
+        >>> from walkbmi.control import xi0
+        >>> from walkbmi.robustness import Sample, Study, StudyContext
+        >>> context = StudyContext(orbit, {"xi_star": xi0(), "xi0": xi0()},
+        ...                        Study(n=1, steps=4, kind="terrain"))
+        >>> len(context.disturbance(Sample("xi0", 0.01, 0, 0)).tile_heights)
+        4
+        """
+        rng = sample_rng(sample.seed, sample.amplitude, sample.index)
+        if self.study.kind == "terrain":
+            return terrain_disturbance(sample.amplitude, self.study.steps, rng)
+        if self.study.kind == "push":
+            return push_disturbance(sample.amplitude, self.study.steps, self.orbit.durations,
+                                    rng)
+        return None
 
 
 _FALL_CAUSE = re.compile(r"^step \d+ phase (\d+): (.*) at t = [-+.\deE]+ s$")
 
 
-def outcome(trajectory, distances, steps: int) -> dict:
+def outcome(trajectory, distances, steps: int, converge: bool = True) -> dict:
     """Classify one walk: its outcome and its first failure.
 
     The first failure is the earliest in time: the first admissibility violation
     (``inadmissible``: with unilateral contacts it ended the walk, whose status is then
     ``"inadmissible"``; with bilateral contacts the walk carried on, so a later fall is not the
     cause), else the fall or the missed guard that ended the run, else a final section
-    distance above ``CONVERGENCE_RATIO`` times the initial one (``not converged``).
+    distance above ``CONVERGENCE_RATIO`` times the initial one (``not converged``; only when
+    ``converge``: the terrain and push studies ask a walk to survive, not to return).
 
     Parameters
     ----------
@@ -132,6 +169,8 @@ def outcome(trajectory, distances, steps: int) -> dict:
         Section distances at each crossing of S_{1->2}.
     steps : int
         The steps the walk had to complete.
+    converge : bool
+        Whether a success must end near the orbit.
 
     Returns
     -------
@@ -190,7 +229,7 @@ def outcome(trajectory, distances, steps: int) -> dict:
                    steps_survived=int(trajectory.steps_completed))
     else:
         ratio = d[-1] / d[0] if d and d[0] > 0 else np.inf
-        if ratio <= CONVERGENCE_RATIO:
+        if ratio <= CONVERGENCE_RATIO or not converge:
             row["outcome"] = "success"
         else:
             row.update(outcome="not converged", failure="not converged",
@@ -253,18 +292,20 @@ def run_sample(context: StudyContext, sample) -> dict:
     from walkbmi.hybrid.cycle import Trajectory
     t0 = time.perf_counter()
     x0 = context.start(sample)
+    disturbance = context.disturbance(sample)
     distances = []
     try:
         traj, distances = walk_from(context.orbit, context.rollout, x0,
                                     context.xis[sample.controller], context.study.steps,
-                                    bilateral=context.study.bilateral)
+                                    bilateral=context.study.bilateral, disturbance=disturbance)
     except lost_robot_errors() as exc:
         traj = Trajectory(status="fell", steps_completed=0,
                           reason=f"{type(exc).__name__}: {exc}")
     row = {"fingerprint": context.fingerprint, "controller": sample.controller,
            "amplitude": float(sample.amplitude), "index": int(sample.index),
            "seed": int(sample.seed), "steps": int(context.study.steps),
-           **outcome(traj, distances, context.study.steps),
+           **outcome(traj, distances, context.study.steps, context.study.converge),
+           "disturbance": "" if disturbance is None else disturbance.describe(),
            "seconds": time.perf_counter() - t0}
     return {k: row[k] for k in COLUMNS}
 

@@ -202,3 +202,84 @@ def perturbed_start(hybrid, x_start, amplitude: float, rng, max_tries: int = 200
             return x
     raise SamplingError(f"amplitude {amplitude} rad: no rate direction in {max_tries} draws "
                         "keeps the swing points on the ground from moving into it")
+
+
+def terrain_disturbance(h: float, steps: int, rng):
+    """Uneven ground for a walk of ``steps`` steps: tile heights drawn from U(-h, h).
+
+    Tile 0 (under the first stance foot) is at 0; the heel strike of step ``k`` lands on tile
+    ``k + 1`` (:class:`walkbmi.hybrid.disturbance.Disturbance`).
+
+    Parameters
+    ----------
+    h : float
+        Half-width of the heights (m, >= 0; 0 is the flat ground).
+    steps : int
+        Steps of the walk (one tile each).
+    rng : numpy.random.Generator
+        The sample's generator (:func:`sample_rng`).
+
+    Returns
+    -------
+    walkbmi.hybrid.disturbance.Disturbance
+
+    Examples
+    --------
+    >>> from walkbmi.robustness.sampler import sample_rng, terrain_disturbance
+    >>> d = terrain_disturbance(0.02, 5, sample_rng(0, 0.02, 0))
+    >>> len(d.tile_heights), bool(max(map(abs, d.tile_heights)) <= 0.02)
+    (5, True)
+    >>> terrain_disturbance(0.0, 5, sample_rng(0, 0.0, 0)).is_flat
+    True
+    """
+    from walkbmi.hybrid.disturbance import Disturbance
+
+    heights = rng.uniform(-h, h, int(steps)) if h > 0 else np.zeros(int(steps))
+    return Disturbance(tile_heights=tuple(heights))
+
+
+def push_disturbance(magnitude: float, steps: int, durations: dict, rng):
+    """One push of ``magnitude`` N s at a random instant of a random step of the first half.
+
+    The step is uniform in ``0 .. max(1, steps // 2) - 1`` (half the walk at least follows
+    the push); the phase is drawn with probability proportional to its nominal duration and
+    the instant uniformly in its first 90 % (a push the phase's guard outruns is given at the
+    next phase's start); the direction is uniform over
+    :data:`walkbmi.hybrid.disturbance.PUSH_DIRECTIONS`.
+
+    Parameters
+    ----------
+    magnitude : float
+        ``|P|`` (N s, >= 0; 0 is no push).
+    steps : int
+        Steps of the walk.
+    durations : dict
+        Nominal phase durations (s) by phase (the orbit's ``durations``).
+    rng : numpy.random.Generator
+        The sample's generator (:func:`sample_rng`).
+
+    Returns
+    -------
+    walkbmi.hybrid.disturbance.Disturbance
+
+    Examples
+    --------
+    >>> from walkbmi.robustness.sampler import push_disturbance, sample_rng
+    >>> d = push_disturbance(5.0, 10, {1: 0.1, 2: 0.3, 3: 0.1}, sample_rng(0, 5.0, 0))
+    >>> p = d.pushes[0]
+    >>> p.magnitude, p.step < 5, p.t < 0.9 * {1: 0.1, 2: 0.3, 3: 0.1}[p.phase]
+    (5.0, True, True)
+    """
+    from walkbmi.hybrid.disturbance import PUSH_DIRECTIONS, Disturbance, Push
+
+    phases = (1, 2, 3)
+    weights = np.array([float(durations[i]) for i in phases])
+    step = int(rng.integers(0, max(1, int(steps) // 2)))
+    phase = int(rng.choice(phases, p=weights / weights.sum()))
+    t = float(rng.uniform(0.0, 0.9 * float(durations[phase])))
+    names = sorted(PUSH_DIRECTIONS)
+    direction = names[int(rng.integers(0, len(names)))]
+    if magnitude <= 0:
+        return Disturbance()
+    impulse = tuple(magnitude * np.asarray(PUSH_DIRECTIONS[direction]))
+    return Disturbance(pushes=(Push(step, phase, t, impulse),))

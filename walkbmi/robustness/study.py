@@ -1,7 +1,18 @@
 """What a robustness study is: its settings, checked before any work, and its samples.
 
-A study compares controllers (``xi0`` and ``xi*``) on the same random starts: ``n`` samples
-per amplitude of a ladder, each walked ``steps`` steps. A :class:`Sample` is one
+A study compares controllers (``xi0`` and ``xi*``) on the same random disturbances: ``n``
+samples per amplitude of a ladder, each walked ``steps`` steps. Three kinds (:data:`KINDS`),
+with the same rows and JSON keys, amplitudes in each kind's own unit:
+
+* ``basin`` (rad): a random start off the orbit (:func:`walkbmi.robustness.perturbed_start`);
+  a success completes every step admissibly and converges back to the orbit;
+* ``terrain`` (m): from the orbit's start, every heel strike lands on a tile of height drawn
+  from U(-h, h) (:func:`walkbmi.robustness.sampler.terrain_disturbance`); a success completes
+  every step admissibly (the ground keeps disturbing the walk: no convergence is asked);
+* ``push`` (N s): from the orbit's start, one impulsive push of ``|P|`` on the torso at a random
+  instant of a random step of the walk's first half, in a random one of four directions
+  (:func:`walkbmi.robustness.sampler.push_disturbance`); a success completes every step
+  admissibly. A :class:`Sample` is one
 (controller, amplitude, index) cell; its random start depends only on ``(seed, amplitude,
 index)`` (:func:`walkbmi.robustness.sampler.sample_rng`), so the samples are independent
 tasks that can run in any order, alone or on many workers, with the same rows.
@@ -36,9 +47,49 @@ CONTACT_MODELS = {False: "unilateral: the first violation ends the walk",
                   True: "bilateral; violations reported, not enforced"}
 #: the version of the rows' columns (part of the fingerprint: rows of an older layout are
 #: refused, not mixed)
-ROWS_FORMAT = 2
+ROWS_FORMAT = 3
 #: the controllers, by the tag used in rows and JSON keys
 CONTROLLERS = ("xi_star", "xi0")
+
+
+@dataclass(frozen=True)
+class StudyKind:
+    """What one kind of study does to the walk, and in which unit its amplitudes are.
+
+    Parameters
+    ----------
+    name : str
+    unit : str
+        The amplitudes' unit.
+    amplitudes : tuple of float
+        The default ladder.
+    amplitude : str
+        What an amplitude is.
+    converge : bool
+        Whether a success must also come back to the orbit (final section distance at most
+        ``CONVERGENCE_RATIO`` times the first).
+    zero_allowed : bool
+        Whether amplitude 0 (the undisturbed walk, a reference cell) is a valid rung.
+    """
+
+    name: str
+    unit: str
+    amplitudes: tuple
+    amplitude: str
+    converge: bool
+    zero_allowed: bool
+
+
+#: the kinds of study (``walkbmi robustness --study``)
+KINDS = {
+    "basin": StudyKind("basin", "rad", DEFAULT_AMPLITUDES,
+                       "norm of the start's perturbation of the 11 angles (rates: "
+                       f"{RATE_FACTOR:g} times, rad/s)", True, False),
+    "terrain": StudyKind("terrain", "m", (0.005, 0.01, 0.02, 0.03),
+                         "half-width h of the tiles' heights, U(-h, h)", False, True),
+    "push": StudyKind("push", "N s", (1.0, 2.0, 5.0, 10.0),
+                      "impulse |P| of one push on the torso", False, True),
+}
 
 
 class StudyError(ValueError):
@@ -55,13 +106,17 @@ class StudyError(ValueError):
     """
 
 
-def parse_amplitudes(value) -> tuple:
+def parse_amplitudes(value, unit: str = "rad", zero_allowed: bool = False) -> tuple:
     """The amplitude ladder from ``"a1,a2,..."`` or a sequence of numbers, checked.
 
     Parameters
     ----------
     value : str or sequence of float
-        Comma-separated amplitudes (rad), or the numbers themselves.
+        Comma-separated amplitudes, or the numbers themselves.
+    unit : str
+        Their unit (for the messages).
+    zero_allowed : bool
+        Accept 0 (the undisturbed reference of the terrain and push studies).
 
     Returns
     -------
@@ -71,8 +126,8 @@ def parse_amplitudes(value) -> tuple:
     Raises
     ------
     StudyError
-        If an entry is not a number, not finite or not > 0, if one repeats, or if there is
-        none.
+        If an entry is not a number, not finite or not > 0 (>= 0 with ``zero_allowed``), if
+        one repeats, or if there is none.
 
     Examples
     --------
@@ -91,8 +146,9 @@ def parse_amplitudes(value) -> tuple:
             a = float(item)
         except (TypeError, ValueError):
             raise StudyError(f"amplitude {item!r} is not a number") from None
-        if not math.isfinite(a) or a <= 0:
-            raise StudyError(f"amplitude {a!r} must be finite and > 0 (rad)")
+        if not math.isfinite(a) or a < 0 or (a == 0 and not zero_allowed):
+            raise StudyError(f"amplitude {a!r} must be finite and {'>=' if zero_allowed else '>'}"
+                             f" 0 ({unit})")
         out.append(a)
     if not out:
         raise StudyError("no amplitudes given")
@@ -116,7 +172,8 @@ class Sample:
     controller : str
         ``"xi_star"`` or ``"xi0"``.
     amplitude : float
-        Norm of the angle perturbation (rad); the rates get ``RATE_FACTOR`` times it (rad/s).
+        In the study's unit (:data:`KINDS`): for the basin, the norm of the angle perturbation
+        (rad; the rates get ``RATE_FACTOR`` times it, rad/s).
     index : int
         The sample's number within its amplitude (0 .. n-1).
     seed : int
@@ -148,8 +205,8 @@ class Study:
     ----------
     n : int
         Samples per amplitude (and controller), >= 1.
-    amplitudes : str or sequence of float
-        The amplitude ladder (rad); see :func:`parse_amplitudes`.
+    amplitudes : str or sequence of float, optional
+        The amplitude ladder in the kind's unit (:func:`parse_amplitudes`); default the kind's.
     seed : int
         Seed of the random starts, >= 0.
     steps : int
@@ -159,6 +216,8 @@ class Study:
     bilateral : bool
         Hold the contacts and carry on past violations (recorded, not enforced); by default
         (unilateral) the first violation ends the walk.
+    kind : str
+        ``"basin"``, ``"terrain"`` or ``"push"`` (:data:`KINDS`).
 
     Raises
     ------
@@ -175,20 +234,29 @@ class Study:
     [('xi_star', 0.01, 0), ('xi0', 0.01, 0), ('xi_star', 0.01, 1)]
     >>> study.contact_model
     'unilateral: the first violation ends the walk'
+    >>> Study(kind="terrain").amplitudes, Study(kind="push").unit
+    ((0.005, 0.01, 0.02, 0.03), 'N s')
     """
 
     n: int = 32
-    amplitudes: tuple = DEFAULT_AMPLITUDES
+    amplitudes: tuple = None
     seed: int = 0
     steps: int = 100
     h: float = 1e-3
     bilateral: bool = False
+    kind: str = "basin"
 
     def __post_init__(self):
+        if self.kind not in KINDS:
+            raise StudyError(f"unknown study {self.kind!r}; the studies are "
+                             f"{', '.join(KINDS)}")
         object.__setattr__(self, "n", _whole("n (samples per amplitude)", self.n, 1))
         object.__setattr__(self, "steps", _whole("steps", self.steps, 1))
         object.__setattr__(self, "seed", _whole("seed", self.seed, 0))
-        object.__setattr__(self, "amplitudes", parse_amplitudes(self.amplitudes))
+        kind = KINDS[self.kind]
+        object.__setattr__(self, "amplitudes", parse_amplitudes(
+            kind.amplitudes if self.amplitudes is None else self.amplitudes, kind.unit,
+            kind.zero_allowed))
         h = float(self.h)
         if not (math.isfinite(h) and 0 < h <= 0.01):
             raise StudyError(f"h (integrator step) must be in (0, 0.01] s, got {self.h!r}")
@@ -196,6 +264,16 @@ class Study:
         if not isinstance(self.bilateral, (bool, np.bool_)):
             raise StudyError(f"bilateral must be True or False, got {self.bilateral!r}")
         object.__setattr__(self, "bilateral", bool(self.bilateral))
+
+    @property
+    def unit(self) -> str:
+        """The amplitudes' unit (``"rad"``, ``"m"``, ``"N s"``)."""
+        return KINDS[self.kind].unit
+
+    @property
+    def converge(self) -> bool:
+        """Whether a success must also come back to the orbit (the basin study)."""
+        return KINDS[self.kind].converge
 
     @property
     def contact(self) -> str:
@@ -260,5 +338,5 @@ class Study:
         settings = {"seed": self.seed, "steps": self.steps, "h": self.h, "xi_star": xi_hash,
                     "orbit": orbit_id, "rate_factor": RATE_FACTOR,
                     "convergence_ratio": CONVERGENCE_RATIO, "contact_model": self.contact_model,
-                    "rows_format": ROWS_FORMAT}
+                    "rows_format": ROWS_FORMAT, "kind": self.kind}
         return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
