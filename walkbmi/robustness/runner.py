@@ -40,7 +40,8 @@ OUTCOMES = ("success", "inadmissible", "fell", "missed guard", "not converged")
 COLUMNS = ("fingerprint", "controller", "amplitude", "index", "seed", "steps", "outcome",
            "status", "end_reason", "steps_completed", "steps_survived", "failure",
            "failure_quantity", "failure_value", "failure_limit", "failure_step", "failure_reason",
-           "initial_distance", "final_distance", "violations", "disturbance", "seconds")
+           "initial_distance", "final_distance", "violations", "disturbance", "push_direction",
+           "seconds")
 _SORT = ["amplitude", "index", "controller"]
 
 
@@ -306,6 +307,8 @@ def run_sample(context: StudyContext, sample) -> dict:
            "seed": int(sample.seed), "steps": int(context.study.steps),
            **outcome(traj, distances, context.study.steps, context.study.converge),
            "disturbance": "" if disturbance is None else disturbance.describe(),
+           "push_direction": disturbance.pushes[0].direction
+           if disturbance is not None and disturbance.pushes else "",
            "seconds": time.perf_counter() - t0}
     return {k: row[k] for k in COLUMNS}
 

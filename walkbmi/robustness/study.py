@@ -85,9 +85,9 @@ KINDS = {
     "basin": StudyKind("basin", "rad", DEFAULT_AMPLITUDES,
                        "norm of the start's perturbation of the 11 angles (rates: "
                        f"{RATE_FACTOR:g} times, rad/s)", True, False),
-    "terrain": StudyKind("terrain", "m", (0.005, 0.01, 0.02, 0.03),
+    "terrain": StudyKind("terrain", "m", (0.0005, 0.001, 0.002, 0.005, 0.01, 0.02),
                          "half-width h of the tiles' heights, U(-h, h)", False, True),
-    "push": StudyKind("push", "N s", (1.0, 2.0, 5.0, 10.0),
+    "push": StudyKind("push", "N s", (0.25, 0.5, 1.0, 2.0, 5.0, 10.0),
                       "impulse |P| of one push on the torso", False, True),
 }
 
@@ -235,7 +235,7 @@ class Study:
     >>> study.contact_model
     'unilateral: the first violation ends the walk'
     >>> Study(kind="terrain").amplitudes, Study(kind="push").unit
-    ((0.005, 0.01, 0.02, 0.03), 'N s')
+    ((0.0005, 0.001, 0.002, 0.005, 0.01, 0.02), 'N s')
     """
 
     n: int = 32

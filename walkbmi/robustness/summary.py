@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from walkbmi.robustness.study import CONTROLLERS, CONVERGENCE_RATIO
+from walkbmi.robustness.study import CONTROLLERS, CONVERGENCE_RATIO, KINDS
 
 #: the 97.5 % quantile of the standard normal distribution (two-sided 95 %)
 Z95 = 1.959963984540054
@@ -87,6 +87,11 @@ def basin_radius(amplitudes, fractions, level: float):
     return radius
 
 
+def _fraction(cell):
+    """Success fraction of a cell's rows (None for none)."""
+    return float((cell["outcome"] == "success").mean()) if len(cell) else None
+
+
 def summarize(rows, study) -> dict:
     """The study's JSON figures from its rows.
 
@@ -115,7 +120,9 @@ def summarize(rows, study) -> dict:
         ``r90_xi_star``, ``r90_xi0``, ``r50_xi_star``, ``r50_xi0`` (:func:`basin_radius`),
         ``n``, ``steps``, ``seed``, ``contact`` (``"unilateral"`` or ``"bilateral"``),
         ``contact_model`` (:attr:`Study.contact_model`), ``complete``,
-        ``seconds_per_sample`` (mean over the rows).
+        ``seconds_per_sample`` (mean over the rows), ``study`` (the kind), ``unit`` (the
+        amplitudes'), ``amplitude`` (what an amplitude is) and ``success_rule``; for a push
+        study, ``success_by_direction_c`` (direction -> fraction per amplitude).
 
     Examples
     --------
@@ -163,6 +170,10 @@ def summarize(rows, study) -> dict:
         out[f"mean_steps_survived_{c}"] = survived
         if study.bilateral:
             out[f"converged_bilateral_{c}"] = bilateral
+        if study.kind == "push" and "push_direction" in mine:
+            out[f"success_by_direction_{c}"] = {
+                d: [_fraction(group[group["amplitude"] == a]) for a in study.amplitudes]
+                for d, group in sorted(mine.groupby("push_direction")) if d}
         failed = mine[mine["outcome"] != "success"]
         reasons[c] = {f: int(v) for f, v in failed["failure"].value_counts().items()}
         outcomes[c] = per_amplitude
@@ -171,6 +182,11 @@ def summarize(rows, study) -> dict:
     for level, tag in ((0.9, "r90"), (0.5, "r50")):
         for c in CONTROLLERS:
             out[f"{tag}_{c}"] = basin_radius(study.amplitudes, out[f"success_{c}"], level)
+    kind = KINDS[study.kind]
+    rule = (f"every step completed and admissible, the final section distance at most "
+            f"{CONVERGENCE_RATIO:g} of the first" if kind.converge else
+            "every step completed and admissible (survival; no return to the orbit asked)")
+    out.update(study=study.kind, unit=kind.unit, amplitude=kind.amplitude, success_rule=rule)
     out.update(n=study.n, steps=study.steps, seed=study.seed, contact=study.contact,
                contact_model=study.contact_model,
                complete=complete,

@@ -1,4 +1,4 @@
-"""The basin figure of a robustness study: success against perturbation amplitude."""
+"""The figure of a robustness study: success against the disturbance's amplitude."""
 from __future__ import annotations
 
 import textwrap
@@ -7,10 +7,17 @@ from pathlib import Path
 from walkbmi.viz.figures import save_figure
 
 _STYLE = {"xi_star": ("xi*", "tab:blue", "o"), "xi0": ("xi0", "tab:orange", "s")}
+#: the title of each kind of study
+_TITLES = {"basin": "Basin of attraction", "terrain": "Uneven ground",
+           "push": "Pushes on the torso"}
 
 
 def robustness_figure(summary: dict, path) -> Path:
-    """Success fraction against amplitude (log x) per controller, with 95 % Wilson intervals.
+    """Success fraction against amplitude per controller, with 95 % Wilson intervals.
+
+    The x axis is logarithmic, or symmetric-logarithmic when the ladder has a 0 rung (the
+    undisturbed reference of a terrain or push study); its label is the study's amplitude and
+    unit (``summary["amplitude"]``, ``summary["unit"]``; a summary without them is a basin).
 
     The title carries the study's contact model (``summary["contact_model"]``): with unilateral
     contacts (the default) a walk ends at its first violated condition; with bilateral contacts
@@ -64,17 +71,26 @@ def robustness_figure(summary: dict, path) -> Path:
             pts = [(a * shift, f) for a, f in zip(amplitudes, loose) if f is not None]
             ax.plot(*zip(*pts), color=colour, ls="--", lw=1, marker=marker, mfc="none",
                     label=f"{label}: converged, violations ignored")
-    ax.set_xscale("log")
-    ax.set_xlim(min(amplitudes) / 1.5, max(amplitudes) * 1.5)
+    positive = [a for a in amplitudes if a > 0]
+    if len(positive) < len(amplitudes):  # a 0 rung: linear near 0, logarithmic beyond
+        ax.set_xscale("symlog", linthresh=min(positive) if positive else 1.0)
+        ax.set_xlim(-min(positive or [1.0]) / 2, max(amplitudes) * 1.5)
+    else:
+        ax.set_xscale("log")
+        ax.set_xlim(min(amplitudes) / 1.5, max(amplitudes) * 1.5)
     ax.set_xticks(amplitudes, [f"{a:g}" for a in amplitudes])
     ax.minorticks_off()
     ax.set_ylim(-0.03, 1.03)
-    ax.set_xlabel("perturbation amplitude a (rad; rates 10 a rad/s)")
+    kind = summary.get("study", "basin")
+    if "amplitude" in summary:
+        ax.set_xlabel(textwrap.fill(f"{summary['amplitude']} ({summary['unit']})", 70))
+    else:
+        ax.set_xlabel("perturbation amplitude a (rad; rates 10 a rad/s)")
     ax.set_ylabel("success fraction")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(title=f"n = {summary['n']}, {summary['steps']} steps, 95 % Wilson",
               loc="best", fontsize=8, title_fontsize=8)
-    ax.set_title("Basin of attraction, xi* vs xi0\n"
+    ax.set_title(f"{_TITLES.get(kind, kind)}, xi* vs xi0\n"
                  + textwrap.fill(f"contact: {summary['contact_model']}", 90), fontsize=8)
     fig.tight_layout()
     return save_figure(fig, path)
