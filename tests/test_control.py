@@ -67,10 +67,12 @@ def test_orbit_lies_on_the_section(orbit, model):
 
 @pytest.mark.slow
 def test_jacobian_matches_finite_differences(orbit, jac):
+    """At a random xi off xi0: A(xi0) is checked against the same finite differences by the
+    poincare stage of the design test (tests/test_design.py) and by notebook 04."""
     from walkbmi.poincare.orbit import fd_section_jacobian
 
     rng = np.random.default_rng(2)
-    for xi in (xi0(), xi0() + 0.1 * rng.normal(size=N_XI)):
+    for xi in (xi0() + 0.1 * rng.normal(size=N_XI),):
         A = jac.jacobian(xi)
         assert A.shape == (21, 21)
         Afd = fd_section_jacobian(orbit.closed_loop, orbit.x_star, xi)
