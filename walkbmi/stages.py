@@ -665,7 +665,8 @@ def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
 
 def robustness_stage(out: Path, data=None, n: int = 32, amplitudes=DEFAULT_AMPLITUDES,
                      seed: int = 0, n_steps: int = 100, xi_file=None, progress: bool = True,
-                     max_samples: int | None = None, bilateral: bool = False) -> dict:
+                     max_samples: int | None = None, bilateral: bool = False,
+                     workers: int | None = None, scheduler: str | None = None) -> dict:
     """Monte Carlo basin of attraction of xi* and xi0 (:mod:`walkbmi.robustness`).
 
     ``n`` random valid phase-1 starts per amplitude (the same for both controllers), each
@@ -675,7 +676,11 @@ def robustness_stage(out: Path, data=None, n: int = 32, amplitudes=DEFAULT_AMPLI
     not enforced; the summary then adds ``converged_bilateral_*``). The rows stream
     to ``robustness.parquet`` (a rerun resumes: finished samples are skipped; rows of other
     settings are refused). xi* is ``xi_file``, else ``out/xi_star.npz``, else the packaged
-    design. Writes ``robustness.json``, ``robustness.parquet`` and ``figures/robustness.png``.
+    design. The samples run as Dask tasks on a local cluster (one single-threaded worker
+    process per core, or ``workers``), on an existing cluster (``scheduler``, else the
+    environment's ``DASK_SCHEDULER_ADDRESS``), or one after the other in this process
+    (``workers=0``); the rows are the same (:func:`walkbmi.robustness.choose_executor`).
+    Writes ``robustness.json``, ``robustness.parquet`` and ``figures/robustness.png``.
 
     Parameters
     ----------
@@ -700,6 +705,12 @@ def robustness_stage(out: Path, data=None, n: int = 32, amplitudes=DEFAULT_AMPLI
     bilateral : bool
         Hold the contacts and carry on past violations (part of the study's fingerprint: rows
         of the other contact model are refused).
+    workers : int, optional
+        Worker processes of the local cluster (default: one per core); 0 = serial, in this
+        process (for debugging).
+    scheduler : str, optional
+        Address of an existing Dask scheduler (``dask scheduler``), e.g.
+        ``"tcp://127.0.0.1:8786"``; its workers must have walkbmi and the study's files.
 
     Returns
     -------
@@ -707,12 +718,14 @@ def robustness_stage(out: Path, data=None, n: int = 32, amplitudes=DEFAULT_AMPLI
         :func:`walkbmi.robustness.summarize`'s figures (with ``contact`` and
         ``contact_model``) and ``xi_file``, ``rows_file``,
         ``figure``, ``computed_samples`` (run by this call), ``reused_samples`` (found in the
-        rows file), ``seconds``.
+        rows file), ``executor`` (``kind``: ``"serial"``, ``"local"`` or ``"scheduler"``,
+        ``workers``, ``address``), ``seconds``.
 
     Raises
     ------
     walkbmi.robustness.StudyError
-        For settings that cannot be run (before any work), or a rows file of another study.
+        For settings that cannot be run (before any work), a rows file of another study, or a
+        scheduler address where none answers.
 
     Examples
     --------
@@ -729,24 +742,36 @@ def robustness_stage(out: Path, data=None, n: int = 32, amplitudes=DEFAULT_AMPLI
     """
     from walkbmi.control.params import xi0
     from walkbmi.model.numeric import BipedModel
-    from walkbmi.robustness import Study, StudyContext, run_study, summarize
+    from walkbmi.robustness import (ContextSpec, DaskMap, Study, StudyContext, choose_executor,
+                                    run_study, serial_map, summarize)
     from walkbmi.viz.robustness import robustness_figure
 
     study = Study(n=n, amplitudes=amplitudes, seed=seed, steps=n_steps, bilateral=bilateral)
+    executor = choose_executor(workers, scheduler)
     out = check_writable(out)
     t0 = time.perf_counter()
     model = BipedModel(data)
     orbit = _load_orbit_for(model, out)
     xi_star, xi_path = _load_xi_for(orbit, out, xi_file)
     context = StudyContext(orbit, {"xi_star": xi_star, "xi0": xi0()}, study)
-    rows, computed = run_study(context, out / ROBUSTNESS_ROWS_FILE, progress=progress,
-                               max_samples=max_samples)
+    orbit_path = out / ORBIT_FILE  # the file _load_orbit_for read, if it is there
+    spec = ContextSpec.describe(study, orbit_path if orbit_path.exists() else None, xi_path,
+                                data)
+    if executor.kind == "serial":
+        rows, computed = run_study(context, out / ROBUSTNESS_ROWS_FILE, progress=progress,
+                                   max_samples=max_samples, mapper=serial_map)
+        used = executor.summary()
+    else:
+        with DaskMap(spec, executor) as dask_map:
+            rows, computed = run_study(context, out / ROBUSTNESS_ROWS_FILE, progress=progress,
+                                       max_samples=max_samples, mapper=dask_map)
+            used = dask_map.summary()
     summary = summarize(rows, study)
     figure = robustness_figure(summary, out / ROBUSTNESS_FIGURE)
     summary.update(xi_file=str(xi_path), rows_file=str(out / ROBUSTNESS_ROWS_FILE),
                    figure=str(figure), computed_samples=computed,
                    reused_samples=sum(summary["samples_xi_star"]) + sum(summary["samples_xi0"])
-                   - computed, seconds=time.perf_counter() - t0)
+                   - computed, executor=used, seconds=time.perf_counter() - t0)
     write_json(out / summary_file("robustness"), summary)
     return summary
 
@@ -982,7 +1007,12 @@ STAGES = {s.name: s for s in (
                    Option("--steps", "n_steps", "steps of each walk (default %(default)s)",
                           type=int),
                    _xi_option("OUT/xi_star.npz, else the packaged design"),
-                   _bilateral_option())),
+                   _bilateral_option(),
+                   Option("--workers", "workers", "worker processes of the local Dask cluster "
+                          "(default: one per core; 0 = serial, in this process)", type=int),
+                   Option("--scheduler", "scheduler", "address of an existing Dask scheduler, "
+                          "e.g. tcp://127.0.0.1:8786 (default: $DASK_SCHEDULER_ADDRESS, else "
+                          "a local cluster)", type=str))),
     Stage("figures", "the reference figures of README from the packaged artifacts",
           figures_stage, uses_data=False, default_out=Path("figures"), in_design=False,
           log="progress",

@@ -9,8 +9,9 @@ sample and a :class:`StudyContext`, which is built once (per process, or per wor
 holds no per-sample state.
 
 :func:`run_study` maps :func:`run_sample` over the samples not yet in the rows file. The map
-is a plain loop (:func:`serial_map`); any callable with its signature can take its place
-(a Dask ``Client.map``, for instance) as long as it yields rows as samples finish.
+is a plain loop (:func:`serial_map`) or Dask tasks (:class:`walkbmi.robustness.DaskMap`, in
+:mod:`walkbmi.robustness.distributed`); any callable with their signature can take its place
+as long as it yields rows as samples finish.
 
 Rows file: the whole table is rewritten after each finished sample, sorted by sample, through
 :func:`walkbmi.io.atomic_write`. One file is always a complete, valid table (a killed run
@@ -269,6 +270,59 @@ def run_sample(context: StudyContext, sample) -> dict:
     return {k: row[k] for k in COLUMNS}
 
 
+def progress_bar(total: int, enabled: bool):
+    """A tqdm bar over ``total`` finished samples on stderr, or None when not ``enabled``.
+
+    Parameters
+    ----------
+    total : int
+        The samples to run.
+    enabled : bool
+        Whether to show one.
+
+    Returns
+    -------
+    tqdm.tqdm or None
+        The bar (the caller closes it); advance it with :func:`advance_bar`.
+
+    Examples
+    --------
+    >>> from walkbmi.robustness.runner import progress_bar
+    >>> print(progress_bar(3, enabled=False))
+    None
+    """
+    if not enabled:
+        return None
+    import sys
+
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc="robustness", unit="sample", file=sys.stderr)
+
+
+def advance_bar(bar, sample, row: dict) -> None:
+    """Count one finished sample on ``bar`` (None: nothing), showing its amplitude and outcome.
+
+    Parameters
+    ----------
+    bar : tqdm.tqdm or None
+        From :func:`progress_bar`.
+    sample : Sample
+        The sample that finished.
+    row : dict
+        Its row.
+
+    Examples
+    --------
+    >>> from walkbmi.robustness import Sample
+    >>> from walkbmi.robustness.runner import advance_bar
+    >>> advance_bar(None, Sample("xi0", 0.01, 0, 0), {"outcome": "success"})
+    """
+    if bar is not None:
+        bar.set_postfix(amplitude=sample.amplitude, last=row["outcome"])
+        bar.update(1)
+
+
 def serial_map(context: StudyContext, samples, progress: bool = False):
     """Run the samples one after the other in this process, yielding each row when done.
 
@@ -284,7 +338,7 @@ def serial_map(context: StudyContext, samples, progress: bool = False):
     Yields
     ------
     dict
-        The row of each sample, in the order of ``samples``.
+        The row of each sample (:func:`run_sample`), in the order of ``samples``.
 
     Examples
     --------
@@ -294,16 +348,11 @@ def serial_map(context: StudyContext, samples, progress: bool = False):
     >>> [row["controller"] for row in serial_map(context, [Sample("xi0", 0.01, 0, 0)])]
     ['xi0']
     """
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=len(samples), desc="robustness", unit="sample")
+    bar = progress_bar(len(samples), progress)
     try:
         for sample in samples:
             row = run_sample(context, sample)
-            if bar is not None:
-                bar.set_postfix(amplitude=sample.amplitude, last=row["outcome"])
-                bar.update(1)
+            advance_bar(bar, sample, row)
             yield row
     finally:
         if bar is not None:
@@ -407,13 +456,20 @@ def run_study(context: StudyContext, rows_path, progress: bool = False,
         Stop after this many new samples (as if the run were killed there).
     mapper : callable
         ``mapper(context, samples, progress=...)`` yielding a row per finished sample, in any
-        order (:func:`serial_map`).
+        order: :func:`serial_map`, or a :class:`walkbmi.robustness.DaskMap`.
 
     Returns
     -------
     tuple
         ``(rows, computed)``: the table (pandas.DataFrame, every row in the file) and how many
         samples this call ran.
+
+    Raises
+    ------
+    StudyError
+        If the rows file holds another study's rows (:func:`read_rows`), or a row comes back
+        with another fingerprint or for a sample that was not asked for (a worker that built
+        another context), or twice.
 
     Examples
     --------
@@ -435,7 +491,14 @@ def run_study(context: StudyContext, rows_path, progress: bool = False,
         pending = pending[:max_samples]
     table = rows.to_dict("records")
     computed = 0
+    expected = {s.key for s in pending}
     for row in mapper(context, pending, progress=progress):
+        key = (row["controller"], row["amplitude"], row["index"])
+        if row["fingerprint"] != context.fingerprint or key not in expected:
+            raise StudyError(f"a row for {key} with fingerprint {row['fingerprint']} is not one "
+                             f"this study ({context.fingerprint}) asked for, or came twice: "
+                             "did a worker build the study from other files?")
+        expected.discard(key)
         table.append(row)
         computed += 1
         rows = write_rows(rows_path, table)
