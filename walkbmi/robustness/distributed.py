@@ -28,6 +28,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
+import re
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +40,8 @@ from walkbmi.robustness.study import Study, StudyError
 SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
 #: seconds to wait for a scheduler before giving up on its address
 CONNECT_TIMEOUT_S = 5.0
+#: a scheduler address: [protocol://]host:port (a host name, an IPv4 or a bracketed IPv6)
+_ADDRESS = re.compile(r"^([a-z][a-z0-9+.-]*://)?(\[[0-9a-fA-F:.]+\]|[^\s:/\[\]]+):\d{1,5}$")
 #: the kinds of :class:`Executor`
 EXECUTOR_KINDS = ("serial", "local", "scheduler")
 
@@ -204,6 +207,8 @@ class ContextSpec:
 
 _CONTEXTS: dict = {}
 _CONTEXTS_LOCK = threading.Lock()
+#: how many contexts this process has built, by spec digest (a worker should build each once)
+BUILDS: dict = {}
 
 
 def context_for(spec: ContextSpec) -> StudyContext:
@@ -229,6 +234,7 @@ def context_for(spec: ContextSpec) -> StudyContext:
     with _CONTEXTS_LOCK:  # the plugin's setup thread and a task may ask at once
         if spec.digest not in _CONTEXTS:
             _CONTEXTS[spec.digest] = spec.build()
+            BUILDS[spec.digest] = BUILDS.get(spec.digest, 0) + 1
         return _CONTEXTS[spec.digest]
 
 
@@ -319,7 +325,8 @@ def choose_executor(workers=None, scheduler=None, environ=None) -> Executor:
     Raises
     ------
     StudyError
-        If ``workers`` is not an integer >= 0, or both a scheduler and ``workers`` are given.
+        If ``workers`` is not an integer >= 0, if both a scheduler and ``workers`` are given,
+        or if the address is not ``[PROTOCOL://]HOST:PORT``.
 
     Examples
     --------
@@ -328,6 +335,10 @@ def choose_executor(workers=None, scheduler=None, environ=None) -> Executor:
     ('serial', {'kind': 'local', 'workers': 2, 'address': None})
     >>> choose_executor(environ={"DASK_SCHEDULER_ADDRESS": "tcp://10.0.0.5:8786"}).address
     'tcp://10.0.0.5:8786'
+    >>> choose_executor(scheduler="10.0.0.5")
+    Traceback (most recent call last):
+    ...
+    walkbmi.robustness.study.StudyError: scheduler address '10.0.0.5' is not of the form [PROTOCOL://]HOST:PORT, e.g. tcp://127.0.0.1:8786
     >>> choose_executor(2, "tcp://10.0.0.5:8786")
     Traceback (most recent call last):
     ...
@@ -347,8 +358,9 @@ def choose_executor(workers=None, scheduler=None, environ=None) -> Executor:
         scheduler = environ.get(SCHEDULER_ENV) or None
     if scheduler is not None:
         scheduler = str(scheduler).strip()
-        if not scheduler:
-            raise StudyError("--scheduler needs an address, e.g. tcp://127.0.0.1:8786")
+        if not _ADDRESS.match(scheduler):
+            raise StudyError(f"scheduler address {scheduler!r} is not of the form "
+                             "[PROTOCOL://]HOST:PORT, e.g. tcp://127.0.0.1:8786")
         return Executor("scheduler", None, scheduler)
     return Executor("local", workers or default_workers())
 
@@ -405,7 +417,7 @@ class DaskMap:
         address = self.executor.address
         try:
             self.client = Client(address, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:
             raise StudyError(f"no Dask scheduler answered at {address} within "
                              f"{CONNECT_TIMEOUT_S:g} s ({type(exc).__name__}); start one with "
                              "`dask scheduler` and workers with `dask worker ADDRESS`") from None
@@ -418,7 +430,7 @@ class DaskMap:
 
             workers = max(1, min(self.executor.workers, n_samples))
             self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
-                                         processes=True, dashboard_address=None,
+                                         processes=True, dashboard_address=":0",
                                          silence_logs=logging.ERROR)
             self.client = Client(self._cluster, set_as_default=False)
         client = self._connect()
