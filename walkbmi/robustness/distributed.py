@@ -523,8 +523,13 @@ class DaskMap:
         >>> from walkbmi.robustness import ContextSpec, DaskMap, Executor, Study
         >>> DaskMap(ContextSpec.describe(Study(n=1)), Executor("local", 2)).close()
         """
-        client, cluster = self.client, self._cluster
-        self._cluster = None
+        client, cluster, plugin = self.client, self._cluster, self._plugin
+        self._cluster = self._plugin = None
+        if client is not None and plugin is not None and cluster is None:
+            try:  # a long-lived cluster: leave no plugin of this map behind
+                client.unregister_worker_plugin(plugin)
+            except Exception:  # noqa: BLE001 - the cluster may be gone already; nothing to undo
+                pass
         if self._own:
             self.client = None
             if client is not None:

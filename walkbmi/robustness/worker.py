@@ -12,6 +12,7 @@ rest of :mod:`walkbmi.robustness` imports it only when a Dask map is opened.
 from __future__ import annotations
 
 import asyncio
+import uuid
 
 from distributed import WorkerPlugin, get_worker
 
@@ -38,9 +39,11 @@ class StudyPlugin(WorkerPlugin):
 
     def __init__(self, spec):
         self.spec = spec
-        self.name = f"walkbmi-study-{spec.digest}"
+        # one name per map: two clients running the same study on one cluster do not
+        # unregister each other's plugin (the context cache is shared by spec, in each process)
+        self.name = f"walkbmi-study-{spec.digest}-{uuid.uuid4().hex[:8]}"
 
-    async def setup(self, worker):
+    async def setup(self, worker) -> None:
         """Build the context in a thread, so the worker keeps answering the scheduler.
 
         Parameters
@@ -48,9 +51,11 @@ class StudyPlugin(WorkerPlugin):
         worker : distributed.Worker
             The worker (unused: the context is cached per process).
 
-        Returns
-        -------
-        None
+        Examples
+        --------
+        Dask calls it on each worker (``Client.register_plugin``):
+
+        >>> client.register_plugin(StudyPlugin(spec))                     # doctest: +SKIP
         """
         await asyncio.get_running_loop().run_in_executor(None, context_for, self.spec)
 
