@@ -7,6 +7,7 @@ takes seconds); the command-line test starts its own, as a user's run does.
 """
 import contextlib
 import json
+import multiprocessing
 import os
 import signal
 import socket
@@ -129,6 +130,25 @@ def test_a_study_survives_a_killed_worker(context, dask_map, serial_rows, client
     assert pids[killed[0]] not in client.run(os.getpid).values()
 
 
+def test_ctrl_c_closes_the_cluster_the_study_started(context, spec, tmp_path):
+    """A map that starts its own LocalCluster closes it (worker processes gone) on Ctrl-C."""
+    before = set(multiprocessing.active_children())
+    path = tmp_path / "rows.parquet"
+    with pytest.raises(KeyboardInterrupt):
+        with DaskMap(spec, Executor("local", 1)) as own:
+            def interrupted(context, samples, progress=False):
+                with contextlib.closing(own(context, samples, progress)) as rows:
+                    for row in rows:
+                        assert set(multiprocessing.active_children()) - before  # it runs
+                        raise KeyboardInterrupt
+                        yield row
+
+            run_study(context, path, mapper=interrupted)
+    assert own.client is None and own._cluster is None
+    assert not set(multiprocessing.active_children()) - before
+    assert len(read_rows(path, context.fingerprint)) == 0
+
+
 def test_no_scheduler_at_the_address_is_a_clear_error_within_seconds(spec):
     with socket.socket() as s:  # a port where nothing listens
         s.bind(("127.0.0.1", 0))
@@ -192,7 +212,9 @@ def test_rows_of_another_context_are_refused(context, tmp_path):
 def test_cli_on_a_local_cluster_one_json_line_and_the_executor(capfd, tmp_path, serial_rows):
     argv = ["robustness", "--out", str(tmp_path), "--n", "3", "--amplitudes", "0.005,0.02",
             "--steps", "2", "--workers", "2", "--json"]
+    before = set(multiprocessing.active_children())
     assert main(argv) == 0
+    assert not set(multiprocessing.active_children()) - before  # its cluster is closed
     out, err = capfd.readouterr()  # the file descriptors: worker processes write there too
     lines = out.strip().splitlines()
     assert len(lines) == 1, out

@@ -107,11 +107,8 @@ class ContextSpec:
     --------
     >>> from walkbmi.robustness import ContextSpec, Study
     >>> spec = ContextSpec.describe(Study(n=1, steps=1))
-    >>> spec.orbit_file is None, len(spec.digest)
-    (True, 16)
-    >>> context = spec.build()
-    >>> context.study.steps, sorted(context.xis)
-    (1, ['xi0', 'xi_star'])
+    >>> spec.orbit_file is None, len(spec.digest), len(spec.sha256)
+    (True, 16, 3)
     """
 
     study: Study
@@ -179,8 +176,9 @@ class ContextSpec:
         Examples
         --------
         >>> from walkbmi.robustness import ContextSpec, Study
-        >>> ContextSpec.describe(Study(n=1)).build().x_start.shape
-        (28,)
+        >>> context = ContextSpec.describe(Study(n=1, steps=1)).build()
+        >>> context.study.steps, sorted(context.xis), context.x_start.shape
+        (1, ['xi0', 'xi_star'], (28,))
         """
         from walkbmi.control.params import xi0
         from walkbmi.control.xifile import load_xi
