@@ -162,6 +162,18 @@ def test_no_scheduler_at_the_address_is_a_clear_error_within_seconds(spec):
     assert time.perf_counter() - t0 < 10
 
 
+def test_a_scheduler_without_workers_is_a_clear_error(spec, monkeypatch):
+    from distributed import LocalCluster
+
+    monkeypatch.setattr(dist, "WORKERS_TIMEOUT_S", 1.0)
+    with LocalCluster(n_workers=0, dashboard_address=":0", silence_logs=50) as bare:
+        t0 = time.perf_counter()
+        with pytest.raises(StudyError, match="has no workers"):
+            with DaskMap(spec, choose_executor(scheduler=bare.scheduler_address)):
+                pass
+        assert time.perf_counter() - t0 < 10
+
+
 @pytest.mark.parametrize("workers, scheduler, environ, expected", [
     (0, None, {"DASK_SCHEDULER_ADDRESS": "tcp://h:1"}, ("serial", 1, None)),
     (3, None, {"DASK_SCHEDULER_ADDRESS": "tcp://h:1"}, ("local", 3, None)),

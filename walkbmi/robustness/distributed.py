@@ -40,6 +40,8 @@ from walkbmi.robustness.study import Study, StudyError
 SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
 #: seconds to wait for a scheduler before giving up on its address
 CONNECT_TIMEOUT_S = 5.0
+#: seconds to wait for a scheduler's first worker before giving up (a batch queue may be slow)
+WORKERS_TIMEOUT_S = 60.0
 #: a scheduler address: [protocol://]host:port (a host name, an IPv4 or a bracketed IPv6)
 _ADDRESS = re.compile(r"^([a-z][a-z0-9+.-]*://)?(\[[0-9a-fA-F:.]+\]|[^\s:/\[\]]+):\d{1,5}$")
 #: the kinds of :class:`Executor`
@@ -373,7 +375,8 @@ class DaskMap:
     executor : Executor
         ``"local"`` (a ``LocalCluster`` of ``executor.workers`` single-threaded processes,
         started on the first map and closed with this object) or ``"scheduler"`` (connects on
-        entry: a wrong address fails within :data:`CONNECT_TIMEOUT_S`).
+        entry: a wrong address fails within :data:`CONNECT_TIMEOUT_S`, a scheduler without
+        workers within :data:`WORKERS_TIMEOUT_S`).
     client : distributed.Client, optional
         An open client to use instead (not closed here; for tests and notebooks).
 
@@ -419,6 +422,13 @@ class DaskMap:
             raise StudyError(f"no Dask scheduler answered at {address} within "
                              f"{CONNECT_TIMEOUT_S:g} s ({type(exc).__name__}); start one with "
                              "`dask scheduler` and workers with `dask worker ADDRESS`") from None
+        try:  # tasks on a cluster without workers would wait forever
+            self.client.wait_for_workers(1, timeout=WORKERS_TIMEOUT_S)
+        except (TimeoutError, OSError):
+            self.close()
+            raise StudyError(f"the Dask scheduler at {address} has no workers (none joined "
+                             f"within {WORKERS_TIMEOUT_S:g} s); start some with `dask worker "
+                             f"{address}`") from None
         return self.client
 
     def _start(self, n_samples: int):
