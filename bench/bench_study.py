@@ -13,7 +13,9 @@ orbit and xi*. The same study (a 2-amplitude ladder, unilateral contacts) runs
 Both write the rows file after every sample, as ``walkbmi robustness`` does, and their rows are
 checked equal (timing aside). Reported: the throughput ratio (serial wall time / Dask wall
 time) and the scheduling overhead, ``W * wall / sum(task seconds) - 1`` (the time the workers
-were not walking; the task seconds are the rows' own ``seconds``).
+were not walking; the task seconds are the rows' own ``seconds``), and the CPU time of each
+side: on a shared machine the other processes' load shows as fewer cores busy than workers
+(``cpu_available``) and as longer tasks, not as more CPU per task.
 
 Goals (issue 13): >= 1.8x the serial throughput with 2 workers on 2 cores; overhead <= 5 %.
 The last stdout line is one JSON object.
@@ -55,9 +57,9 @@ def main(n: int = 16, steps: int = 20, workers: int = 2) -> dict:
 
     context = spec.build()
     run_sample(context, warm_up)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     serial, _ = run_study(context, tmp / "serial.parquet", mapper=serial_map)
-    serial_wall = time.perf_counter() - t0
+    serial_wall, serial_cpu = time.perf_counter() - t0, time.process_time() - c0
 
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                       dashboard_address=":0", silence_logs=logging.ERROR) as cluster, \
@@ -65,9 +67,12 @@ def main(n: int = 16, steps: int = 20, workers: int = 2) -> dict:
             DaskMap(spec, Executor("local", workers), client=client) as dask_map:
         dask_map._start(len(study.samples()))  # the plugin: every worker builds its context
         client.run(_warm, spec, warm_up)
-        t0 = time.perf_counter()
+        cpu0 = client.run(time.process_time)
+        t0, c0 = time.perf_counter(), time.process_time()
         rows, _ = run_study(context, tmp / "dask.parquet", mapper=dask_map)
-        dask_wall = time.perf_counter() - t0
+        dask_wall, client_cpu = time.perf_counter() - t0, time.process_time() - c0
+        cpu1 = client.run(time.process_time)
+        worker_cpu = sum(cpu1[w] - cpu0[w] for w in cpu1)
 
     cols = [c for c in rows.columns if c != "seconds"]
     pd.testing.assert_frame_equal(rows[cols], serial[cols])
@@ -79,6 +84,9 @@ def main(n: int = 16, steps: int = 20, workers: int = 2) -> dict:
            "overhead": workers * dask_wall / task_s - 1,
            "mean_task_s_serial": float(serial["seconds"].mean()),
            "mean_task_s_dask": float(rows["seconds"].mean()), "rows_equal": True,
+           "serial_cpu_s": serial_cpu, "dask_worker_cpu_s": worker_cpu,
+           "dask_client_cpu_s": client_cpu,
+           "cpu_available": (worker_cpu + client_cpu) / dask_wall,
            "cores": os.cpu_count(), "load_average_1min": [load_before, os.getloadavg()[0]]}
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"load average {load_before:.2f} before, {os.getloadavg()[0]:.2f} after (shared: "
@@ -89,6 +97,9 @@ def main(n: int = 16, steps: int = 20, workers: int = 2) -> dict:
     print(f"scheduling overhead {100 * out['overhead']:.1f} % of the task time (goal <= "
           f"{100 * GOAL_OVERHEAD:.0f} %); mean task {out['mean_task_s_serial']:.3f} s serial, "
           f"{out['mean_task_s_dask']:.3f} s on the cluster; rows equal")
+    print(f"CPU: serial {serial_cpu:.2f} s; cluster {worker_cpu:.2f} s in the workers + "
+          f"{client_cpu:.2f} s in this process (scheduler, client, rows file): "
+          f"{out['cpu_available']:.2f} cores busy of {workers} + 1 processes")
     print(json.dumps(out))
     return out
 
