@@ -740,23 +740,21 @@ def robustness_stage(out: Path, data=None, n: int = 32, amplitudes=DEFAULT_AMPLI
     ...     print(exc)
     amplitude 0.0 must be finite and > 0 (rad)
     """
-    from walkbmi.control.params import xi0
-    from walkbmi.model.numeric import BipedModel
-    from walkbmi.robustness import (ContextSpec, DaskMap, Study, StudyContext, choose_executor,
-                                    run_study, serial_map, summarize)
+    from walkbmi.control.xifile import default_xi_path
+    from walkbmi.robustness import (ContextSpec, DaskMap, Study, choose_executor, run_study,
+                                    serial_map, summarize)
     from walkbmi.viz.robustness import robustness_figure
 
     study = Study(n=n, amplitudes=amplitudes, seed=seed, steps=n_steps, bilateral=bilateral)
     executor = choose_executor(workers, scheduler)
     out = check_writable(out)
     t0 = time.perf_counter()
-    model = BipedModel(data)
-    orbit = _load_orbit_for(model, out)
-    xi_star, xi_path = _load_xi_for(orbit, out, xi_file)
-    context = StudyContext(orbit, {"xi_star": xi_star, "xi0": xi0()}, study)
-    orbit_path = out / ORBIT_FILE  # the file _load_orbit_for read, if it is there
+    # the files of _load_orbit_for and _load_xi_for; the workers build the same context
+    orbit_path, xi_path = out / ORBIT_FILE, Path(xi_file) if xi_file else out / XI_FILE
+    xi_path = xi_path if xi_file or xi_path.exists() else Path(default_xi_path())
     spec = ContextSpec.describe(study, orbit_path if orbit_path.exists() else None, xi_path,
                                 data)
+    context = spec.build()
     if executor.kind == "serial":
         rows, computed = run_study(context, out / ROBUSTNESS_ROWS_FILE, progress=progress,
                                    max_samples=max_samples, mapper=serial_map)

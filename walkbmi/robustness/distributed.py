@@ -140,6 +140,11 @@ class ContextSpec:
             Paths made absolute (a worker may run in another folder); a path that is the
             packaged file is recorded as None.
 
+        Raises
+        ------
+        StudyError
+            If a file is not there.
+
         Examples
         --------
         >>> from walkbmi.control import default_xi_path
@@ -151,6 +156,8 @@ class ContextSpec:
         for kind, path in (("orbit", orbit_file), ("xi", xi_file), ("data", data)):
             packaged = _packaged(kind).resolve()
             resolved = packaged if path is None else Path(path).resolve()
+            if not resolved.is_file():
+                raise StudyError(f"{kind} file {path} not found")
             files.append((None if resolved == packaged else str(resolved), resolved))
         return cls(study, *(f for f, _ in files),
                    sha256=tuple(file_sha256(p) for _, p in files))
