@@ -210,6 +210,8 @@ def test_a_worker_with_other_files_refuses_to_build(tmp_path):
     xi.unlink()
     with pytest.raises(StudyError, match="not found"):
         spec.build()
+    with pytest.raises(StudyError, match=f"xi file {xi} not found"):
+        ContextSpec.describe(Study(n=1, steps=1), xi_file=xi)
 
 
 def test_rows_of_another_context_are_refused(context, tmp_path):
