@@ -6,8 +6,9 @@ orbit and xi*. The same study (a 2-amplitude ladder, unilateral contacts) runs
 
 1. serially in this process (:func:`walkbmi.robustness.serial_map`), after one warm-up sample
    so that loading the compiled rollout is not counted;
-2. on a ``LocalCluster`` of ``W`` single-threaded worker processes
-   (:class:`walkbmi.robustness.DaskMap`), after the worker plugin has built each worker's
+2. on a ``LocalCluster`` of ``W`` single-threaded worker processes with the settings of the
+   study's own (:data:`walkbmi.robustness.distributed.LOCAL_CLUSTER_CONFIG`;
+   :class:`walkbmi.robustness.DaskMap`), after the worker plugin has built each worker's
    context and each worker has walked one warm-up sample (the cluster's start is not counted).
 
 Both write the rows file after every sample, as ``walkbmi robustness`` does, and their rows are
@@ -35,6 +36,7 @@ import pandas as pd
 
 from walkbmi.robustness import (ContextSpec, DaskMap, Executor, Study, context_for, run_sample,
                                 run_study, serial_map)
+from walkbmi.robustness.distributed import LOCAL_CLUSTER_CONFIG
 
 GOAL_SPEEDUP = 1.8
 GOAL_OVERHEAD = 0.05
@@ -47,6 +49,7 @@ def _warm(spec, sample):
 
 
 def main(n: int = 16, steps: int = 20, workers: int = 2) -> dict:
+    import dask
     from distributed import Client, LocalCluster
 
     study = Study(n=n, amplitudes=(0.0025, 0.005), steps=steps)
@@ -61,8 +64,9 @@ def main(n: int = 16, steps: int = 20, workers: int = 2) -> dict:
     serial, _ = run_study(context, tmp / "serial.parquet", mapper=serial_map)
     serial_wall, serial_cpu = time.perf_counter() - t0, time.process_time() - c0
 
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                      dashboard_address=":0", silence_logs=logging.ERROR) as cluster, \
+    with dask.config.set(LOCAL_CLUSTER_CONFIG), \
+            LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                         dashboard_address=":0", silence_logs=logging.ERROR) as cluster, \
             Client(cluster, set_as_default=False) as client, \
             DaskMap(spec, Executor("local", workers), client=client) as dask_map:
         dask_map._start(len(study.samples()))  # the plugin: every worker builds its context

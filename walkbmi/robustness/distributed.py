@@ -44,6 +44,11 @@ CONNECT_TIMEOUT_S = 5.0
 WORKERS_TIMEOUT_S = 60.0
 #: a scheduler address: [protocol://]host:port (a host name, an IPv4 or a bracketed IPv6)
 _ADDRESS = re.compile(r"^([a-z][a-z0-9+.-]*://)?(\[[0-9a-fA-F:.]+\]|[^\s:/\[\]]+):\d{1,5}$")
+#: Dask settings of the local cluster the study starts: no statistical profiler (a few % of
+#: each task's CPU, for a dashboard that needs bokeh) and a slower system monitor (its idle
+#: CPU competes with the workers on a small machine)
+LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
+                        "distributed.admin.system-monitor.interval": "2s"}
 #: the kinds of :class:`Executor`
 EXECUTOR_KINDS = ("serial", "local", "scheduler")
 
@@ -441,12 +446,14 @@ class DaskMap:
     def _start(self, n_samples: int):
         """The client, starting the local cluster (at most one worker per sample) if need be."""
         if self.client is None and self.executor.kind == "local":
+            import dask
             from distributed import Client, LocalCluster
 
             workers = max(1, min(self.executor.workers, n_samples))
-            self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
-                                         processes=True, dashboard_address=":0",
-                                         silence_logs=logging.ERROR)
+            with dask.config.set(LOCAL_CLUSTER_CONFIG):  # the nannies pass it to the workers
+                self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                                             processes=True, dashboard_address=":0",
+                                             silence_logs=logging.ERROR)
             self.client = Client(self._cluster, set_as_default=False)
         client = self._connect()
         if self._plugin is None:
