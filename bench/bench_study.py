@@ -16,7 +16,8 @@ checked equal (timing aside). Reported: the throughput ratio (serial wall time /
 time) and the scheduling overhead, ``W * wall / sum(task seconds) - 1`` (the time the workers
 were not walking; the task seconds are the rows' own ``seconds``), and the CPU time of each
 side: on a shared machine the other processes' load shows as fewer cores busy than workers
-(``cpu_available``) and as longer tasks, not as more CPU per task.
+(``cpu_available``) and as longer tasks, not as more CPU per task; ``cpu_bound_speedup``,
+``W * serial CPU / cluster CPU``, is the speedup that ``W`` free cores would allow.
 
 Goals (issue 13): >= 1.8x the serial throughput with 2 workers on 2 cores; overhead <= 5 %.
 The last stdout line is one JSON object.
@@ -91,6 +92,7 @@ def main(n: int = 16, steps: int = 20, workers: int = 2) -> dict:
            "serial_cpu_s": serial_cpu, "dask_worker_cpu_s": worker_cpu,
            "dask_client_cpu_s": client_cpu,
            "cpu_available": (worker_cpu + client_cpu) / dask_wall,
+           "cpu_bound_speedup": workers * serial_cpu / (worker_cpu + client_cpu),
            "cores": os.cpu_count(), "load_average_1min": [load_before, os.getloadavg()[0]]}
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"load average {load_before:.2f} before, {os.getloadavg()[0]:.2f} after (shared: "
@@ -103,7 +105,8 @@ def main(n: int = 16, steps: int = 20, workers: int = 2) -> dict:
           f"{out['mean_task_s_dask']:.3f} s on the cluster; rows equal")
     print(f"CPU: serial {serial_cpu:.2f} s; cluster {worker_cpu:.2f} s in the workers + "
           f"{client_cpu:.2f} s in this process (scheduler, client, rows file): "
-          f"{out['cpu_available']:.2f} cores busy of {workers} + 1 processes")
+          f"{out['cpu_available']:.2f} cores busy of {workers} + 1 processes; with {workers} "
+          f"free cores the speedup would be at most {out['cpu_bound_speedup']:.2f}x")
     print(json.dumps(out))
     return out
 

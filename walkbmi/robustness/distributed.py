@@ -527,8 +527,9 @@ class DaskMap:
         by_future = dict(zip(futures, samples))
         bar = progress_bar(len(samples), progress)
         try:
-            for future in as_completed(futures, loop=client.loop):
-                row = future.result()  # a task's error is raised here, with its traceback
+            # results gathered by the client's event loop as they come (no round trip per
+            # row from this thread); a task's error is raised here, with its traceback
+            for future, row in as_completed(futures, loop=client.loop, with_results=True):
                 advance_bar(bar, by_future.pop(future), row)
                 yield row
         finally:
