@@ -118,3 +118,23 @@ def test_a_zero_push_walks_like_the_undisturbed_walk(walks):
     _, _, fast = walks["push"]
     flat = walks["flat"]
     np.testing.assert_allclose(fast.final_state(), flat.final_state(), atol=1e-9)
+
+
+def test_a_push_the_foot_cannot_carry_ends_the_walk_at_the_push(orbit):
+    """Its contact impulse, spread over the push's 0.1 s, on top of the wrench before it: a
+    sideways 20 N s on a flat foot without ankle roll tips the foot (CoP outside)."""
+    from walkbmi.control.rollout import Rollout
+    from walkbmi.control.xifile import default_xi_path, load_xi
+    from walkbmi.validation import orbit_start
+
+    xi = load_xi(default_xi_path(), orbit)
+    rollout = Rollout(orbit.closed_loop)
+    for magnitude, ends in ((20.0, True), (0.2, False)):
+        d = Disturbance(pushes=(Push(0, 2, 0.1, (magnitude, 0.0, 0.0)),))
+        traj = rollout.simulate(orbit_start(orbit), xi, 1, disturbance=d)
+        assert traj.pushes[0].mean_wrench is not None
+        pushed = [v for v in traj.violations if v.quantity.startswith("push ")]
+        assert bool(pushed) == ends, (magnitude, traj.reason)
+        if ends:
+            assert traj.status == "inadmissible" and "push cop_margin_m" in traj.reason
+            assert pushed[0].t == pytest.approx(traj.pushes[0].t)

@@ -90,3 +90,21 @@ def test_samplers_draw_within_their_ranges():
 def test_bad_study_settings_name_the_problem(settings, fragment):
     with pytest.raises(StudyError, match=fragment.replace("(", r"\(").replace(")", r"\)")):
         Study(**settings)
+
+
+def test_cli_study_writes_its_own_files_and_refuses_unknown_studies(capsys, tmp_path):
+    import json
+
+    from walkbmi.cli import main
+
+    rc = main(["robustness", "--study", "terrain", "--n", "1", "--steps", "2",
+               "--amplitudes", "0,0.001", "--workers", "0", "--out", str(tmp_path), "--json"])
+    s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert rc == 0 and s["study"] == "terrain" and s["unit"] == "m"
+    assert s["amplitudes"] == [0.0, 0.001] and s["success_xi_star"][0] == 1.0
+    for name in ("robustness_terrain.json", "robustness_terrain.parquet",
+                 "figures/robustness_terrain.png"):
+        assert (tmp_path / name).exists(), name
+    assert not (tmp_path / "robustness.parquet").exists()     # the basin's rows are apart
+    assert main(["robustness", "--study", "hills", "--out", str(tmp_path)]) == 2
+    assert "unknown study 'hills'" in capsys.readouterr().err

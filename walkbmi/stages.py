@@ -12,7 +12,6 @@ from pathlib import Path
 from walkbmi.bmi.settings import BMI_DEFAULTS
 from walkbmi.coordinates import N_Q, N_U
 from walkbmi.io import write_json, write_npy
-from walkbmi.robustness.study import DEFAULT_AMPLITUDES
 from walkbmi.registry import Option, Stage, design_order, summary_file
 
 # the artifacts one stage hands to another (file names inside the output folder)
@@ -23,8 +22,6 @@ XI_FILE = "xi_star.npz"
 BMI_CHECKPOINT_FILE = "bmi_checkpoint.npz"
 TRAJECTORY_FILE = "closed_loop.npz"
 REPLAY_FILE = "figures/walk.html"
-ROBUSTNESS_ROWS_FILE = "robustness.parquet"
-ROBUSTNESS_FIGURE = "figures/robustness.png"
 
 
 def check_writable(out: Path) -> Path:
@@ -663,18 +660,46 @@ def simulate_stage(out: Path, data=None, xi_file=None, n_steps: int = 100,
     return summary
 
 
-def robustness_stage(out: Path, data=None, n: int = 32, amplitudes=DEFAULT_AMPLITUDES,
+def robustness_files(study: str = "basin") -> tuple:
+    """The summary, rows and figure files of a robustness study in the output folder.
+
+    Parameters
+    ----------
+    study : str
+        ``"basin"``, ``"terrain"`` or ``"push"``.
+
+    Returns
+    -------
+    tuple of str
+        ``(summary, rows, figure)``, relative to the output folder.
+
+    Examples
+    --------
+    >>> from walkbmi.stages import robustness_files
+    >>> robustness_files("basin"), robustness_files("push")[1]
+    (('robustness.json', 'robustness.parquet', 'figures/robustness.png'), 'robustness_push.parquet')
+    """
+    stem = "robustness" if study == "basin" else f"robustness_{study}"
+    return summary_file(stem), f"{stem}.parquet", f"figures/{stem}.png"
+
+
+def robustness_stage(out: Path, data=None, n: int = 32, amplitudes=None,
                      seed: int = 0, n_steps: int = 100, xi_file=None, progress: bool = True,
                      max_samples: int | None = None, bilateral: bool = False,
-                     workers: int | None = None, scheduler: str | None = None) -> dict:
-    """Monte Carlo basin of attraction of xi* and xi0 (:mod:`walkbmi.robustness`).
+                     workers: int | None = None, scheduler: str | None = None,
+                     study: str = "basin") -> dict:
+    """Robustness of xi* and xi0 (:mod:`walkbmi.robustness`): basin, uneven ground or pushes.
 
-    ``n`` random valid phase-1 starts per amplitude (the same for both controllers), each
-    walked ``n_steps`` steps with the compiled rollout; a success completes every step with
-    every step admissible and ends at most 1 % of its initial section distance. Contacts are
+    ``n`` random disturbances per amplitude (the same for both controllers), each walked
+    ``n_steps`` steps with the compiled rollout. The ``basin`` study perturbs the start (rad);
+    a success completes every step with every step admissible and ends at most 1 % of its
+    initial section distance. The ``terrain`` study lands each heel strike on a tile of random
+    height in U(-h, h) (m), the ``push`` study pushes the torso once (N s); their success is
+    survival: every step completed and admissible. Contacts are
     unilateral (the first violation ends the walk) unless ``bilateral`` (violations recorded,
     not enforced; the summary then adds ``converged_bilateral_*``). The rows stream
-    to ``robustness.parquet`` (a rerun resumes: finished samples are skipped; rows of other
+    to ``robustness.parquet`` (``robustness_<study>.parquet`` for terrain and push,
+    :func:`robustness_files`; a rerun resumes: finished samples are skipped; rows of other
     settings are refused). xi* is ``xi_file``, else ``out/xi_star.npz``, else the packaged
     design. The samples run as Dask tasks on a local cluster (one single-threaded worker
     process per core, or ``workers``), on an existing cluster (``scheduler``, else the
@@ -745,7 +770,9 @@ def robustness_stage(out: Path, data=None, n: int = 32, amplitudes=DEFAULT_AMPLI
                                     serial_map, summarize)
     from walkbmi.viz.robustness import robustness_figure
 
-    study = Study(n=n, amplitudes=amplitudes, seed=seed, steps=n_steps, bilateral=bilateral)
+    study = Study(n=n, amplitudes=amplitudes, seed=seed, steps=n_steps, bilateral=bilateral,
+                  kind=study)
+    summary_name, rows_name, figure_name = robustness_files(study.kind)
     executor = choose_executor(workers, scheduler)
     out = check_writable(out)
     t0 = time.perf_counter()
@@ -756,21 +783,21 @@ def robustness_stage(out: Path, data=None, n: int = 32, amplitudes=DEFAULT_AMPLI
                                 data)
     context = spec.build()
     if executor.kind == "serial":
-        rows, computed = run_study(context, out / ROBUSTNESS_ROWS_FILE, progress=progress,
+        rows, computed = run_study(context, out / rows_name, progress=progress,
                                    max_samples=max_samples, mapper=serial_map)
         used = executor.summary()
     else:
         with DaskMap(spec, executor) as dask_map:
-            rows, computed = run_study(context, out / ROBUSTNESS_ROWS_FILE, progress=progress,
+            rows, computed = run_study(context, out / rows_name, progress=progress,
                                        max_samples=max_samples, mapper=dask_map)
             used = dask_map.summary()
     summary = summarize(rows, study)
-    figure = robustness_figure(summary, out / ROBUSTNESS_FIGURE)
-    summary.update(xi_file=str(xi_path), rows_file=str(out / ROBUSTNESS_ROWS_FILE),
+    figure = robustness_figure(summary, out / figure_name)
+    summary.update(xi_file=str(xi_path), rows_file=str(out / rows_name),
                    figure=str(figure), computed_samples=computed,
                    reused_samples=sum(summary["samples_xi_star"]) + sum(summary["samples_xi0"])
                    - computed, executor=used, seconds=time.perf_counter() - t0)
-    write_json(out / summary_file("robustness"), summary)
+    write_json(out / summary_name, summary)
     return summary
 
 
@@ -992,14 +1019,18 @@ STAGES = {s.name: s for s in (
           done=REPLAY_FILE, check=_check_model,
           options=(Option("--fps", "fps", "frames per second (default %(default)s)",
                           type=float),)),
-    Stage("robustness", "Monte Carlo basin of attraction, xi* vs xi0 (resumable)",
+    Stage("robustness", "robustness of xi* vs xi0: basin, uneven ground or pushes (resumable)",
           robustness_stage, inputs=(ORBIT_FILE, XI_FILE),
-          outputs=(summary_file("robustness"), ROBUSTNESS_ROWS_FILE, ROBUSTNESS_FIGURE),
+          outputs=robustness_files("basin"),
           in_design=False,
           options=(Option("--n", "n", "random starts per amplitude (default %(default)s)",
                           type=int),
-                   Option("--amplitudes", "amplitudes", "amplitude ladder a1,a2,... in rad "
-                                                        "(default %(default)s)", type=str),
+                   Option("--study", "study", "basin (random starts, rad), terrain (tile "
+                          "heights U(-h, h), m) or push (one push on the torso, N s) (default "
+                          "%(default)s)", type=str),
+                   Option("--amplitudes", "amplitudes", "amplitude ladder a1,a2,... in the "
+                          "study's unit (default: the study's own, walkbmi.robustness.KINDS)",
+                          type=str),
                    Option("--seed", "seed", "seed of the random starts (default %(default)s)",
                           type=int),
                    Option("--steps", "n_steps", "steps of each walk (default %(default)s)",

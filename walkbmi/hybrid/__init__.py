@@ -1,6 +1,8 @@
 """The multi-domain hybrid model: domains, guards, impact maps, relabeling and the simulator."""
 from walkbmi.hybrid.admissibility import Limits, Violation, check_segment
 from walkbmi.hybrid.cycle import Event, Segment, Trajectory, walk
+from walkbmi.hybrid.disturbance import (Disturbance, DisturbanceError, Push, PushEvent,
+                                        apply_push, fall_offsets, push_violations)
 from walkbmi.hybrid.domains import (Domain, PhaseStateError, SingularConstraintError,
                                     walking_domains)
 from walkbmi.hybrid.guards import (FallMargins, Guard, fall_margins, heel_lift,
@@ -13,7 +15,8 @@ from walkbmi.hybrid.simulator import (ControllerError, HybridModel, MissedGuardE
                                       project_velocity)
 from walkbmi.hybrid.worldframe import world_configurations, world_segments
 
-__all__ = ["ControllerError", "Domain", "Event", "FallMargins", "Guard", "HybridModel",
+__all__ = ["ControllerError", "Disturbance", "DisturbanceError", "Domain", "Event", "Push",
+           "PushEvent", "apply_push", "fall_offsets", "push_violations", "FallMargins", "Guard", "HybridModel",
            "ImpactMap", "ImpactResult", "ImpulsiveWrench", "Limits", "MissedGuardError",
            "PhaseStateError", "Segment",
            "SingularConstraintError", "Trajectory", "Violation", "check_segment",

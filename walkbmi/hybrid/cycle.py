@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from walkbmi.hybrid.admissibility import check_segment, merge_extremes
+from walkbmi.hybrid.disturbance import PushEvent, apply_push, fall_offsets, push_violations
 
 
 @dataclass
@@ -235,21 +236,21 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
         from tqdm import tqdm
         bar = tqdm(total=n_steps, desc="simulate", unit="step")
     pending = None  # a push whose phase ended before its time: applied at the next start
+    unchecked = None  # its event, checked with the next segment's first contact forces
     pushed = set()
     while step < n_steps:
         if pending is not None:
             x = _push(hybrid, traj, pending, step, phase, t0, x)
-            pending = None
+            pending, unchecked = None, traj.pushes[-1]
         push, options, swing_ground = None, {}, 0.0
         if disturbance is not None and not disturbance.is_flat:
-            from walkbmi.hybrid.disturbance import fall_offsets
-
             push = disturbance.push(step, phase)
             if push is not None and (step, phase) in pushed:
                 push = None
             if push is not None and push.t <= 0:  # at the phase's start: no integration to it
                 pushed.add((step, phase))
                 x, push = _push(hybrid, traj, push, step, phase, t0, x), None
+                unchecked = traj.pushes[-1]
             swing_ground = disturbance.swing_ground(step)
             options = {"guard_offset": disturbance.heel_strike_height(step) if phase == 3
                        else 0.0,
@@ -270,10 +271,18 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
                 traj.status = "inadmissible"
                 traj.reason = _reason(first)
                 break
+        if unchecked is not None and check_admissibility:  # a push at this phase's start
+            viol = push_violations(hybrid, unchecked, seg.lam[0], swing_ground)
+            unchecked = None
+            if _record(traj, viol, bilateral):
+                break
         if status == "stop":  # the push's instant: the same phase goes on from the pushed state
             pushed.add((step, phase))
             t0 = float(seg.t[-1])
             x = _push(hybrid, traj, push, step, phase, t0, seg.x[-1])
+            if check_admissibility and _record(traj, push_violations(
+                    hybrid, traj.pushes[-1], seg.lam[-1], swing_ground), bilateral):
+                break
             continue
         if status != "guard":
             traj.status = status
@@ -313,11 +322,18 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
 
 def _push(hybrid, traj, push, step, phase, t, x) -> np.ndarray:
     """Apply ``push`` at the state ``x`` of (step, phase), record it, return the new state."""
-    from walkbmi.hybrid.disturbance import PushEvent, apply_push
-
     x_plus, lam = apply_push(hybrid, phase, x, push.impulse)
     traj.pushes.append(PushEvent(push, step, phase, t, np.array(x), x_plus, lam))
     return x_plus
+
+
+def _record(traj, violations, bilateral) -> bool:
+    """Add ``violations`` to ``traj``; True (and the run ends inadmissible) if they end it."""
+    traj.violations += violations
+    if violations and not bilateral:
+        traj.status, traj.reason = "inadmissible", _reason(violations[0])
+        return True
+    return False
 
 
 def _reason(v) -> str:

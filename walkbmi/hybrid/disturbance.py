@@ -21,10 +21,13 @@ velocity jump solves the impulsive form of equation (4) (:func:`apply_push`)::
 
     D (qd+ - qd-) = J_p^T P + J_c^T Lam,   J_c qd+ = 0.
 
-The contact impulse ``Lam`` is recorded, not checked against the friction cone: an ideal impulse
-has no duration over which the weight would load the foot, so its ratio of tangential to
-normal impulse says nothing about slipping. The phases before and after the push are checked as
-any other.
+The ground has to deliver ``Lam`` too. An ideal impulse has no duration, so ``Lam`` alone (a
+horizontal impulse with no normal part) would always leave the friction cone; a real push lasts
+a while, and the weight keeps loading the foot meanwhile. So the push's contact impulse is
+checked as the mean contact wrench over the push's duration ``tau`` (:attr:`Push.duration`,
+0.1 s by default), ``lam(t-) + Lam / tau``, with the phase's own rule (normal force, friction,
+CoP; :func:`push_violations`): a first-order model of a push of length ``tau`` whose state
+change is applied at once. The phases before and after the push are checked as any other.
 
 Push directions are in the step's (relabeled) frame: ``forward`` (+y), ``backward`` (-y),
 ``stance side`` (+x, towards the stance leg's hip: the model's stance leg is its +x leg) and
@@ -38,6 +41,8 @@ import numpy as np
 
 from walkbmi.coordinates import IDX, N_Q, TRANSLATION
 
+#: the duration (s) over which a push's contact impulse is averaged for its check
+PUSH_DURATION_S = 0.1
 #: unit push directions in the step's frame (x towards the stance leg, y forward, z up)
 PUSH_DIRECTIONS = {"forward": (0.0, 1.0, 0.0), "backward": (0.0, -1.0, 0.0),
                    "stance side": (1.0, 0.0, 0.0), "swing side": (-1.0, 0.0, 0.0)}
@@ -72,19 +77,23 @@ class Push:
         push at the start of the next phase (:func:`walkbmi.hybrid.cycle.walk`).
     impulse : array_like, shape (3,)
         ``P`` (N s) in the step's frame (x towards the stance leg, y forward, z up).
+    duration : float
+        ``tau`` (s, > 0): the contact impulse is checked as the mean wrench over this long
+        (see the module doc).
 
     Examples
     --------
     >>> from walkbmi.hybrid.disturbance import Push
     >>> p = Push(step=2, phase=2, t=0.1, impulse=(0.0, -5.0, 0.0))
-    >>> p.magnitude, p.direction
-    (5.0, 'backward')
+    >>> p.magnitude, p.direction, p.duration
+    (5.0, 'backward', 0.1)
     """
 
     step: int
     phase: int
     t: float
     impulse: tuple
+    duration: float = PUSH_DURATION_S
 
     def __post_init__(self):
         if int(self.step) != self.step or self.step < 0:
@@ -98,6 +107,9 @@ class Push:
             raise DisturbanceError(f"push impulse must be 3 finite numbers (N s), got "
                                    f"{self.impulse!r}")
         object.__setattr__(self, "impulse", tuple(float(v) for v in p))
+        if not (np.isfinite(self.duration) and self.duration > 0):
+            raise DisturbanceError(f"push duration must be finite and > 0 s, got "
+                                   f"{self.duration!r}")
         object.__setattr__(self, "step", int(self.step))
         object.__setattr__(self, "t", float(self.t))
 
@@ -160,13 +172,46 @@ class Disturbance:
         return not self.pushes and not any(self.tile_heights)
 
     def tile(self, k: int) -> float:
-        """Height ``H[k]`` (m) of tile ``k`` (tile 0 at 0; past the list, the last one's)."""
+        """Height ``H[k]`` of tile ``k`` (tile 0 at 0; past the list, the last one's).
+
+        Parameters
+        ----------
+        k : int
+            The tile (tile ``k`` is under the stance foot of step ``k``).
+
+        Returns
+        -------
+        float
+            The height (m).
+
+        Examples
+        --------
+        >>> from walkbmi.hybrid.disturbance import Disturbance
+        >>> [Disturbance((0.01, 0.02)).tile(k) for k in range(4)]
+        [0.0, 0.01, 0.02, 0.02]
+        """
         if k <= 0 or not self.tile_heights:
             return 0.0
         return self.tile_heights[min(k, len(self.tile_heights)) - 1]
 
     def heel_strike_height(self, step: int) -> float:
-        """Height (m) of the heel strike that ends ``step``, above the step's stance tile."""
+        """Height of the heel strike that ends ``step``, above the step's stance tile.
+
+        Parameters
+        ----------
+        step : int
+
+        Returns
+        -------
+        float
+            ``H[step + 1] - H[step]`` (m): the swing-heel-strike guard's offset.
+
+        Examples
+        --------
+        >>> from walkbmi.hybrid.disturbance import Disturbance
+        >>> Disturbance((0.01, 0.005)).heel_strike_height(1)
+        -0.005
+        """
         return self.tile(step + 1) - self.tile(step)
 
     def shift_after_heel_strike(self, step: int, x_plus) -> np.ndarray:
@@ -182,26 +227,67 @@ class Disturbance:
         -------
         numpy.ndarray, shape (28,)
             The same state lowered by ``heel_strike_height(step)``: the stance heel at 0.
+
+        Examples
+        --------
+        >>> from walkbmi.hybrid.disturbance import Disturbance
+        >>> float(Disturbance((0.01,)).shift_after_heel_strike(0, np.ones(28))[2])
+        0.99
         """
         x = np.array(x_plus, dtype=float)
         x[IDX["z"]] -= self.heel_strike_height(step)
         return x
 
     def swing_ground(self, step: int) -> float:
-        """Lowest ground (m, in ``step``'s stance frame) under the swing foot of ``step``.
+        """Lowest ground under the swing foot of ``step``, in the step's stance frame.
 
         The lowest of the tiles behind (``k - 1``), under the stance foot (``k``) and ahead
         (``k + 1``): a lenient check that does not model tile edges.
+
+        Parameters
+        ----------
+        step : int
+
+        Returns
+        -------
+        float
+            The height (m, <= 0).
+
+        Examples
+        --------
+        >>> from walkbmi.hybrid.disturbance import Disturbance
+        >>> Disturbance((0.01, 0.02)).swing_ground(1)       # tiles 0, 0.01, 0.02 m
+        -0.01
         """
         k, h0 = step, self.tile(step)
         return min(0.0, self.tile(k - 1) - h0, self.tile(k + 1) - h0)
 
     def push(self, step: int, phase: int):
-        """The push of (``step``, ``phase``), or None."""
+        """The push of (``step``, ``phase``), or None.
+
+        Parameters
+        ----------
+        step, phase : int
+
+        Returns
+        -------
+        Push or None
+
+        Examples
+        --------
+        >>> from walkbmi.hybrid.disturbance import Disturbance, Push
+        >>> d = Disturbance(pushes=(Push(1, 2, 0.05, (0, 5, 0)),))
+        >>> d.push(1, 2).t, d.push(1, 3)
+        (0.05, None)
+        """
         return next((p for p in self.pushes if (p.step, p.phase) == (step, phase)), None)
 
     def describe(self) -> str:
         """One line for a table: the tiles' range and the pushes.
+
+        Returns
+        -------
+        str
 
         Examples
         --------
@@ -258,7 +344,18 @@ class PushEvent:
     x_minus, x_plus : numpy.ndarray, shape (28,)
         The state before and after.
     contact_impulse : numpy.ndarray
-        The phase's contact impulse ``Lam`` (N s; recorded, not checked: see the module).
+        The phase's contact impulse ``Lam`` (N s).
+    mean_wrench : numpy.ndarray or None
+        ``lam(t-) + Lam / tau``, the contact forces' mean over the push (checked; None when
+        the contact forces at the push were not known).
+
+    Examples
+    --------
+    >>> from walkbmi.hybrid.disturbance import Push, PushEvent, apply_push
+    >>> x_plus, lam = apply_push(hybrid, 1, orbit.x_star, (0.0, 2.0, 0.0))
+    >>> ev = PushEvent(Push(0, 1, 0.0, (0.0, 2.0, 0.0)), 0, 1, 0.0, orbit.x_star, x_plus, lam)
+    >>> ev.push.direction, ev.contact_impulse.shape
+    ('forward', (3,))
     """
 
     push: Push
@@ -268,6 +365,7 @@ class PushEvent:
     x_minus: np.ndarray
     x_plus: np.ndarray
     contact_impulse: np.ndarray
+    mean_wrench: np.ndarray = None
 
 
 def apply_push(hybrid, phase: int, x, impulse):
@@ -314,3 +412,48 @@ def apply_push(hybrid, phase: int, x, impulse):
     rhs = np.concatenate([f, -J @ qd])
     sol = np.linalg.solve(kkt, rhs)
     return np.concatenate([q, qd + sol[:N_Q]]), sol[N_Q:]
+
+
+def push_violations(hybrid, event: PushEvent, lam_minus, swing_ground: float = 0.0) -> list:
+    """The admissibility conditions the push's mean contact wrench breaks.
+
+    Parameters
+    ----------
+    hybrid : HybridModel
+        Its :attr:`~walkbmi.hybrid.HybridModel.limits`.
+    event : PushEvent
+        The push as applied (its ``mean_wrench`` is set here).
+    lam_minus : array_like
+        The phase's contact forces of equation (4) just before the push.
+    swing_ground : float
+        The lowest ground under the swing foot (m).
+
+    Returns
+    -------
+    list of walkbmi.hybrid.admissibility.Violation
+        Quantities named ``push <quantity>`` (empty when the ground can carry the push).
+
+    Examples
+    --------
+    A sideways push of 1 N s in heel roll is carried; one of 200 N s would lift the heel:
+
+    >>> from walkbmi.hybrid.disturbance import PushEvent, Push, apply_push, push_violations
+    >>> x = orbit.x_star
+    >>> _, lam = hybrid.domains[1].dynamics(x[:14], x[14:], np.zeros(8))
+    >>> def event(p):
+    ...     x_plus, big_lam = apply_push(hybrid, 1, x, (p, 0.0, 0.0))
+    ...     return PushEvent(Push(0, 1, 0.0, (p, 0.0, 0.0)), 0, 1, 0.0, x, x_plus, big_lam)
+    >>> push_violations(hybrid, event(1.0), lam)
+    []
+    >>> [v.quantity for v in push_violations(hybrid, event(200.0), lam)]
+    ['push min_normal_force_N', 'push friction_ratio']
+    """
+    from walkbmi.hybrid.admissibility import check_segment
+
+    event.mean_wrench = np.asarray(lam_minus, dtype=float) + \
+        np.asarray(event.contact_impulse) / event.push.duration
+    viol, _ = check_segment(hybrid.model, event.phase, event.step, [event.t], [event.x_plus],
+                            [event.mean_wrench], hybrid.limits, swing_ground)
+    for v in viol:
+        v.quantity = f"push {v.quantity}"
+    return viol

@@ -1,5 +1,5 @@
-"""Robustness studies: a Monte Carlo basin of attraction of the closed loop, as a map over
-independent samples.
+"""Robustness studies of the closed loop (a Monte Carlo basin of attraction, uneven ground,
+pushes), as a map over independent samples, serially or on Dask.
 
 A :class:`Study` (settings, checked before any work) lists its :class:`Sample` tasks; each
 sample's random start (:func:`perturbed_start`, from its own generator :func:`sample_rng`) is
@@ -26,16 +26,17 @@ from walkbmi.robustness.distributed import (ContextSpec, DaskMap, Executor, choo
 from walkbmi.robustness.runner import (StudyContext, outcome, read_rows, run_sample, run_study,
                                        serial_map, write_rows)
 from walkbmi.robustness.screen import SCREEN_DEFAULTS, AdmissibilityScreen
-from walkbmi.robustness.sampler import (SamplingError, admissible_rates,
-                                        perturbed_start, sample_rng)
-from walkbmi.robustness.study import (CONTACT_MODELS, DEFAULT_AMPLITUDES, Sample, Study,
-                                      StudyError, parse_amplitudes)
+from walkbmi.robustness.sampler import (SamplingError, admissible_rates, perturbed_start,
+                                        push_disturbance, sample_rng, terrain_disturbance)
+from walkbmi.robustness.study import (CONTACT_MODELS, DEFAULT_AMPLITUDES, KINDS, Sample,
+                                      Study, StudyError, StudyKind, parse_amplitudes)
 from walkbmi.robustness.summary import basin_radius, summarize, wilson_interval
 
-__all__ = ["AdmissibilityScreen", "CONTACT_MODELS", "ContextSpec", "DaskMap", "Executor",
+__all__ = ["KINDS", "StudyKind", "AdmissibilityScreen", "CONTACT_MODELS", "ContextSpec", "DaskMap", "Executor",
            "SCREEN_DEFAULTS", "DEFAULT_AMPLITUDES", "Sample", "SamplingError", "Study",
            "StudyContext", "StudyError", "admissible_rates", "basin_radius", "choose_executor",
            "context_for",
-           "outcome", "parse_amplitudes", "perturbed_start", "read_rows", "run_sample",
+           "outcome", "parse_amplitudes", "perturbed_start", "push_disturbance",
+           "terrain_disturbance", "read_rows", "run_sample",
            "run_study", "sample_rng", "serial_map", "summarize", "wilson_interval",
            "write_rows"]

@@ -70,6 +70,12 @@ class StudyKind:
         ``CONVERGENCE_RATIO`` times the first).
     zero_allowed : bool
         Whether amplitude 0 (the undisturbed walk, a reference cell) is a valid rung.
+
+    Examples
+    --------
+    >>> from walkbmi.robustness import KINDS
+    >>> KINDS["push"].unit, KINDS["terrain"].converge, KINDS["basin"].converge
+    ('N s', False, True)
     """
 
     name: str
