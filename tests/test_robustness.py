@@ -309,8 +309,9 @@ def test_cli_refuses_a_xi_file_of_another_orbit(capsys, tmp_path):
 # --- the command line ------------------------------------------------------------------------
 
 def test_cli_json_keys_rows_and_figure(capsys, tmp_path):
+    # serial: the default local Dask cluster has its own CLI test (tests/test_robustness_dask.py)
     argv = ["robustness", "--out", str(tmp_path), "--n", "1", "--amplitudes", "0.01",
-            "--steps", "2", "--seed", "4", "--json"]
+            "--steps", "2", "--seed", "4", "--json", "--workers", "0"]
     assert main(argv) == 0
     s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     for key in ("amplitudes", "success_xi_star", "success_xi0", "wilson95_xi_star",
