@@ -395,9 +395,30 @@ class Rollout:
         bad = np.flatnonzero(fm.values(x) - offsets < 0)
         return fm.names[bad[0]] if bad.size else "fall margin negative"
 
+    @cached_property
+    def _forces(self):
+        """Per phase, compiled ``(x, xi) -> (Gamma_i(x, xi), lam(x, Gamma_i))``: a sample's
+        inputs and contact forces in one call (the same SX as the controller's and the
+        domain's)."""
+        cl, m = self.cl, self.model
+        out = {}
+        for i in (1, 2, 3):
+            _, _, u, _, lam = self.hybrid.domains[i].sx_dynamics()
+            gamma = cl.sx_control(i)
+            fn = ca.Function(f"forces_{i}_{m.hash}_{cl._fingerprint}", [cl.x_sx, cl.xi_sx],
+                             [gamma, ca.substitute(lam, u, gamma)])
+            out[i] = CompiledFunction(fn, compile=m._compile)
+        return out
+
     def _inputs_and_forces(self, seg, xi):
         """Inputs Gamma_i and contact forces at a segment's samples (for admissibility)."""
-        dom = self.hybrid.domains[seg.phase]
+        if self.method == "rk8":
+            fn = self._forces[seg.phase]
+            pairs = [fn(x, xi) for x in seg.x]
+            seg.u = np.array([u for u, _ in pairs])
+            seg.lam = np.array([lam for _, lam in pairs])
+            return
+        dom = self.hybrid.domains[seg.phase]  # the previous path (two calls a sample)
         ctl = self.cl.control_and_outputs(seg.phase)
         us, lams = [], []
         for x in seg.x:
