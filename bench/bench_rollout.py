@@ -1,10 +1,12 @@
 """Benchmark of the compiled rollout: the previous RK4 (h = 1 ms) against Cooper-Verner RK8
 (h = 10 ms, Henon event location), side by side in one run.
 
-Run with ``python bench/bench_rollout.py`` (about 2 minutes on 2 cores; ``--quick`` skips the
+Run with ``python bench/bench_rollout.py`` (about 3 minutes on 2 cores; ``--quick`` skips the
 comparison with the reference simulator). Uses the committed orbit and xi*. Measured:
 
-1. time of the 100-step validation walk (:func:`walkbmi.validation.validate`: the documented
+1. CPU time of the process (robust on a shared machine; the least of two runs, alternated; the
+   wall time is in the JSON too) of the 100-step validation walk (the timed part of
+   :func:`walkbmi.validation.validate`: :func:`~walkbmi.validation.walk_from` the documented
    perturbed start, unilateral admissibility checked) with each integrator, after a warm-up
    step so that compilation (cached on disk) is not counted; the ratio old / new; the same
    without the admissibility check (the integrator alone);
@@ -36,22 +38,23 @@ from walkbmi.model import BipedModel
 from walkbmi.poincare import section
 from walkbmi.poincare.map import poincare_map
 from walkbmi.poincare.orbit import default_orbit_path, load_orbit
-from walkbmi.validation import Perturbation, perturbed_start, validate
+from walkbmi.validation import Perturbation, orbit_start, perturbed_start, walk_from
 
 GOAL_RATIO = 5.0
 GOAL_FLOOR = 1e-8
 N_STEPS = 100
 N_REFERENCE = 10
+REPEATS = 2
 
 
 def _floor(orbit, rollout, xi):
     z_star = section.to_coordinates(orbit.x_star)
     d = []
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     rollout.simulate(orbit.x_star, xi, N_STEPS, check_admissibility=False,
                      on_section=lambda _k, x: d.append(
                          float(np.linalg.norm(section.to_coordinates(x) - z_star))))
-    return d[-1], max(d), time.perf_counter() - t0
+    return d[-1], max(d), time.process_time() - t0
 
 
 def _versus_reference(cl, rollouts, x0, xi):
@@ -90,17 +93,23 @@ def main(quick: bool = False) -> dict:
         ro.simulate(orbit.x_star, xi, 1)
     out = {"old": {"method": "rk4", "h": old.h, "samples_every": old.samples_every},
            "new": {"method": "rk8", "h": new.h, "samples_every": new.samples_every}}
-    for name, ro in (("old", old), ("new", new)):
-        res = validate(orbit, xi, n_steps=N_STEPS, rollout=ro)
-        samples = sum(len(s.t) for s in res.trajectory.segments)
-        spacing = max(float(np.diff(s.t).max()) for s in res.trajectory.segments
-                      if len(s.t) > 1)
-        out[name].update(validate_100_steps_s=res.seconds, status=res.status,
-                         validate_final_distance=res.final_distance, samples=samples,
-                         max_sample_spacing_s=spacing)
-        floor, worst, seconds = _floor(orbit, ro, xi)
-        out[name].update(floor=floor, max_distance_from_x_star=worst,
-                         integrator_100_steps_s=seconds)
+    x_validate = perturbed_start(cl.hybrid, orbit_start(orbit, xi), Perturbation())
+    for _ in range(REPEATS):  # alternated, the least time of each kept: a shared machine
+        for name, ro in (("old", old), ("new", new)):
+            cpu = time.process_time()
+            wall = time.perf_counter()
+            traj, distances = walk_from(orbit, ro, x_validate, xi, N_STEPS)
+            cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+            samples = sum(len(s.t) for s in traj.segments)
+            spacing = max(float(np.diff(s.t).max()) for s in traj.segments if len(s.t) > 1)
+            floor, worst, seconds = _floor(orbit, ro, xi)
+            o = out[name]
+            o.update(validate_100_steps_s=min(cpu, o.get("validate_100_steps_s", 1e9)),
+                     validate_100_steps_wall_s=min(wall, o.get("validate_100_steps_wall_s", 1e9)),
+                     status=traj.status, validate_final_distance=distances[-1],
+                     samples=samples, max_sample_spacing_s=spacing, floor=floor,
+                     max_distance_from_x_star=worst,
+                     integrator_100_steps_s=min(seconds, o.get("integrator_100_steps_s", 1e9)))
     out["ratio_validate"] = out["old"]["validate_100_steps_s"] / out["new"]["validate_100_steps_s"]
     out["ratio_integrator"] = (out["old"]["integrator_100_steps_s"]
                                / out["new"]["integrator_100_steps_s"])

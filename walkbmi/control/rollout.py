@@ -7,9 +7,12 @@ compiled call advances one step of Cooper and Verner's 8th-order, 11-stage expli
 method (positive weights, so the round-off of the closed loop is not amplified) *and* evaluates
 the phase's guard, its rate and the fall margins at the new state; the Python loop runs once per
 step of ``h`` (default 10 ms: a fixed-point error floor of about 1.5e-9 on the Poincare section,
-against 6e-9 for RK4 at 1 ms, for 11 evaluations of the closed loop per 10 ms instead of 40). Each step is on one piece of the desired evolution: the compiled
-closed loop takes that piece's Chebyshev coefficients as an input (no ``if_else`` over all the
-pieces, a third fewer operations, and no kink inside a step). A step ends exactly on
+against 6e-9 for RK4 at 1 ms, for 11 evaluations of the closed loop per 10 ms instead of 40).
+Each step is on one piece of the desired evolution: the compiled closed loop takes that piece's
+Chebyshev coefficients as an input instead of choosing the piece by ``if_else`` on ``theta``, so
+no stage of a step evaluates the next piece (a kink inside the step would cost the method its
+order: with the ``if_else`` closed loop the error stalls near 1e-10 per phase). A step ends
+exactly on
 
 * a breakpoint of the desired evolution in ``theta`` (the nominal inputs have kinks there),
 * the phase's guard (to ``1e-13`` in the guard value), and
@@ -359,7 +362,7 @@ class Rollout:
                 s = self.h
             if direction * g.item() >= 0 and direction * g_prev < 0:  # guard crossed
                 s, out = self._shorten(step, x, s,
-                                       lambda y, o: -direction * float(
+                                       lambda y, o, g_prev=g_prev: -direction * float(
                                            o[1].item() if o is not None else g_prev), tol)
                 xn, g, falls = out
                 t += s
