@@ -12,9 +12,9 @@ comparison with the reference simulator). Uses the committed orbit and xi*. Meas
    without the admissibility check (the integrator alone);
 2. the final-distance floor of each: 100 steps from the orbit's fixed point ``x*``; the section
    distance ``|sigma(x_100) - sigma(x*)|`` is the integrator's error floor (goal <= 1e-8);
-3. against the reference simulator (:meth:`HybridModel.simulate`, adaptive DOP853, rtol 1e-10),
-   10 steps from a perturbed start: the largest state difference on the section per step, and
-   the largest difference of the event times;
+3. against the reference simulator (:meth:`HybridModel.simulate`, adaptive DOP853, rtol 1e-10,
+   and 1e-12 to resolve the rollouts' own errors), 10 steps from the documented perturbed start:
+   the largest state difference on the section per step, and of the event times;
 4. the accuracy of RK8's kept samples inside a phase (step ends, and the midpoint stage state
    of each long step): against stops (``t_stop``) at the same instants with h = 1 ms.
 
@@ -57,8 +57,8 @@ def _floor(orbit, rollout, xi):
     return d[-1], max(d), time.process_time() - t0
 
 
-def _versus_reference(cl, rollouts, x0, xi):
-    ref = cl.hybrid.simulate(x0, cl.controller(xi), n_steps=N_REFERENCE,
+def _versus_reference(cl, rollouts, x0, xi, rtol):
+    ref = cl.hybrid.simulate(x0, cl.controller(xi), n_steps=N_REFERENCE, rtol=rtol, atol=rtol,
                              check_admissibility=False)
     out = {}
     for name, ro in rollouts.items():
@@ -118,10 +118,11 @@ def main(quick: bool = False) -> dict:
     out["sample_error"] = _sample_error(cl, new, xi, orbit.x_star)
     if not quick:
         x0 = perturbed_start(cl.hybrid, rec["start"][1], Perturbation())
-        ref_status, vs = _versus_reference(cl, {"old": old, "new": new}, x0, xi)
-        out["reference_status"] = ref_status
-        for name in ("old", "new"):
-            out[name].update(vs[name])
+        for rtol, suffix in ((1e-10, ""), (1e-12, "_rtol_1e-12")):
+            ref_status, vs = _versus_reference(cl, {"old": old, "new": new}, x0, xi, rtol)
+            out["reference_status" + suffix] = ref_status
+            for name in ("old", "new"):
+                out[name].update({k + suffix: v for k, v in vs[name].items()})
 
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores")
     for name in ("old", "new"):
@@ -131,8 +132,11 @@ def main(quick: bool = False) -> dict:
               f"{o['max_sample_spacing_s'] * 1e3:.2f} ms), integrator alone "
               f"{o['integrator_100_steps_s']:.2f} s; floor {o['floor']:.2e} (max "
               f"{o['max_distance_from_x_star']:.2e})" +
-              ("" if quick else f"; vs reference: section {o['max_section_difference']:.2e}, "
-               f"event times {o['max_event_time_difference']:.2e} s"))
+              ("" if quick else f"; vs reference (rtol 1e-10 / 1e-12): section "
+               f"{o['max_section_difference']:.2e} / "
+               f"{o['max_section_difference_rtol_1e-12']:.2e}, event times "
+               f"{o['max_event_time_difference']:.2e} / "
+               f"{o['max_event_time_difference_rtol_1e-12']:.2e} s"))
     print(f"ratio old/new: validate {out['ratio_validate']:.2f}x, integrator "
           f"{out['ratio_integrator']:.2f}x (goal >= {GOAL_RATIO:g}x); floor goal <= "
           f"{GOAL_FLOOR:g}; samples inside a phase within {out['sample_error']:.1e}")
