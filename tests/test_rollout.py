@@ -135,3 +135,9 @@ def test_rk4_refuses_the_new_hooks(orbit):
         old._phase(1, 0, 0.0, orbit.x_star, xi0(), 2.0, t_stop=0.1)
     with pytest.raises(ValueError, match="method"):
         Rollout(orbit.closed_loop, method="euler")
+
+
+def test_a_phase_without_its_guard_is_a_missed_guard(orbit, rollout, starts):
+    seg, status, reason = rollout._phase(2, 0, 0.0, starts[2], xi0(), 0.05)
+    assert status == "missed guard" and reason == "no heel lift within 0.05 s"
+    assert 0.05 < seg.t[-1] <= 0.05 + 1.25 * rollout.h
