@@ -3,7 +3,8 @@
 Run with ``python bench/bench_validation.py`` (about 2 minutes on 2 cores; ``--quick`` skips the
 BMI iteration). Uses the committed orbit and xi*. Measured side by side in one run:
 
-1. the compiled fixed-step rollout (:class:`walkbmi.control.rollout.Rollout`, RK4, h = 1 ms,
+1. the compiled fixed-step rollout (:class:`walkbmi.control.rollout.Rollout`, 8th-order
+   Runge-Kutta, h = 10 ms,
    with the admissibility check) for 100 steps from the documented perturbed start, after a
    warm-up step so that compilation (cached on disk) is not counted;
 2. the reference simulator (:meth:`walkbmi.hybrid.simulator.HybridModel.simulate`: DOP853 at
@@ -86,7 +87,7 @@ def main(quick: bool = False) -> dict:
                    bmi_rho_true=rho_true)
 
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores")
-    print(f"100 steps (rollout, RK4 1 ms, admissibility checked): {out['rollout_100_steps_s']:.2f} s"
+    print(f"100 steps (rollout, RK8 10 ms, admissibility checked): {out['rollout_100_steps_s']:.2f} s"
           f" for {walked:.1f} s of walking: {out['real_time_factor']:.1f}x real time "
           f"(goal <= {GOAL_100_STEPS_S:.0f} s)")
     print(f"reference simulator: {ref_per_step:.3f} s/step vs rollout "

@@ -64,7 +64,8 @@ def poincare_jacobian(orbit):
 
 @pytest.fixture(scope="session")
 def rollout(closed_loop):
-    """The compiled fast rollout (RK4, exact guard location) of the default closed loop."""
+    """The compiled fast rollout (8th-order Runge-Kutta, exact event location) of the default
+    closed loop."""
     from walkbmi.control.rollout import Rollout
 
     return Rollout(closed_loop)

@@ -70,7 +70,7 @@ def walks(orbit):
     cl = orbit.closed_loop
     xi = load_xi(default_xi_path(), orbit)
     x0 = orbit_start(orbit)
-    rollout = Rollout(cl, h=5e-4)
+    rollout = Rollout(cl)
     out = {}
     for name, d in {"terrain": Disturbance(tile_heights=(0.002, -0.001, 0.0)),
                     "push": Disturbance(pushes=(Push(1, 3, 0.03, (0.0, 0.0, 0.0)),)),

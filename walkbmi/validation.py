@@ -412,7 +412,7 @@ def walk_from(orbit, rollout, x0, xi, n_steps: int, progress: bool = False,
 
 
 def validate(orbit, xi, n_steps: int = 100, perturbation: Perturbation = Perturbation(),
-             h: float = 1e-3, progress: bool = False, rollout=None,
+             h: float | None = None, progress: bool = False, rollout=None,
              bilateral: bool = False) -> ValidationResult:
     """Walk ``n_steps`` steps under ``Gamma(., xi)`` from :func:`perturbed_start`.
 
@@ -430,8 +430,9 @@ def validate(orbit, xi, n_steps: int = 100, perturbation: Perturbation = Perturb
         Steps to walk.
     perturbation : Perturbation
         The off-orbit start.
-    h : float
-        Step of the rollout's integrator, in s (when ``rollout`` is not given).
+    h : float, optional
+        Step of the rollout's integrator, in s (when ``rollout`` is not given; default the
+        rollout's own, :class:`walkbmi.control.rollout.Rollout`).
     progress : bool
         Show a progress bar.
     rollout : walkbmi.control.rollout.Rollout, optional

@@ -1,7 +1,7 @@
 """The walk-cycle loop shared by both simulators, and the records it returns.
 
 :meth:`walkbmi.hybrid.simulator.HybridModel.simulate` (adaptive DOP853, Python feedback) and
-:meth:`walkbmi.control.rollout.Rollout.simulate` (compiled RK4) differ only in how one phase is
+:meth:`walkbmi.control.rollout.Rollout.simulate` (compiled 8th-order Runge-Kutta) differ only in how one phase is
 integrated. Everything else is here, once: step and phase bookkeeping, the transitions
 (:meth:`HybridModel.transition`), the admissibility checks of every phase and every impact, the
 ``on_section`` callback on S_{1->2}, the progress bar, the status and reason of a run that ends

@@ -218,7 +218,7 @@ class Study:
     steps : int
         Steps each walk must complete, >= 1.
     h : float
-        Step of the compiled rollout's integrator (s).
+        Step of the compiled rollout's integrator (s; 10 ms, the 8th-order rollout's default).
     bilateral : bool
         Hold the contacts and carry on past violations (recorded, not enforced); by default
         (unilateral) the first violation ends the walk.
@@ -248,7 +248,7 @@ class Study:
     amplitudes: tuple = None
     seed: int = 0
     steps: int = 100
-    h: float = 1e-3
+    h: float = 1e-2
     bilateral: bool = False
     kind: str = "basin"
 
