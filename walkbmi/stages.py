@@ -715,8 +715,9 @@ def robustness_stage(out: Path, data=None, n: int = 32, amplitudes=None,
         The model data file (default: the packaged one).
     n : int
         Samples per amplitude and controller, >= 1.
-    amplitudes : str or sequence of float
-        The amplitude ladder (rad), e.g. ``"0.005,0.01"``; each finite and > 0.
+    amplitudes : str or sequence of float, optional
+        The amplitude ladder in the study's unit, e.g. ``"0.005,0.01"``; each finite and > 0
+        (>= 0 for terrain and push). Default: the study's own.
     seed : int
         Seed of the random starts, >= 0.
     n_steps : int
@@ -736,6 +737,8 @@ def robustness_stage(out: Path, data=None, n: int = 32, amplitudes=None,
     scheduler : str, optional
         Address of an existing Dask scheduler (``dask scheduler``), e.g.
         ``"tcp://127.0.0.1:8786"``; its workers must have walkbmi and the study's files.
+    study : str
+        ``"basin"``, ``"terrain"`` or ``"push"`` (:data:`walkbmi.robustness.KINDS`).
 
     Returns
     -------
