@@ -7,6 +7,11 @@ oversampled Chebyshev points: on the samples the fit error is about 1e-12, and a
 closed-loop orbit max |q - q_d(theta)| is about 2e-9 (largest in phase 1); the theta-derivatives
 are accurate too. Evaluation works on numpy scalars and on CasADi
 symbols (piece selection by ``if_else``), so the controllers are exact SX expressions.
+
+The fit can also be symbolic (:meth:`DesiredEvolution.symbolic`): breakpoints and coefficients
+are entries of one parameter vector ``p`` (:meth:`DesiredEvolution.parameters`) whose layout
+depends only on the fit's :class:`DesiredStructure`, so compiled closed-loop code takes the fit
+as an input and serves every fit of the same structure.
 """
 from __future__ import annotations
 
@@ -80,7 +85,7 @@ class PiecewiseChebyshev:
         ndarray, shape (dim,), or casadi column (dim x 1)
             ``d^order f / dtheta^order`` at ``th``.
         """
-        symbolic = isinstance(th, (ca.SX, ca.MX))
+        symbolic = isinstance(th, (ca.SX, ca.MX)) or self.breaks.dtype == object
         if not symbolic:
             k = int(np.clip(np.searchsorted(self.breaks, th) - 1, 0, len(self.breaks) - 2))
             a, b = self.breaks[k], self.breaks[k + 1]
@@ -144,6 +149,58 @@ def fit_piecewise(theta_samples, values, breaks, degree: int = DEGREE) -> Piecew
     return PiecewiseChebyshev(np.asarray(breaks, dtype=float), np.array(coefs))
 
 
+@dataclass(frozen=True)
+class DesiredStructure:
+    """The shape of a desired evolution: what fixes the layout of its parameter vector.
+
+    Two fits with the same structure differ only in the values of their breakpoints and
+    coefficients, so compiled code that takes :meth:`DesiredEvolution.parameters` as an input
+    serves both.
+
+    Parameters
+    ----------
+    pieces : tuple of int
+        Number of pieces of phases 1, 2, 3 (``q_d`` and ``theta_rate`` of a phase share its
+        breakpoints; ``u_ankle`` uses phase 2's).
+    degree : int
+        Degree of the Chebyshev series on every piece.
+    n_q : int
+        Dimension of ``q_d``.
+
+    Examples
+    --------
+    >>> from walkbmi.control.desired import DesiredStructure
+    >>> s = DesiredStructure((2, 10, 3), 11, 14)
+    >>> s.n_parameters == (3 + 11 + 4) + 15 * 12 * (14 + 1) + 10 * 12  # breaks, q_d + rate, u_A
+    True
+    >>> s.key
+    'p2-10-3_d11_q14'
+    """
+
+    pieces: tuple
+    degree: int
+    n_q: int
+
+    @property
+    def key(self) -> str:
+        """A short readable identifier (for names of compiled functions)."""
+        return f"p{'-'.join(str(k) for k in self.pieces)}_d{self.degree}_q{self.n_q}"
+
+    def _blocks(self):
+        """(name, shape) of the parameter blocks, in the order of the parameter vector."""
+        n = self.degree + 1
+        out = []
+        for i, P in zip((1, 2, 3), self.pieces):
+            out += [(f"qd_breaks_{i}", (P + 1,)), (f"qd_coefs_{i}", (P, n, self.n_q)),
+                    (f"rate_coefs_{i}", (P, n, 1))]
+        return out + [("uA_coefs", (self.pieces[1], n, 1))]
+
+    @property
+    def n_parameters(self) -> int:
+        """Length of the parameter vector."""
+        return int(sum(np.prod(shape) for _, shape in self._blocks()))
+
+
 @dataclass
 class DesiredEvolution:
     """The desired evolution of the virtual constraints, fitted to the closed-loop orbit.
@@ -173,6 +230,115 @@ class DesiredEvolution:
     q_d: dict  # phase -> PiecewiseChebyshev (dim 14)
     theta_rate: dict  # phase -> PiecewiseChebyshev (dim 1)
     u_ankle: PiecewiseChebyshev  # phase 2 stance ankle torque (dim 1)
+
+    @property
+    def structure(self) -> DesiredStructure:
+        """Pieces per phase, degree and dimension: the layout of :meth:`parameters`.
+
+        Returns
+        -------
+        DesiredStructure
+
+        Examples
+        --------
+        >>> from importlib import resources
+        >>> from walkbmi.control import DesiredEvolution
+        >>> arrays = np.load(resources.files("walkbmi.control") / "data" / "orbit_default.npz")
+        >>> DesiredEvolution.from_arrays(arrays).structure.key  # pieces per phase, degree, dim
+        'p8-10-6_d11_q14'
+        """
+        P = tuple(len(self.q_d[i].breaks) - 1 for i in (1, 2, 3))
+        return DesiredStructure(P, self.q_d[1].coefs.shape[1] - 1, self.q_d[1].dim)
+
+    def parameters(self) -> np.ndarray:
+        """All breakpoints and coefficients as one flat vector (layout: :attr:`structure`).
+
+        Returns
+        -------
+        ndarray, shape (structure.n_parameters,)
+            For phases 1, 2, 3: the breakpoints, the ``q_d`` coefficients, the rate
+            coefficients (each C-order flattened); then the ``u_A`` coefficients.
+
+        Raises
+        ------
+        ValueError
+            If a phase's rate (or phase 2's ``u_ankle``) has other breakpoints than its ``q_d``,
+            or a piece has another degree: the layout could not hold the fit.
+
+        Examples
+        --------
+        The symbolic twin evaluated at these parameters is the fit:
+
+        >>> import casadi as ca
+        >>> from importlib import resources
+        >>> from walkbmi.control import DesiredEvolution
+        >>> arrays = np.load(resources.files("walkbmi.control") / "data" / "orbit_default.npz")
+        >>> desired = DesiredEvolution.from_arrays(arrays)
+        >>> p = ca.SX.sym("p", desired.structure.n_parameters)
+        >>> th = ca.SX.sym("th")
+        >>> twin = DesiredEvolution.symbolic(desired.structure, p)
+        >>> f = ca.Function("qd2", [th, p], [twin.q_d[2](th, 1)])
+        >>> err = np.abs(f(0.1, desired.parameters()).full().ravel() - desired.q_d[2](0.1, 1))
+        >>> bool(err.max() < 1e-12)
+        True
+        """
+        s = self.structure
+        arrays = self.to_arrays()
+        for i in (1, 2, 3):
+            if not np.array_equal(self.theta_rate[i].breaks, self.q_d[i].breaks):
+                raise ValueError(f"phase {i}: theta_rate has other breakpoints than q_d")
+        if not np.array_equal(self.u_ankle.breaks, self.q_d[2].breaks):
+            raise ValueError("u_ankle has other breakpoints than phase 2's q_d")
+        parts = []
+        for name, shape in s._blocks():
+            a = np.asarray(arrays[name], dtype=float)
+            if a.shape != shape:
+                raise ValueError(f"{name} has shape {a.shape}, the structure says {shape}")
+            parts.append(a.ravel())
+        return np.concatenate(parts)
+
+    @classmethod
+    def symbolic(cls, structure: DesiredStructure, p) -> "DesiredEvolution":
+        """The desired evolution with breakpoints and coefficients taken from a symbol ``p``.
+
+        Evaluated by the same code as a numeric fit (its pieces hold SX entries), so an
+        expression built on it, at ``p = fit.parameters()``, equals one built on ``fit``.
+
+        Parameters
+        ----------
+        structure : DesiredStructure
+            The layout of ``p``.
+        p : casadi.SX, shape (structure.n_parameters, 1)
+            The parameter vector.
+
+        Returns
+        -------
+        DesiredEvolution
+            With object arrays of SX entries as breakpoints and coefficients.
+
+        Raises
+        ------
+        ValueError
+            If ``p`` has the wrong length.
+
+        Examples
+        --------
+        >>> import casadi as ca
+        >>> from walkbmi.control.desired import DesiredEvolution, DesiredStructure
+        >>> s = DesiredStructure((1, 1, 1), 2, 14)
+        >>> twin = DesiredEvolution.symbolic(s, ca.SX.sym("p", s.n_parameters))
+        >>> twin.q_d[1].coefs.shape, twin.q_d[1](ca.SX.sym("th")).shape
+        ((1, 3, 14), (14, 1))
+        """
+        if p.numel() != structure.n_parameters:
+            raise ValueError(f"p has {p.numel()} entries, the structure needs "
+                             f"{structure.n_parameters}")
+        arrays, k = {}, 0
+        for name, shape in structure._blocks():
+            n = int(np.prod(shape))
+            arrays[name] = np.array([p[j] for j in range(k, k + n)], dtype=object).reshape(shape)
+            k += n
+        return cls.from_arrays(arrays)
 
     def x_d(self, phase, th):
         """Desired state ``(q_d(theta), q_d'(theta) theta_dot*(theta))`` on the orbit.

@@ -66,16 +66,19 @@ class Rollout:
             x = ca.MX.sym("x", 2 * N_Q)
             xi = ca.MX.sym("xi", cl.xi_sx.shape[0])
             h = ca.MX.sym("h")
-            f = ca.Function(f"f{i}", [cl.x_sx, cl.xi_sx], [cl.sx_closed_loop(i)])
-            k1 = f(x, xi)
-            k2 = f(x + h / 2 * k1, xi)
-            k3 = f(x + h / 2 * k2, xi)
-            k4 = f(x + h * k3, xi)
+            p = ca.MX.sym("p", cl.p_sx.shape[0])  # the desired evolution: an input, so the
+            # stepper compiles once per model and structure (cl.structure_hash), not per fit
+            f = ca.Function(f"f{i}", [cl.x_sx, cl.xi_sx, cl.p_sx], [cl.sx_closed_loop(i)])
+            k1 = f(x, xi, p)
+            k2 = f(x + h / 2 * k1, xi, p)
+            k3 = f(x + h / 2 * k2, xi, p)
+            k4 = f(x + h * k3, xi, p)
             xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             g, falls = self.hybrid.guards[i].sx(xn), self.hybrid.fall_margins[i].sx(xn)
-            fn = ca.Function(f"rk4_{i}_{m.hash}_{cl._fingerprint}", [x, xi, h],
+            fn = ca.Function(f"rk4_{i}_{m.hash}_{cl.structure_hash}", [x, xi, h, p],
                              [xn, g, falls])
-            out[i] = CompiledFunction(fn, compile=m._compile)
+            compiled = CompiledFunction(fn, compile=m._compile)
+            out[i] = lambda x, xi, h, compiled=compiled, p=cl.p_value: compiled(x, xi, h, p)
         return out
 
     def _theta_breaks(self, i):

@@ -15,9 +15,17 @@ Phase 2 (7 outputs; fully actuated): the stance ankle torque is
 The closed loop ``f_cl,i(x, xi) = f_i(x) + g_i(x) Gamma_i(x, xi)`` is one CasADi SX expression in
 ``(x, xi)``, so its Jacobians (variational equations) and mixed second derivatives (sensitivity)
 are exact by AD.
+
+The desired evolution enters that expression as a third symbol, its parameter vector ``p``
+(:meth:`walkbmi.control.DesiredEvolution.parameters`), not as constants: the generated C then
+depends only on the model, the fit's structure and the gains, so it compiles once per model and
+structure and every fit (both rounds of the orbit, every gait) reuses it. Each
+:class:`ClosedLoop` binds its own fit's ``p`` (:class:`BoundFunction`), so callers still call
+``rhs(i)(x, xi)``.
 """
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -25,6 +33,7 @@ import casadi as ca
 import numpy as np
 
 from walkbmi.compiled import CompiledFunction
+from walkbmi.control.desired import DesiredEvolution
 from walkbmi.control.params import ANKLE_INPUT, N_XI, check_xi, unpack
 from walkbmi.control.phasing import THETA_INDEX
 from walkbmi.coordinates import N_Q, N_U
@@ -79,6 +88,67 @@ class GainSettings:
     kd: float = 2.0
 
 
+# Compiled functions of (x, xi, p), by name (which holds the model hash and the structure
+# hash): shared by every ClosedLoop of the same model, structure and gains in this process.
+_SHARED: dict = {}
+
+
+class BoundFunction:
+    """A compiled function of ``(x, xi, p)`` called as ``fn(x, xi)``, with ``p`` bound.
+
+    Parameters
+    ----------
+    function : walkbmi.compiled.CompiledFunction
+        Of ``(x, xi, p)``; shared by the closed loops of one structure.
+    p : ndarray
+        The parameter vector of one fit.
+
+    Attributes
+    ----------
+    function : walkbmi.compiled.CompiledFunction
+        The shared compiled function.
+    name : str
+        Its name.
+    compiled : bool
+        Whether calls go through compiled C.
+
+    Examples
+    --------
+    >>> from walkbmi.control import xi0
+    >>> f = orbit.closed_loop.rhs(1)
+    >>> (a,) = f(orbit.x_star, xi0())
+    >>> (b,) = f.function(orbit.x_star, xi0(), orbit.closed_loop.p_value)
+    >>> bool(np.array_equal(a, b))
+    True
+    """
+
+    def __init__(self, function: CompiledFunction, p):
+        self.function = function
+        self.p = np.asarray(p, dtype=float)
+        self.name = function.name
+        self.compiled = function.compiled
+
+    @property
+    def fn(self):
+        """The CasADi function of ``(x, xi, p)``."""
+        return self.function.fn
+
+    def __call__(self, x, xi):
+        """Evaluate at ``(x, xi)`` and the bound ``p``.
+
+        Parameters
+        ----------
+        x : array_like (28,)
+        xi : array_like (275,)
+
+        Returns
+        -------
+        tuple of ndarray
+            The outputs of :attr:`function`.
+        """
+        return self.function(x, xi, self.p)
+
+
 class ClosedLoop:
     """The closed-loop vector fields of the three phases for one orbit's desired evolution.
 
@@ -90,6 +160,25 @@ class ClosedLoop:
         ``q_d,i(theta)`` of the orbit, the ankle torque ``u_A*`` and the rates.
     gains : GainSettings
         The output dynamics.
+
+    Attributes
+    ----------
+    x_sx, xi_sx, p_sx : casadi.SX
+        The symbols of the state, of xi and of the desired evolution's parameters. An
+        expression built from :meth:`sx_closed_loop` or :meth:`sx_control` holds all three: a
+        function of it must take ``p_sx`` as an input and be called with :attr:`p_value`.
+    p_value : ndarray
+        This fit's parameter vector (:meth:`DesiredEvolution.parameters`).
+    structure : walkbmi.control.desired.DesiredStructure
+        The fit's structure.
+    structure_hash : str
+        Hash of the structure and the gains: what the compiled code depends on besides the
+        model (names of compiled functions hold it and ``model.hash``).
+
+    Raises
+    ------
+    ValueError
+        If the fit does not fit its structure's layout (:meth:`DesiredEvolution.parameters`).
 
     Examples
     --------
@@ -111,9 +200,16 @@ class ClosedLoop:
         self.gains = gains
         self.x_sx = ca.vertcat(self.model.q_sx, self.model.qd_sx)
         self.xi_sx = ca.SX.sym("xi", N_XI)
+        self.structure = desired.structure
+        self.p_value = desired.parameters()
+        self.p_sx = ca.SX.sym("p", self.structure.n_parameters)
+        h = hashlib.sha256(f"{self.structure.key}|{self.gains!r}".encode())
+        self.structure_hash = h.hexdigest()[:10]
 
-    def _control_sx(self, i):
-        m, d = self.model, self.desired
+    def _control_sx(self, i, d):
+        """Gamma_i and its parts as SX for the desired evolution ``d`` (the symbolic twin in
+        ``p_sx``, or a numeric fit: then its values are constants of the expression)."""
+        m = self.model
         q, qd = m.q_sx, m.qd_sx
         f, g = self.hybrid.domains[i].sx_input_affine()
         a, b = f[N_Q:], g[N_Q:, :]
@@ -146,10 +242,13 @@ class ClosedLoop:
 
     @cached_property
     def _sx(self):
-        return {i: self._control_sx(i) for i in (1, 2, 3)}
+        twin = DesiredEvolution.symbolic(self.structure, self.p_sx)
+        return {i: self._control_sx(i, twin) for i in (1, 2, 3)}
 
     def sx_closed_loop(self, i):
-        """``f_cl,i(x, xi)`` (28) as SX in ``(self.x_sx, self.xi_sx)``.
+        """``f_cl,i(x, xi)`` (28) as SX in ``(self.x_sx, self.xi_sx, self.p_sx)``.
+
+        A function of it takes ``p_sx`` as an input (bind :attr:`p_value` when calling it).
 
         Parameters
         ----------
@@ -180,7 +279,7 @@ class ClosedLoop:
         Returns
         -------
         casadi.SX (8,)
-            In ``(self.x_sx, self.xi_sx)``.
+            In ``(self.x_sx, self.xi_sx, self.p_sx)``.
 
         Examples
         --------
@@ -192,16 +291,17 @@ class ClosedLoop:
     def _compiled(self, name, outs_fn):
         cache = self.__dict__.setdefault("_cfun", {})
         if name not in cache:
-            outs = outs_fn()
-            fn = ca.Function(f"{name}_{self.model.hash}_{self._fingerprint}", [self.x_sx, self.xi_sx],
-                             outs)
-            cache[name] = CompiledFunction(fn, compile=self.model._compile)
+            full = f"{name}_{self.model.hash}_{self.structure_hash}"
+            key = (full, self.model._compile)
+            if key not in _SHARED:
+                fn = ca.Function(full, [self.x_sx, self.xi_sx, self.p_sx], outs_fn())
+                _SHARED[key] = CompiledFunction(fn, compile=self.model._compile)
+            cache[name] = BoundFunction(_SHARED[key], self.p_value)
         return cache[name]
 
     @cached_property
     def _fingerprint(self):
-        import hashlib
-
+        """Identifies the fit (its values) and the gains: xi files and checkpoints record it."""
         h = hashlib.sha256()
         for k, v in sorted(self.desired.to_arrays().items()):
             h.update(k.encode())
@@ -219,8 +319,9 @@ class ClosedLoop:
 
         Returns
         -------
-        walkbmi.compiled.CompiledFunction
-            Called as ``rhs(x, xi)``, it returns a one-tuple ``(f_cl,i,)``.
+        BoundFunction
+            Called as ``rhs(x, xi)``, it returns a one-tuple ``(f_cl,i,)``; compiled once per
+            model, structure and gains (any fit of that structure shares it).
 
         Examples
         --------
@@ -241,7 +342,7 @@ class ClosedLoop:
 
         Returns
         -------
-        walkbmi.compiled.CompiledFunction
+        BoundFunction
             Called as ``fn(x, xi)``, it returns ``(f (28,), df/dx (28, 28))`` by AD.
 
         Examples
@@ -269,7 +370,7 @@ class ClosedLoop:
 
         Returns
         -------
-        walkbmi.compiled.CompiledFunction
+        BoundFunction
             Called as ``fn(x, xi)``, it returns ``Gamma_i`` (8,), ``L_g L_f y`` (8x8; 7x7 in
             phase 2), the outputs ``y`` and their rates ``ydot``.
 
