@@ -1,0 +1,164 @@
+"""The closed loop compiles once per model and structure: the fit is an input, not constants.
+
+Two fits of one structure share one compiled function; each one's values still come out
+right (against the constant-folded SX expression of that fit, evaluated by CasADi's VM without
+compiling); the fit still has its own fingerprint (xi files and checkpoints record it).
+"""
+import casadi as ca
+import numpy as np
+import pytest
+
+from walkbmi.control import DesiredEvolution, xi0
+from walkbmi.control.phasing import THETA_INDEX
+from walkbmi.control.virtual import ClosedLoop
+from walkbmi.coordinates import N_Q
+
+
+def _reference_rhs(cl, i, x, xi):
+    """f_cl,i with the fit's values folded in as constants (the expression before p was an
+    input), evaluated by CasADi's VM."""
+    f = ca.vertcat(cl.model.qd_sx, cl._control_sx(i, cl.desired)[4])
+    fn = ca.Function(f"reference_fcl{i}", [cl.x_sx, cl.xi_sx], [f])
+    return fn(x, xi).full().ravel()
+
+
+def _mid_theta(desired, i, piece):
+    b = desired.q_d[i].breaks
+    return 0.5 * (b[piece] + b[piece + 1])
+
+
+@pytest.fixture(scope="module")
+def changed_fit(orbit):
+    """A fit of the orbit's structure with other values: a q_d piece of each phase scaled (not
+    q_d,theta, which stays theta), an interior breakpoint of phase 2 moved, the ankle torque
+    and a rate changed."""
+    arrays = {k: np.array(v, dtype=float) for k, v in orbit.desired.to_arrays().items()}
+    others = [j for j in range(N_Q) if j != THETA_INDEX]
+    for i in (1, 2, 3):
+        arrays[f"qd_coefs_{i}"][1][:, others] *= 1.0 + 2e-3
+    arrays["rate_coefs_1"][1] *= 1.0 - 1e-3
+    b = arrays["qd_breaks_2"]
+    b[3] += 0.1 * (b[4] - b[3])
+    arrays["uA_coefs"][3] *= 1.0 + 1e-2
+    return DesiredEvolution.from_arrays(arrays)
+
+
+@pytest.fixture(scope="module")
+def two_loops(orbit, changed_fit):
+    cl = orbit.closed_loop
+    return cl, ClosedLoop(cl.hybrid, changed_fit, cl.gains)
+
+
+def test_the_changed_fit_has_the_same_structure_and_other_parameters(two_loops):
+    a, b = two_loops
+    assert a.structure == b.structure
+    assert a.structure_hash == b.structure_hash
+    assert a.p_value.shape == b.p_value.shape == (a.structure.n_parameters,)
+    assert not np.array_equal(a.p_value, b.p_value)
+
+
+def test_fits_of_one_structure_share_the_compiled_functions(two_loops):
+    a, b = two_loops
+    for i in (1, 2, 3):
+        for kind in ("rhs", "control_and_outputs"):
+            fa, fb = getattr(a, kind)(i), getattr(b, kind)(i)
+            assert fa.function is fb.function
+            assert fa.name == fb.name
+            assert a.structure_hash in fa.name and a.model.hash in fa.name
+            assert a._fingerprint not in fa.name
+    assert a.rhs(1).name.startswith("fcl1_")
+
+
+def test_a_changed_fit_changes_the_fingerprint_not_the_generated_code(orbit, two_loops):
+    a, b = two_loops
+    assert a._fingerprint != b._fingerprint
+
+    def source(cl):  # C of f_cl,2 built from this closed loop's own symbols
+        fn = ca.Function("fcl2_probe", [cl.x_sx, cl.xi_sx, cl.p_sx], [cl.sx_closed_loop(2)])
+        cg = ca.CodeGenerator("probe.c", {"with_header": False})
+        cg.add(fn)
+        return cg.dump()
+
+    assert source(a) == source(b)
+    # whereas the constant-folded expressions of the two fits differ
+    folded = [ca.Function("f", [cl.x_sx, cl.xi_sx], [cl._control_sx(2, cl.desired)[4]])
+              for cl in (a, b)]
+    cg = [ca.CodeGenerator("f.c", {"with_header": False}) for _ in folded]
+    for g, f in zip(cg, folded):
+        g.add(f)
+    assert cg[0].dump() != cg[1].dump()
+
+
+@pytest.mark.parametrize("i", [1, 2, 3])
+def test_each_fit_gets_its_own_values(two_loops, i):
+    """rhs(i)(x, xi) through the shared function equals the fit's constant-folded expression,
+    at states on the fit's pieces that the change touches; the two fits differ there."""
+    a, b = two_loops
+    rng = np.random.default_rng(i)
+    xi = xi0() + 0.05 * rng.normal(size=xi0().shape)
+    piece = 3 if i == 2 else 1  # phase 2: next to the moved breakpoint
+    for th in (_mid_theta(b.desired, i, piece), _mid_theta(b.desired, i, 0)):
+        x = a.desired.x_d(i, th) + 1e-3 * rng.normal(size=28)
+        values = []
+        for cl in (a, b):
+            (f,) = cl.rhs(i)(x, xi)
+            ref = _reference_rhs(cl, i, x, xi)
+            assert np.max(np.abs(f - ref)) <= 1e-12 * max(1.0, np.max(np.abs(ref)))
+            values.append(f)
+        if th == _mid_theta(b.desired, i, piece):
+            assert np.max(np.abs(values[0] - values[1])) > 1e-6
+
+
+def test_control_and_outputs_bind_each_fit(two_loops):
+    """On its own fit's desired state (phase 1, on the scaled piece) the outputs vanish and
+    on the other fit's they do not: each closed loop evaluates its own q_d through the shared
+    function."""
+    a, b = two_loops
+    for cl, other in ((a, b), (b, a)):
+        th = _mid_theta(cl.desired, 1, 1)
+        x = cl.desired.x_d(1, th)
+        _, _, y, yd = cl.control_and_outputs(1)(x, xi0())
+        assert np.max(np.abs(y)) < 1e-12 and np.max(np.abs(yd)) < 1e-12
+        _, _, y_other, _ = other.control_and_outputs(1)(x, xi0())
+        assert np.max(np.abs(y_other)) > 1e-6
+
+
+def test_the_packaged_orbit_keeps_its_fingerprint(orbit):
+    """The committed xi* and BMI history were recorded for the packaged orbit's fingerprint."""
+    from walkbmi.bmi import BMIHistory
+    from walkbmi.control import (default_bmi_history_path, default_xi_path, load_xi,
+                                 orbit_fingerprint, xi_metadata)
+
+    fp = orbit_fingerprint(orbit)
+    assert xi_metadata(default_xi_path())["orbit"] == fp
+    assert BMIHistory.load(default_bmi_history_path()).orbit == fp
+    load_xi(default_xi_path(), orbit)  # refuses another orbit's xi
+
+
+def test_symbolic_twin_at_the_parameters_is_the_fit(orbit):
+    """DesiredEvolution.symbolic at p = parameters() evaluates like the numeric fit, values
+    and theta-derivatives, in every phase, the ankle torque and the rates included."""
+    d = orbit.desired
+    p = ca.SX.sym("p", d.structure.n_parameters)
+    th = ca.SX.sym("th")
+    twin = DesiredEvolution.symbolic(d.structure, p)
+    for i in (1, 2, 3):
+        outs = [twin.q_d[i](th, k) for k in (0, 1, 2)] + [twin.theta_rate[i](th), twin.x_d(i, th)]
+        fn = ca.Function("twin", [th, p], outs)
+        b = d.q_d[i].breaks
+        for t in np.linspace(b[0] - 0.01, b[-1] + 0.01, 23):  # end pieces extrapolate
+            got = [o.full().ravel() for o in fn(t, d.parameters())]
+            want = [d.q_d[i](t, k) for k in (0, 1, 2)] + [d.theta_rate[i](t), d.x_d(i, t)]
+            for g, w in zip(got, want):
+                assert np.max(np.abs(g - w)) <= 1e-12 * max(1.0, np.max(np.abs(w)))
+    fn = ca.Function("uA", [th, p], [twin.u_ankle(th)])
+    assert abs(float(fn(0.05, d.parameters())) - d.u_ankle(0.05)[0]) < 1e-10
+
+
+def test_parameters_refuse_a_fit_their_layout_cannot_hold(orbit):
+    d = orbit.desired
+    bad = DesiredEvolution(d.q_d, d.theta_rate, type(d.u_ankle)(d.q_d[1].breaks, d.u_ankle.coefs))
+    with pytest.raises(ValueError, match="u_ankle has other breakpoints"):
+        bad.parameters()
+    with pytest.raises(ValueError, match="entries"):
+        DesiredEvolution.symbolic(d.structure, ca.SX.sym("p", 3))
