@@ -85,7 +85,14 @@ class PiecewiseChebyshev:
         ndarray, shape (dim,), or casadi column (dim x 1)
             ``d^order f / dtheta^order`` at ``th``.
         """
-        symbolic = isinstance(th, (ca.SX, ca.MX)) or self.breaks.dtype == object
+        if self.coefs.dtype == object:  # a symbolic fit (DesiredEvolution.symbolic)
+            a, b, c = self._select_piece(th)
+            s = (2 * th - (a + b)) / (b - a)
+            scale = (2 / (b - a)) ** order
+            return ca.vertcat(*[_clenshaw(np.polynomial.chebyshev.chebder(c[:, j], order)
+                                          if order else c[:, j], s) * scale
+                                for j in range(self.dim)])
+        symbolic = isinstance(th, (ca.SX, ca.MX))
         if not symbolic:
             k = int(np.clip(np.searchsorted(self.breaks, th) - 1, 0, len(self.breaks) - 2))
             a, b = self.breaks[k], self.breaks[k + 1]
@@ -100,6 +107,27 @@ class PiecewiseChebyshev:
             result = ca.if_else(th < self.breaks[k + 1],
                                 ca.vertcat(*self._piece_eval(k, th, order)), result)
         return result
+
+
+    def _select_piece(self, th):
+        """Breakpoints and coefficients of the piece holding ``th``, chosen by ``if_else``
+        (for symbolic coefficients: choosing the piece's few coefficients, then evaluating
+        once, costs less than evaluating every piece). Remembered for the last ``th``, so the
+        value and the derivatives share one choice."""
+        last = self.__dict__.get("_selected")
+        if last is not None and last[0] is th:
+            return last[1]
+        P = len(self.breaks) - 1
+        a, b, c = self.breaks[P - 1], self.breaks[P], self.coefs[P - 1]
+        for k in range(P - 2, -1, -1):
+            cond = th < self.breaks[k + 1]
+            a, b = ca.if_else(cond, self.breaks[k], a), ca.if_else(cond, self.breaks[k + 1], b)
+            chosen = np.empty(c.shape, dtype=object)
+            for idx in np.ndindex(c.shape):
+                chosen[idx] = ca.if_else(cond, self.coefs[k][idx], c[idx])
+            c = chosen
+        self.__dict__["_selected"] = (th, (a, b, c))
+        return a, b, c
 
 
 def _clenshaw(c, s):
