@@ -124,7 +124,8 @@ class BoundFunction:
 
     def __init__(self, function: CompiledFunction, p):
         self.function = function
-        self.p = np.asarray(p, dtype=float)
+        self.p = np.array(p, dtype=float)
+        self.p.setflags(write=False)
         self.name = function.name
         self.compiled = function.compiled
 
@@ -202,6 +203,7 @@ class ClosedLoop:
         self.xi_sx = ca.SX.sym("xi", N_XI)
         self.structure = desired.structure
         self.p_value = desired.parameters()
+        self.p_value.setflags(write=False)  # the fit's values: _fingerprint hashes them
         self.p_sx = ca.SX.sym("p", self.structure.n_parameters)
         h = hashlib.sha256(f"{self.structure.key}|{self.gains!r}".encode())
         self.structure_hash = h.hexdigest()[:10]
