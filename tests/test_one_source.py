@@ -107,13 +107,14 @@ def test_gamma_x_is_the_AD_jacobian_of_the_closed_loop_feedback(orbit, pj, which
     xi = xi0() if which == "xi0" else xi0() + 0.1 * np.random.default_rng(5).normal(size=N_XI)
     mats = unpack(xi)
     for i in (1, 2, 3):
-        ad = ca.Function("Gx", [cl.x_sx, cl.xi_sx], [ca.jacobian(cl.sx_control(i), cl.x_sx)])
+        ad = ca.Function("Gx", [cl.x_sx, cl.xi_sx, cl.p_sx],
+                         [ca.jacobian(cl.sx_control(i), cl.x_sx)])
         states = _node_states(pj, i)
         n = len(states)
         for k in (0, n // 2, n - 1):
             for j in (0, 2):
                 Gx = closed_loop_factors(i, stack_pieces([pj.nodes[i][k][j]]), mats).Gx[0]
-                ref = np.array(ad(states[k][j], xi))
+                ref = np.array(ad(states[k][j], xi, cl.p_value))
                 # measured 1.5e-9 relative at worst (toe roll: the 5-row KKT system of phase 3
                 # is the worst conditioned), otherwise 1e-11 or less
                 np.testing.assert_allclose(Gx, ref, rtol=0, atol=1e-8 * np.abs(ref).max())

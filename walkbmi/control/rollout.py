@@ -42,7 +42,6 @@ from walkbmi.compiled import CompiledFunction
 from walkbmi.control.desired import DesiredEvolution
 from walkbmi.control.params import check_xi
 from walkbmi.control.phasing import THETA_INDEX
-from walkbmi.control.virtual import ClosedLoop
 from walkbmi.coordinates import N_Q
 from walkbmi.hybrid.cycle import Segment, Trajectory, walk
 from walkbmi.hybrid.guards import ON_GUARD_TOL
@@ -126,7 +125,6 @@ def _piece_closed_loop(cl, i):
     rate = _SymbolicPiece("rate", degree, 1, (0,))
     u_ankle = _SymbolicPiece("u_ankle", degree, 1, (0,))
     one = DesiredEvolution({j: q_d for j in (1, 2, 3)}, {j: rate for j in (1, 2, 3)}, u_ankle)
-    piece_cl = ClosedLoop(cl.hybrid, one, cl.gains)
     syms = q_d.symbols() + (rate.symbols() + u_ankle.symbols() if i == 2 else [])
     values = []
     for k in range(len(d.q_d[i].breaks) - 1):
@@ -136,7 +134,7 @@ def _piece_closed_loop(cl, i):
                       _SymbolicPiece.values(d.u_ankle, k, (0,))]
         values.append(np.concatenate(parts))
     f = ca.Function("f", [cl.x_sx, cl.xi_sx, ca.vertcat(*syms)],
-                    [ca.substitute(piece_cl.sx_closed_loop(i), piece_cl.xi_sx, cl.xi_sx)])
+                    [cl.sx_closed_loop_for(i, one)])
     return f, values
 
 
@@ -222,7 +220,8 @@ class Rollout:
                 ts.append(1 / rate)
             xn = x + h * sum(bj * k for bj, k in zip(b, ks) if bj)
             dt = h * sum(bj * t for bj, t in zip(b, ts) if bj)
-            fn = ca.Function(f"rk8_{i}_{m.hash}_{cl._fingerprint}", [x, xi, p, h, w],
+            # named by the fit's structure: every fit of that structure shares the C code
+            fn = ca.Function(f"rk8_{i}_{m.hash}_{cl.structure_hash}", [x, xi, p, h, w],
                              [xn, dt, guard.sx(xn), gdot(xn),
                               self.hybrid.fall_margins[i].sx(xn), mid[0], mid[1]])
             out[i] = CompiledFunction(fn, compile=m._compile)
@@ -405,15 +404,16 @@ class Rollout:
     def _forces(self):
         """Per phase, compiled ``(x, xi) -> (Gamma_i(x, xi), lam(x, Gamma_i))``: a sample's
         inputs and contact forces in one call (the same SX as the controller's and the
-        domain's)."""
+        domain's; the fit's parameters ``cl.p_value`` bound)."""
         cl, m = self.cl, self.model
         out = {}
         for i in (1, 2, 3):
             _, _, u, _, lam = self.hybrid.domains[i].sx_dynamics()
             gamma = cl.sx_control(i)
-            fn = ca.Function(f"forces_{i}_{m.hash}_{cl._fingerprint}", [cl.x_sx, cl.xi_sx],
-                             [gamma, ca.substitute(lam, u, gamma)])
-            out[i] = CompiledFunction(fn, compile=m._compile)
+            fn = ca.Function(f"forces_{i}_{m.hash}_{cl.structure_hash}",
+                             [cl.x_sx, cl.xi_sx, cl.p_sx], [gamma, ca.substitute(lam, u, gamma)])
+            compiled = CompiledFunction(fn, compile=m._compile)
+            out[i] = lambda x, xi, compiled=compiled, p=cl.p_value: compiled(x, xi, p)
         return out
 
     def _inputs_and_forces(self, seg, xi):

@@ -270,6 +270,39 @@ class ClosedLoop:
         """
         return ca.vertcat(self.model.qd_sx, self._sx[i][4])
 
+    def sx_closed_loop_for(self, i, desired):
+        """``f_cl,i(x, xi)`` (28) as SX for another desired evolution ``desired``.
+
+        The rollout builds each step on one piece of the desired evolution with symbolic
+        coefficients (:mod:`walkbmi.control.rollout`); this is the same controller on it.
+
+        Parameters
+        ----------
+        i : int
+            Phase.
+        desired : DesiredEvolution or alike
+            Its ``q_d[i](theta, order)``, ``theta_rate[i]``, ``u_ankle`` and ``x_d`` may be
+            numeric or symbolic.
+
+        Returns
+        -------
+        casadi.SX (28,)
+            In ``(self.x_sx, self.xi_sx)`` and the symbols of ``desired``.
+
+        Examples
+        --------
+        With the loop's own (numeric) fit it is today's constant-folded closed loop:
+
+        >>> import casadi as ca
+        >>> from walkbmi.control import xi0
+        >>> cl = orbit.closed_loop
+        >>> f = ca.Function("f", [cl.x_sx, cl.xi_sx], [cl.sx_closed_loop_for(1, cl.desired)])
+        >>> bool(np.allclose(np.asarray(f(orbit.x_star, xi0())).ravel(),
+        ...                  cl.rhs(1)(orbit.x_star, xi0())[0], rtol=0, atol=1e-9))
+        True
+        """
+        return ca.vertcat(self.model.qd_sx, self._control_sx(i, desired)[4])
+
     def sx_control(self, i):
         """``Gamma_i(x, xi)`` (8) as SX.
 
