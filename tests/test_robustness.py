@@ -198,6 +198,16 @@ def test_wilson_interval_matches_newcombe_1998(k, n, low, high):
     assert (round(lo, 4), round(hi, 4)) == (low, high)
 
 
+@pytest.mark.parametrize("n", [1, 7, 16, 64, 1000])
+def test_wilson_interval_holds_its_fraction_exactly_at_the_ends(n):
+    """0 of n and n of n: the interval ends at the fraction itself (a plot's error bar from it
+    must not be negative by round-off)."""
+    for k in range(n + 1):
+        lo, hi = wilson_interval(k, n)
+        assert 0.0 <= lo <= k / n <= hi <= 1.0
+    assert wilson_interval(0, n)[0] == 0.0 and wilson_interval(n, n)[1] == 1.0
+
+
 def test_wilson_interval_refuses_impossible_counts():
     with pytest.raises(ValueError):
         wilson_interval(3, 2)

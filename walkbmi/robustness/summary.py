@@ -50,7 +50,8 @@ def wilson_interval(successes: int, trials: int, z: float = Z95) -> tuple:
     z2 = z * z
     centre = (p + z2 / (2 * trials)) / (1 + z2 / trials)
     half = z / (1 + z2 / trials) * math.sqrt(p * (1 - p) / trials + z2 / (4 * trials ** 2))
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    # the interval always holds p; at p = 0 or 1 its end is p exactly (round-off aside)
+    return (min(p, max(0.0, centre - half)), max(p, min(1.0, centre + half)))
 
 
 def basin_radius(amplitudes, fractions, level: float):
