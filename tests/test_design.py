@@ -28,6 +28,10 @@ def test_design_summary(design_run):
     out, s, _ = design_run
     assert s["stages"] == ["model", "gait", "orbit", "poincare", "bmi", "simulate", "replay"]
     assert s["resumed"] == []
+    # the first-run C compile, reported apart: within each stage's own time
+    assert 0 <= s["compile_seconds"] <= s["total_seconds"]
+    for name, c in s["stage_compile_seconds"].items():
+        assert 0 <= c <= s["stage_seconds"][name] + 1e-6, name
     assert s["model"]["crosscheck"]["D_max_err"] < 1e-9
     g = s["gait"]
     for key in ("status", "speed_mps", "step_length_m", "durations_s", "ipopt_iterations",

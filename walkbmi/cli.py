@@ -76,14 +76,16 @@ def design(args) -> dict:
     """Every stage in order; finished stages found in ``--out`` are reused (resume)."""
     from tqdm import tqdm
 
+    from walkbmi.compiled import compile_stats
+
     t0 = time.perf_counter()
-    summary, seconds, resumed = {}, {}, []
+    summary, seconds, resumed, compiling = {}, {}, [], {}
     stale = False  # once a stage is recomputed, every later stage is recomputed too
     bar = tqdm(DESIGN_ORDER, desc="walkbmi design", file=sys.stderr)
     for name in bar:
         bar.set_postfix(stage=name)
         stage = STAGES[name]
-        t = time.perf_counter()
+        t, c = time.perf_counter(), compile_stats()["seconds"]
         previous = None if stale else stage.finished(args.out, args.data)
         # a stage without a finished-marker (the model) is only a check: it forces nothing
         stale = stale or (previous is None and stage.done is not None)
@@ -93,6 +95,7 @@ def design(args) -> dict:
         else:
             summary[name] = stage(args.out, data=args.data, log=lambda m: bar.write(m))
         seconds[name] = time.perf_counter() - t
+        compiling[name] = compile_stats()["seconds"] - c
     total = time.perf_counter() - t0
     sim = summary["simulate"]
     summary.update(stages=list(DESIGN_ORDER), resumed=resumed, stage_seconds=seconds,
@@ -100,7 +103,9 @@ def design(args) -> dict:
                    fell_with_xi0=sim.get("fell_with_xi0"),
                    final_distance_xi_star=sim["final_distance_xi_star"], steps=sim["steps"],
                    rho_xi0=summary["bmi"]["rho"][0], rho_xi_star=summary["bmi"]["rho"][-1],
-                   replay_file=summary["replay"]["replay_file"], total_seconds=total)
+                   replay_file=summary["replay"]["replay_file"], total_seconds=total,
+                   compile_seconds=sum(compiling.values()), stage_compile_seconds=compiling,
+                   compiled_functions=compile_stats()["functions"])
     bar.write(_design_report(summary))
     return summary
 
@@ -113,9 +118,11 @@ def _design_report(s: dict) -> str:
     """The human-readable final summary of ``walkbmi design``."""
     b, sim = s["bmi"], s["simulate"]
     lines = [
-        "walkbmi design: done in {:.0f} s ({})".format(
+        "walkbmi design: done in {:.0f} s ({}); compiling C: {:.0f} s ({} functions, once "
+        "per machine)".format(
             s["total_seconds"], ", ".join(f"{k} {v:.0f} s" for k, v in
-                                          s["stage_seconds"].items())),
+                                          s["stage_seconds"].items()),
+            s["compile_seconds"], s["compiled_functions"]),
         f"  spectral radius rho(A): {b['rho'][0]:.4f} (xi0) -> {b['rho'][-1]:.4f} (xi*) in "
         f"{b['iterations']} BMI iterations",
         f"  {sim['steps']} steps, {sim.get('contact', 'unilateral')} contacts, with xi*: "

@@ -17,6 +17,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import time
 import warnings
 from pathlib import Path
 
@@ -49,6 +50,28 @@ def cache_dir() -> Path:
 
 def _compiler() -> str | None:
     return os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+
+
+#: C compiles of this process: how many and the seconds spent (:func:`compile_stats`)
+_STATS = {"functions": 0, "seconds": 0.0}
+
+
+def compile_stats() -> dict:
+    """How many functions this process compiled to C, and the seconds it took (cache hits are
+    not counted): the first-run compile time, reported apart from the work.
+
+    Returns
+    -------
+    dict
+        ``functions`` and ``seconds`` (a copy).
+
+    Examples
+    --------
+    >>> from walkbmi.compiled import compile_stats
+    >>> sorted(compile_stats())
+    ['functions', 'seconds']
+    """
+    return dict(_STATS)
 
 
 def compile_library(fn: ca.Function, flags=("-O1",)) -> Path | None:
@@ -95,8 +118,11 @@ def compile_library(fn: ca.Function, flags=("-O1",)) -> Path | None:
         src = Path(tmp) / f"{fn.name()}.c"
         src.write_text(source)
         out = Path(tmp) / "out.so"
+        t0 = time.perf_counter()
         proc = subprocess.run([cc, *flags, "-shared", "-fPIC", str(src), "-o", str(out)],
                               capture_output=True, text=True)
+        _STATS["functions"] += 1
+        _STATS["seconds"] += time.perf_counter() - t0
         if proc.returncode != 0:
             warnings.warn(f"compiling {fn.name()} failed, using CasADi's VM: {proc.stderr[-500:]}")
             return None
