@@ -2,7 +2,8 @@
 
 Run with ``python bench/bench_study.py`` (about a minute on 2 cores; ``--n N`` samples per
 amplitude and controller, ``--steps S`` steps per walk, ``--workers W``). Uses the committed
-orbit and xi*. The same study (a 2-amplitude ladder, unilateral contacts) runs
+orbit and xi*. The same study (the basin at 0.5 and 1 mrad, where most walks complete their 100
+steps, so the tasks are as long as a real study's, about 1.5 s; unilateral contacts) runs
 
 1. serially in this process (:func:`walkbmi.robustness.serial_map`), after one warm-up sample
    so that loading the compiled rollout is not counted;
@@ -49,11 +50,11 @@ def _warm(spec, sample):
     return os.getpid()
 
 
-def main(n: int = 16, steps: int = 20, workers: int = 2) -> dict:
+def main(n: int = 8, steps: int = 100, workers: int = 2) -> dict:
     import dask
     from distributed import Client, LocalCluster
 
-    study = Study(n=n, amplitudes=(0.0025, 0.005), steps=steps)
+    study = Study(n=n, amplitudes=(0.0005, 0.001), steps=steps)
     spec = ContextSpec.describe(study)
     warm_up = study.samples()[0]
     tmp = Path(tempfile.mkdtemp())
@@ -113,8 +114,8 @@ def main(n: int = 16, steps: int = 20, workers: int = 2) -> dict:
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--n", type=int, default=16)
-    parser.add_argument("--steps", type=int, default=20)
+    parser.add_argument("--n", type=int, default=8)
+    parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     main(args.n, args.steps, args.workers)
