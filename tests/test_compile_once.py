@@ -162,3 +162,24 @@ def test_parameters_refuse_a_fit_their_layout_cannot_hold(orbit):
         bad.parameters()
     with pytest.raises(ValueError, match="entries"):
         DesiredEvolution.symbolic(d.structure, ca.SX.sym("p", 3))
+
+
+def test_compile_all_builds_in_parallel_once_and_agrees_with_one_by_one(tmp_path, monkeypatch):
+    """A batch compiles each missing library once (in parallel), and a second batch or a single
+    CompiledFunction finds them in the cache."""
+    import casadi as ca
+
+    from walkbmi.compiled import CompiledFunction, compile_all, compile_stats
+
+    monkeypatch.setenv("WALKBMI_CACHE", str(tmp_path))
+    x = ca.SX.sym("x", 3)
+    fns = [ca.Function(f"batch_{k}", [x], [ca.sin(x) * k + ca.sumsqr(x)]) for k in range(3)]
+    before = compile_stats()["functions"]
+    batch = compile_all(fns)
+    assert compile_stats()["functions"] - before == 3 and all(f.compiled for f in batch)
+    assert len(list(tmp_path.glob("batch_*.so"))) == 3
+    again = compile_all(fns) + [CompiledFunction(fns[1])]
+    assert compile_stats()["functions"] - before == 3            # all from the cache
+    v = np.array([0.1, -0.2, 0.3])
+    for f, ref in zip(batch + again, [*fns, *fns, fns[1]]):
+        np.testing.assert_allclose(f(v)[0], np.asarray(ref(v)).ravel(), rtol=0, atol=1e-15)

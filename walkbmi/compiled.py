@@ -17,6 +17,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -54,11 +55,13 @@ def _compiler() -> str | None:
 
 #: C compiles of this process: how many and the seconds spent (:func:`compile_stats`)
 _STATS = {"functions": 0, "seconds": 0.0}
+_LOCK = threading.Lock()
 
 
 def compile_stats() -> dict:
-    """How many functions this process compiled to C, and the seconds it took (cache hits are
-    not counted): the first-run compile time, reported apart from the work.
+    """How many functions this process compiled to C, and the wall-clock seconds it took (cache
+    hits are not counted; a parallel batch counts once): the first-run compile time, reported
+    apart from the work.
 
     Returns
     -------
@@ -105,29 +108,91 @@ def compile_library(fn: ca.Function, flags=("-O1",)) -> Path | None:
     cc = _compiler()
     if cc is None:
         return None
+    source, lib = _source_and_library(fn, flags, cc)
+    return lib if lib.exists() else _build(fn.name(), source, lib, flags, cc)
+
+
+def _source_and_library(fn: ca.Function, flags, cc: str) -> tuple:
+    """The C source of ``fn`` and the cache path its library has (a hash of source, flags and
+    compiler in the name)."""
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
         cg.add(fn)
         cg.generate(tmp + os.sep)
         source = (Path(tmp) / f"{fn.name()}.c").read_text()
     key = hashlib.sha256((source + " ".join(flags) + cc).encode()).hexdigest()[:16]
-    lib = cache_dir() / f"{fn.name()}_{key}.so"
-    if lib.exists():
-        return lib
+    return source, cache_dir() / f"{fn.name()}_{key}.so"
+
+
+def _build(name: str, source: str, lib: Path, flags, cc: str, timed: bool = True) -> Path | None:
+    """Compile ``source`` to ``lib`` (None, with a warning, if the compiler fails); ``timed``
+    adds its seconds to :func:`compile_stats` (a parallel batch adds its wall time instead)."""
     with tempfile.TemporaryDirectory() as tmp:
-        src = Path(tmp) / f"{fn.name()}.c"
+        src = Path(tmp) / f"{name}.c"
         src.write_text(source)
         out = Path(tmp) / "out.so"
         t0 = time.perf_counter()
         proc = subprocess.run([cc, *flags, "-shared", "-fPIC", str(src), "-o", str(out)],
                               capture_output=True, text=True)
-        _STATS["functions"] += 1
-        _STATS["seconds"] += time.perf_counter() - t0
+        with _LOCK:
+            _STATS["functions"] += 1
+            if timed:
+                _STATS["seconds"] += time.perf_counter() - t0
         if proc.returncode != 0:
-            warnings.warn(f"compiling {fn.name()} failed, using CasADi's VM: {proc.stderr[-500:]}")
+            warnings.warn(f"compiling {name} failed, using CasADi's VM: {proc.stderr[-500:]}")
             return None
         write_bytes(lib, out.read_bytes())  # atomic: concurrent processes never load half a library
     return lib
+
+
+def compile_all(fns, compile: bool = True, flags=("-O1",)) -> list:
+    """:class:`CompiledFunction` of each of ``fns``, the missing libraries compiled in parallel.
+
+    The C compiler runs as a separate process per function, so a stage that needs several
+    functions at once (one per phase, say) compiles them on all cores instead of one after the
+    other; each library is cached as by :func:`compile_library`.
+
+    Parameters
+    ----------
+    fns : sequence of casadi.Function
+        The functions (dense inputs and outputs).
+    compile : bool
+        False: CasADi's VM for all (as :class:`CompiledFunction`).
+    flags : sequence of str
+        Compiler flags (besides ``-shared -fPIC``).
+
+    Returns
+    -------
+    list of CompiledFunction
+        In the order of ``fns``.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> from walkbmi.compiled import compile_all
+    >>> x = ca.SX.sym("x", 2)
+    >>> f, g = compile_all([ca.Function("doctest_sum", [x], [ca.sum1(x)]),
+    ...                     ca.Function("doctest_prod", [x], [x[0] * x[1]])])
+    >>> float(f([1.0, 2.0])[0][0]), float(g([3.0, 4.0])[0][0])
+    (3.0, 12.0)
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    fns = list(fns)
+    cc = _compiler() if compile else None
+    if cc is None:
+        return [CompiledFunction(fn, compile=compile) for fn in fns]
+    found = [_source_and_library(fn, flags, cc) for fn in fns]
+    todo = [(fn.name(), source, lib) for fn, (source, lib) in zip(fns, found)
+            if not lib.exists()]
+    t0 = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=max(1, min(len(todo), os.cpu_count() or 1))) as pool:
+        built = dict(zip((lib for _, _, lib in todo),
+                         pool.map(lambda t: _build(*t, flags, cc, timed=False), todo)))
+    if todo:
+        with _LOCK:
+            _STATS["seconds"] += time.perf_counter() - t0
+    return [CompiledFunction(fn, library=built.get(lib, lib)) for fn, (_, lib) in zip(fns, found)]
 
 
 class CompiledFunction:
@@ -142,6 +207,9 @@ class CompiledFunction:
         Function with dense inputs and outputs (SX or MX).
     compile : bool
         If False, or no C compiler is found, evaluate with CasADi's VM instead.
+    library : Path, optional
+        Its compiled library, already built (:func:`compile_all`); None (the default) finds or
+        builds it here, and so does a library that failed to build (the VM then).
 
     Attributes
     ----------
@@ -166,7 +234,7 @@ class CompiledFunction:
            [2., 4.]]), array([5.]))
     """
 
-    def __init__(self, fn: ca.Function, compile: bool = True):
+    def __init__(self, fn: ca.Function, compile: bool = True, library: Path | None = None):
         self.fn = fn
         self.name = fn.name()
         for i in range(fn.n_in()):
@@ -175,7 +243,7 @@ class CompiledFunction:
         self._in_shapes = [fn.size_in(i) for i in range(fn.n_in())]
         self._out_shapes = [fn.size_out(i) for i in range(fn.n_out())]
         self._out_dense = [fn.sparsity_out(i).is_dense() for i in range(fn.n_out())]
-        lib = compile_library(fn) if compile else None
+        lib = library if library is not None else (compile_library(fn) if compile else None)
         self.compiled = lib is not None
         if not self.compiled:
             return

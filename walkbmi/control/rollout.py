@@ -38,7 +38,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from walkbmi.compiled import CompiledFunction
+from walkbmi.compiled import CompiledFunction, compile_all
 from walkbmi.control.desired import DesiredEvolution
 from walkbmi.control.params import check_xi
 from walkbmi.control.phasing import THETA_INDEX
@@ -221,11 +221,10 @@ class Rollout:
             xn = x + h * sum(bj * k for bj, k in zip(b, ks) if bj)
             dt = h * sum(bj * t for bj, t in zip(b, ts) if bj)
             # named by the fit's structure: every fit of that structure shares the C code
-            fn = ca.Function(f"rk8_{i}_{m.hash}_{cl.structure_hash}", [x, xi, p, h, w],
-                             [xn, dt, guard.sx(xn), gdot(xn),
-                              self.hybrid.fall_margins[i].sx(xn), mid[0], mid[1]])
-            out[i] = CompiledFunction(fn, compile=m._compile)
-        return out
+            out[i] = ca.Function(f"rk8_{i}_{m.hash}_{cl.structure_hash}", [x, xi, p, h, w],
+                                 [xn, dt, guard.sx(xn), gdot(xn),
+                                  self.hybrid.fall_margins[i].sx(xn), mid[0], mid[1]])
+        return dict(zip(out, compile_all(out.values(), compile=m._compile)))  # in parallel
 
     @cached_property
     def _pieces(self):
@@ -410,11 +409,11 @@ class Rollout:
         for i in (1, 2, 3):
             _, _, u, _, lam = self.hybrid.domains[i].sx_dynamics()
             gamma = cl.sx_control(i)
-            fn = ca.Function(f"forces_{i}_{m.hash}_{cl.structure_hash}",
-                             [cl.x_sx, cl.xi_sx, cl.p_sx], [gamma, ca.substitute(lam, u, gamma)])
-            compiled = CompiledFunction(fn, compile=m._compile)
-            out[i] = lambda x, xi, compiled=compiled, p=cl.p_value: compiled(x, xi, p)
-        return out
+            out[i] = ca.Function(f"forces_{i}_{m.hash}_{cl.structure_hash}",
+                                 [cl.x_sx, cl.xi_sx, cl.p_sx],
+                                 [gamma, ca.substitute(lam, u, gamma)])
+        compiled = dict(zip(out, compile_all(out.values(), compile=m._compile)))  # in parallel
+        return {i: (lambda x, xi, fn=compiled[i], p=cl.p_value: fn(x, xi, p)) for i in compiled}
 
     def _inputs_and_forces(self, seg, xi):
         """Inputs Gamma_i and contact forces at a segment's samples (for admissibility)."""

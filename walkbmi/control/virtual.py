@@ -32,7 +32,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from walkbmi.compiled import CompiledFunction
+from walkbmi.compiled import CompiledFunction, compile_all
 from walkbmi.control.desired import DesiredEvolution
 from walkbmi.control.params import ANKLE_INPUT, N_XI, check_xi, unpack
 from walkbmi.control.phasing import THETA_INDEX
@@ -323,15 +323,21 @@ class ClosedLoop:
         """
         return self._sx[i][0]
 
-    def _compiled(self, name, outs_fn):
+    def _compiled(self, kind, i, outs_fn):
+        """Phase ``i``'s compiled ``kind`` (``outs_fn(j)``: phase j's outputs), bound to this
+        fit's p. The first call compiles the three phases together, in parallel."""
         cache = self.__dict__.setdefault("_cfun", {})
+        name = f"{kind}{i}"
         if name not in cache:
-            full = f"{name}_{self.model.hash}_{self.structure_hash}"
-            key = (full, self.model._compile)
-            if key not in _SHARED:
-                fn = ca.Function(full, [self.x_sx, self.xi_sx, self.p_sx], outs_fn())
-                _SHARED[key] = CompiledFunction(fn, compile=self.model._compile)
-            cache[name] = BoundFunction(_SHARED[key], self.p_value)
+            keys = {j: (f"{kind}{j}_{self.model.hash}_{self.structure_hash}", self.model._compile)
+                    for j in (1, 2, 3)}
+            missing = [j for j in (1, 2, 3) if keys[j] not in _SHARED]
+            if missing:
+                fns = [ca.Function(keys[j][0], [self.x_sx, self.xi_sx, self.p_sx], outs_fn(j))
+                       for j in missing]
+                for j, compiled in zip(missing, compile_all(fns, compile=self.model._compile)):
+                    _SHARED[keys[j]] = compiled
+            cache[name] = BoundFunction(_SHARED[keys[i]], self.p_value)
         return cache[name]
 
     @cached_property
@@ -365,7 +371,7 @@ class ClosedLoop:
         >>> f.shape, bool(np.array_equal(f[:14], orbit.x_star[14:]))   # qdot = qd
         ((28,), True)
         """
-        return self._compiled(f"fcl{i}", lambda: [self.sx_closed_loop(i)])
+        return self._compiled("fcl", i, lambda j: [self.sx_closed_loop(j)])
 
     def rhs_jacobian(self, i):
         """Compiled ``(x, xi) -> (f_cl,i, d f_cl,i / dx)``.
@@ -390,10 +396,10 @@ class ClosedLoop:
         >>> J.shape, bool(np.array_equal(J[:14, 14:], np.eye(14)))         # doctest: +SKIP
         ((28, 28), True)
         """
-        def outs():
-            f = self.sx_closed_loop(i)
+        def outs(j):
+            f = self.sx_closed_loop(j)
             return [f, ca.jacobian(f, self.x_sx)]
-        return self._compiled(f"fclJ{i}", outs)
+        return self._compiled("fclJ", i, outs)
 
     def control_and_outputs(self, i):
         """Compiled ``(x, xi) -> (u, decoupling matrix, y, ydot)``.
@@ -416,7 +422,7 @@ class ClosedLoop:
         >>> u.shape, A.shape, y.shape
         ((8,), (7, 7), (7,))
         """
-        return self._compiled(f"ctl{i}", lambda: list(self._sx[i][:4]))
+        return self._compiled("ctl", i, lambda j: list(self._sx[j][:4]))
 
     def control(self, i, x, xi):
         """``Gamma_i(x, xi)``; raises :class:`SingularDecouplingError` if L_g L_f y is singular.
