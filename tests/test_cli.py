@@ -161,3 +161,28 @@ def test_design_runs_the_registry_order_and_resumes(monkeypatch, tmp_path, capsy
     assert calls == ["model", "poincare", "bmi", "simulate", "replay"]
     s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert s["resumed"] == ["gait", "orbit"] and s["rho_xi_star"] == 0.7
+
+
+def test_orbit_eps_reaches_the_closed_loop_and_bad_eps_is_refused(capsys, tmp_path, monkeypatch):
+    """--eps sets the output gains the orbit is built with (build_orbit stopped there: Newton
+    with new gains would compile their functions); 0 or a negative eps is one line, exit 2."""
+    from walkbmi.cli import main
+    from walkbmi.poincare import orbit as orbit_module
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake_build_orbit(hybrid, gait, gains, **_):
+        seen["gains"] = gains
+        raise Stop
+
+    monkeypatch.setattr(orbit_module, "build_orbit", fake_build_orbit)
+    with pytest.raises(Stop):
+        main(["orbit", "--eps", "0.1", "--out", str(tmp_path)])
+    assert seen["gains"].eps == 0.1 and seen["gains"].kp == 1.0
+    for bad in ("0", "-0.1", "nan"):
+        assert main(["orbit", "--eps", bad, "--out", str(tmp_path)]) == 2
+        assert "eps (the outputs' time constant) must be finite and > 0 s" in \
+            capsys.readouterr().err

@@ -279,7 +279,7 @@ def _load_gait_for(model, out: Path):
     return load_gait(path if path.exists() else default_gait_path(), model), path
 
 
-def orbit_stage(out: Path, data=None, log=None) -> dict:
+def orbit_stage(out: Path, data=None, log=None, eps: float | None = None) -> dict:
     """Build the invariant closed-loop orbit from the gait; write ``orbit.npz``, ``orbit.json``.
 
     The gait is ``out/gait.npz`` if there is one, else the packaged gait.
@@ -292,13 +292,23 @@ def orbit_stage(out: Path, data=None, log=None) -> dict:
         The model data file (default: the packaged one).
     log : callable, optional
         Receives a line per Newton iterate.
+    eps : float, optional
+        Time constant (s) of the output dynamics ``ydd + 2/eps ydot + y/eps^2 = 0``
+        (default: :class:`walkbmi.control.virtual.GainSettings`'s), recorded in the orbit file. The orbit
+        is the same for every ``eps``; the walk's response to an error is not: a softer ``eps``
+        keeps perturbed walks admissible longer but returns more slowly (README, Robustness).
+
+    Raises
+    ------
+    ValueError
+        If ``eps`` is not finite and > 0.
 
     Returns
     -------
     dict
         ``fixed_point_residual``, ``newton_history``, ``invariance_error`` (largest fixed-point
         displacement over three random xi near xi0), ``control_invariance_error``,
-        ``periods_s``, ``seconds``, ``orbit_file``.
+        ``periods_s``, ``gains``, ``seconds``, ``orbit_file``.
 
     Examples
     --------
@@ -312,12 +322,19 @@ def orbit_stage(out: Path, data=None, log=None) -> dict:
     """
     import numpy as np
 
-    from walkbmi.poincare.orbit import build_orbit, invariance_error, save_orbit
+    from walkbmi.poincare import orbit as orbit_module
     from walkbmi.control.params import xi0
+    from walkbmi.control.virtual import GainSettings
     from walkbmi.hybrid import HybridModel
     from walkbmi.model.numeric import BipedModel
     from walkbmi.poincare.variational import PoincareJacobian
 
+    if eps is None:
+        gains = GainSettings()
+    elif isinstance(eps, (int, float)) and np.isfinite(eps) and eps > 0:
+        gains = GainSettings(eps=float(eps))
+    else:
+        raise ValueError(f"eps (the outputs' time constant) must be finite and > 0 s, got {eps!r}")
     out = check_writable(out)
     model = BipedModel(data)
     gait, _ = _load_gait_for(model, out)
@@ -327,15 +344,17 @@ def orbit_stage(out: Path, data=None, log=None) -> dict:
     def jacobian(cl, x, xi):  # exact A for Newton (orbit-local: built at the current guess)
         return PoincareJacobian(cl, x).jacobian(xi)
 
-    orbit = build_orbit(hybrid, gait, jacobian=jacobian, log=log)
+    orbit = orbit_module.build_orbit(hybrid, gait, gains=gains, jacobian=jacobian, log=log)
     rng = np.random.default_rng(0)
-    inv = [invariance_error(orbit, xi0() + 0.1 * rng.normal(size=xi0().size)) for _ in range(3)]
-    save_orbit(orbit, out / ORBIT_FILE, model.hash, gait.metadata)
+    inv = [orbit_module.invariance_error(orbit, xi0() + 0.1 * rng.normal(size=xi0().size))
+           for _ in range(3)]
+    orbit_module.save_orbit(orbit, out / ORBIT_FILE, model.hash, gait.metadata)
     summary = {"fixed_point_residual": min(orbit.info["newton_history_2"]),
                "newton_history": [orbit.info["newton_history_1"], orbit.info["newton_history_2"]],
                "invariance_error": max(e["fixed_point_error"] for e in inv),
                "control_invariance_error": max(e["control_error"] for e in inv),
                "periods_s": [orbit.durations[i] for i in (1, 2, 3)],
+               "gains": {"eps": gains.eps, "kp": gains.kp, "kd": gains.kd},
                "seconds": time.perf_counter() - t0, "orbit_file": str(out / ORBIT_FILE)}
     write_json(out / summary_file("orbit"), summary)
     return summary
@@ -974,7 +993,10 @@ STAGES = {s.name: s for s in (
                                               "walkbmi.gait.nlp.GaitOptions.speed)", type=float),)),
     Stage("orbit", "invariant closed-loop orbit from the gait (Newton)", orbit_stage,
           inputs=(GAIT_FILE,), outputs=(summary_file("orbit"), ORBIT_FILE), done=ORBIT_FILE,
-          check=_check_orbit, log="log"),
+          check=_check_orbit, log="log",
+          options=(Option("--eps", "eps", "time constant of the output dynamics, s (default "
+                          "0.05, GainSettings; softer: more admissible, slower to return)",
+                          type=float),)),
     Stage("poincare", "Poincare Jacobian A(xi) by variational equations", poincare_stage,
           inputs=(ORBIT_FILE,), outputs=(summary_file("poincare"), JACOBIAN_FILE),
           done=JACOBIAN_FILE, check=_check_model,
