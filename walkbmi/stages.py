@@ -322,7 +322,7 @@ def orbit_stage(out: Path, data=None, log=None, eps: float | None = None) -> dic
     """
     import numpy as np
 
-    from walkbmi.poincare import orbit as orbit_module
+    from walkbmi.poincare.orbit import build_orbit, invariance_error, save_orbit
     from walkbmi.control.params import xi0
     from walkbmi.control.virtual import GainSettings
     from walkbmi.hybrid import HybridModel
@@ -344,11 +344,10 @@ def orbit_stage(out: Path, data=None, log=None, eps: float | None = None) -> dic
     def jacobian(cl, x, xi):  # exact A for Newton (orbit-local: built at the current guess)
         return PoincareJacobian(cl, x).jacobian(xi)
 
-    orbit = orbit_module.build_orbit(hybrid, gait, gains=gains, jacobian=jacobian, log=log)
+    orbit = build_orbit(hybrid, gait, gains=gains, jacobian=jacobian, log=log)
     rng = np.random.default_rng(0)
-    inv = [orbit_module.invariance_error(orbit, xi0() + 0.1 * rng.normal(size=xi0().size))
-           for _ in range(3)]
-    orbit_module.save_orbit(orbit, out / ORBIT_FILE, model.hash, gait.metadata)
+    inv = [invariance_error(orbit, xi0() + 0.1 * rng.normal(size=xi0().size)) for _ in range(3)]
+    save_orbit(orbit, out / ORBIT_FILE, model.hash, gait.metadata)
     summary = {"fixed_point_residual": min(orbit.info["newton_history_2"]),
                "newton_history": [orbit.info["newton_history_1"], orbit.info["newton_history_2"]],
                "invariance_error": max(e["fixed_point_error"] for e in inv),
