@@ -138,3 +138,18 @@ def test_a_push_the_foot_cannot_carry_ends_the_walk_at_the_push(orbit):
         if ends:
             assert traj.status == "inadmissible" and "push cop_margin_m" in traj.reason
             assert pushed[0].t == pytest.approx(traj.pushes[0].t)
+
+
+def test_a_push_at_a_phase_start_is_checked_like_one_inside_it(orbit):
+    """t = 0: applied before the phase is integrated, its mean wrench checked with the phase's
+    first contact forces (20 N s sideways on a flat foot cannot be carried)."""
+    from walkbmi.control.rollout import Rollout
+    from walkbmi.control.xifile import default_xi_path, load_xi
+    from walkbmi.validation import orbit_start
+
+    d = Disturbance(pushes=(Push(0, 2, 0.0, (20.0, 0.0, 0.0)),))
+    traj = Rollout(orbit.closed_loop).simulate(orbit_start(orbit),
+                                               load_xi(default_xi_path(), orbit), 1,
+                                               disturbance=d)
+    assert len(traj.pushes) == 1 and traj.pushes[0].mean_wrench is not None
+    assert traj.status == "inadmissible" and "push cop_margin_m" in traj.reason

@@ -192,7 +192,9 @@ def compile_all(fns, compile: bool = True, flags=("-O1",)) -> list:
     if todo:
         with _LOCK:
             _STATS["seconds"] += time.perf_counter() - t0
-    return [CompiledFunction(fn, library=built.get(lib, lib)) for fn, (_, lib) in zip(fns, found)]
+    libs = [built.get(lib, lib) for _, lib in found]  # None: its build failed (warned once)
+    return [CompiledFunction(fn, compile=lib is not None, library=lib)
+            for fn, lib in zip(fns, libs)]
 
 
 class CompiledFunction:
@@ -209,7 +211,7 @@ class CompiledFunction:
         If False, or no C compiler is found, evaluate with CasADi's VM instead.
     library : Path, optional
         Its compiled library, already built (:func:`compile_all`); None (the default) finds or
-        builds it here, and so does a library that failed to build (the VM then).
+        builds it here when ``compile``.
 
     Attributes
     ----------

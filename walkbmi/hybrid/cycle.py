@@ -236,12 +236,10 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
         from tqdm import tqdm
         bar = tqdm(total=n_steps, desc="simulate", unit="step")
     pending = None  # a push whose phase ended before its time: applied at the next start
-    unchecked = None  # its event, checked with the next segment's first contact forces
     pushed = set()
     while step < n_steps:
-        if pending is not None:
-            x = _push(hybrid, traj, pending, step, phase, t0, x)
-            pending, unchecked = None, traj.pushes[-1]
+        at_start = [] if pending is None else [pending]  # pushes at this phase's start
+        pending = None
         push, options, swing_ground = None, {}, 0.0
         if disturbance is not None and not disturbance.is_flat:
             push = disturbance.push(step, phase)
@@ -249,13 +247,14 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
                 push = None
             if push is not None and push.t <= 0:  # at the phase's start: no integration to it
                 pushed.add((step, phase))
-                x, push = _push(hybrid, traj, push, step, phase, t0, x), None
-                unchecked = traj.pushes[-1]
+                at_start, push = at_start + [push], None
             swing_ground = disturbance.swing_ground(step)
             options = {"guard_offset": disturbance.heel_strike_height(step) if phase == 3
                        else 0.0,
                        "fall_offsets": fall_offsets(hybrid, phase, swing_ground),
                        "t_stop": None if push is None else push.t}
+        for p in at_start:  # checked below with the segment's first contact forces
+            x = _push(hybrid, traj, p, step, phase, t0, x)
         seg, status, reason = integrate(phase, step, t0, x, **options)
         traj.segments.append(seg)
         if check_admissibility:
@@ -271,11 +270,10 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
                 traj.status = "inadmissible"
                 traj.reason = _reason(first)
                 break
-        if unchecked is not None and check_admissibility:  # a push at this phase's start
-            viol = push_violations(hybrid, unchecked, seg.lam[0], swing_ground)
-            unchecked = None
-            if _record(traj, viol, bilateral):
-                break
+        if at_start and check_admissibility and _record(traj, [
+                v for ev in traj.pushes[-len(at_start):]
+                for v in push_violations(hybrid, ev, seg.lam[0], swing_ground)], bilateral):
+            break
         if status == "stop":  # the push's instant: the same phase goes on from the pushed state
             pushed.add((step, phase))
             t0 = float(seg.t[-1])
@@ -299,13 +297,9 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
         if phase == 3 and disturbance is not None and disturbance.heel_strike_height(step):
             ev.x_plus = disturbance.shift_after_heel_strike(step, ev.x_plus)
         traj.events.append(ev)
-        if check_admissibility and res is not None:
-            viol = hybrid.impact_violations(phase, step, ev, res)
-            traj.violations += viol
-            if viol and not bilateral:
-                traj.status = "inadmissible"
-                traj.reason = _reason(viol[0])
-                break
+        if check_admissibility and res is not None and _record(
+                traj, hybrid.impact_violations(phase, step, ev, res), bilateral):
+            break
         t0, x = float(seg.t[-1]), ev.x_plus
         if phase == 3:
             step += 1
