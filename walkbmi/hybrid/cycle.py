@@ -253,13 +253,18 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
                        else 0.0,
                        "fall_offsets": fall_offsets(hybrid, phase, swing_ground),
                        "t_stop": None if push is None else push.t}
-        for p in at_start:  # checked below with the segment's first contact forces
+        for p in at_start:
             x = _push(hybrid, traj, p, step, phase, t0, x)
         seg, status, reason = integrate(phase, step, t0, x, **options)
         traj.segments.append(seg)
         if check_admissibility:
             if forces is not None:
                 forces(seg)
+            # the pushes at the segment's start come first in time: checked with its first forces
+            if at_start and _record(traj, [
+                    v for ev in traj.pushes[-len(at_start):]
+                    for v in push_violations(hybrid, ev, seg.lam[0], swing_ground)], bilateral):
+                break
             viol, ext = check_segment(hybrid.model, phase, step, seg.t, seg.x, seg.lam,
                                       hybrid.limits, swing_ground)
             traj.violations += viol
@@ -270,10 +275,6 @@ def walk(hybrid, x0, integrate, n_steps: int, start_phase: int = 1, on_section=N
                 traj.status = "inadmissible"
                 traj.reason = _reason(first)
                 break
-        if at_start and check_admissibility and _record(traj, [
-                v for ev in traj.pushes[-len(at_start):]
-                for v in push_violations(hybrid, ev, seg.lam[0], swing_ground)], bilateral):
-            break
         if status == "stop":  # the push's instant: the same phase goes on from the pushed state
             pushed.add((step, phase))
             t0 = float(seg.t[-1])
