@@ -398,7 +398,7 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
     >>> from walkbmi.stages import STAGES, poincare_stage
     >>> summary = poincare_stage(Path("out"))                             # doctest: +SKIP
     >>> round(summary["spectral_radius"], 4)                               # doctest: +SKIP
-    0.9664
+    1.0005
     >>> STAGES["poincare"].outputs
     ('poincare.json', 'A.npy')
     """
@@ -503,7 +503,7 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
     >>> from walkbmi.stages import bmi_stage
     >>> summary = bmi_stage(Path("out"))                                  # doctest: +SKIP
     >>> [round(r, 4) for r in summary["rho"]]                              # doctest: +SKIP
-    [0.9664, 0.9209, 0.8582]
+    [1.0005, 0.9463, 0.8809, 0.8509, 0.8158, 0.8023, 0.7789, 0.7549, 0.7323]
     >>> try:
     ...     bmi_stage(Path(tempfile.mkdtemp()), w=0.0)
     ... except ValueError as exc:
@@ -994,7 +994,7 @@ STAGES = {s.name: s for s in (
           inputs=(GAIT_FILE,), outputs=(summary_file("orbit"), ORBIT_FILE), done=ORBIT_FILE,
           check=_check_orbit, log="log",
           options=(Option("--eps", "eps", "time constant of the output dynamics, s (default "
-                          "0.05, GainSettings; softer: more admissible, slower to return)",
+                          "0.2, GainSettings; softer: more admissible, slower to return)",
                           type=float),)),
     Stage("poincare", "Poincare Jacobian A(xi) by variational equations", poincare_stage,
           inputs=(ORBIT_FILE,), outputs=(summary_file("poincare"), JACOBIAN_FILE),

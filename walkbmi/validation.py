@@ -242,7 +242,7 @@ class ValidationResult:
     >>> from walkbmi.validation import validate
     >>> result = validate(orbit, load_xi(default_xi_path(), orbit), n_steps=1, bilateral=True)
     >>> result.contact, result.status, result.steps, round(result.distances[0], 4)
-    ('bilateral', 'completed', 1, 0.0097)
+    ('bilateral', 'completed', 1, 0.0143)
     """
 
     status: str
@@ -452,7 +452,7 @@ def validate(orbit, xi, n_steps: int = 100, perturbation: Perturbation = Perturb
     >>> from walkbmi.validation import validate
     >>> result = validate(orbit, load_xi(default_xi_path(), orbit), n_steps=1, bilateral=True)
     >>> result.status, round(result.distances[0], 4), result.contact
-    ('completed', 0.0097, 'bilateral')
+    ('completed', 0.0143, 'bilateral')
 
     The paper's 100 steps (``walkbmi simulate``; about a minute):
 

@@ -79,7 +79,7 @@ class BMIHistory:
     >>> from walkbmi.control import default_bmi_history_path
     >>> hist = BMIHistory.load(default_bmi_history_path())
     >>> [round(r, 4) for r in hist.rho], len(hist.Ahat), hist.Ahat[0].shape
-    ([0.9664, 0.9209, 0.8582], 2, (21, 21))
+    ([1.0005, 0.9463, 0.8809, 0.8509, 0.8158, 0.8023, 0.7789, 0.7549, 0.7323], 8, (21, 21))
     """
     xi: list = field(default_factory=list)  # xi^0, xi^1, ...
     rho: list = field(default_factory=list)  # rho(A(xi^l))
@@ -147,7 +147,7 @@ class BMIHistory:
         >>> from walkbmi.control import default_bmi_history_path, orbit_fingerprint
         >>> hist = BMIHistory.load(default_bmi_history_path())
         >>> len(hist.xi), hist.orbit == orbit_fingerprint(orbit)
-        (3, True)
+        (9, True)
         """
         with np.load(path) as z:
             meta = json.loads(str(z["meta"]))
@@ -295,12 +295,12 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
     >>> [round(r, 3) for r in hist.rho], hist.rejected
     ([1.2, 0.5], [])
 
-    On the packaged orbit (``walkbmi bmi``; about a minute):
+    On the packaged orbit (``walkbmi bmi``; about two minutes):
 
     >>> from walkbmi.poincare.sensitivity import Sensitivity
     >>> hist = run_bmi(Sensitivity(pj))                                   # doctest: +SKIP
     >>> round(hist.rho[-1], 4)                                             # doctest: +SKIP
-    0.8582
+    0.7323
     """
     pj = sensitivity.pj
     path = Path(checkpoint_dir) / "bmi_checkpoint.npz" if checkpoint_dir else None

@@ -80,10 +80,14 @@ class GainSettings:
     >>> from walkbmi.control.virtual import GainSettings
     >>> g = GainSettings()
     >>> round(g.kp / g.eps**2, 9), round(g.kd / g.eps, 9)   # a double pole at -1/eps
-    (400.0, 40.0)
+    (25.0, 10.0)
     """
 
-    eps: float = 0.05
+    # 0.2 s, not the 0.05 s of the first designs: the softer outputs keep perturbed walks
+    # admissible (the basin's failures are flat-foot CoP excursions right after toe strike,
+    # driven by how hard the outputs correct the error), and the BMI still reaches rho 0.73
+    # from an orbit that is unstable with shape-only outputs (README, Robustness)
+    eps: float = 0.2
     kp: float = 1.0
     kd: float = 2.0
 

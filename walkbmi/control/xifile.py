@@ -147,7 +147,7 @@ def xi_metadata(path) -> dict:
     >>> from walkbmi.control import default_xi_path, xi_metadata
     >>> meta = xi_metadata(default_xi_path())
     >>> round(meta["rho_xi0"], 4), round(meta["rho"], 4), meta["iterations"]
-    (0.9664, 0.8582, 2)
+    (1.0005, 0.7323, 8)
     """
     with np.load(path, allow_pickle=False) as z:
         return json.loads(str(z["metadata"]))
@@ -184,6 +184,6 @@ def default_bmi_history_path() -> Path:
     >>> from walkbmi.bmi import BMIHistory
     >>> from walkbmi.control import default_bmi_history_path
     >>> [round(r, 4) for r in BMIHistory.load(default_bmi_history_path()).rho]
-    [0.9664, 0.9209, 0.8582]
+    [1.0005, 0.9463, 0.8809, 0.8509, 0.8158, 0.8023, 0.7789, 0.7549, 0.7323]
     """
     return Path(str(resources.files("walkbmi.control") / "data" / "bmi_history_default.npz"))

@@ -150,7 +150,7 @@ def fd_section_jacobian(cl, x, xi, h=1e-4, rtol=1e-12):
     >>> from walkbmi.control import xi0
     >>> A = fd_section_jacobian(orbit.closed_loop, orbit.x_star, xi0())   # doctest: +SKIP
     >>> round(float(np.abs(np.linalg.eigvals(A)).max()), 4)                # doctest: +SKIP
-    0.9664
+    1.0005
     """
     z = section.to_coordinates(x)
     ankle = x[section.ELIMINATED]

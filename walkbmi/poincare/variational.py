@@ -396,7 +396,7 @@ class PoincareJacobian:
     >>> coarse = PoincareJacobian(orbit.closed_loop, orbit.x_star, substeps=1)
     >>> A = coarse.jacobian(xi0())
     >>> A.shape, round(max(abs(np.linalg.eigvals(A))), 4)
-    ((21, 21), 0.9664)
+    ((21, 21), 1.0005)
     >>> rho = max(abs(np.linalg.eigvals(pj.jacobian(xi0()))))    # substeps=4
     >>> abs(max(abs(np.linalg.eigvals(A))) - rho) < 1e-4
     True
@@ -595,7 +595,7 @@ class PoincareJacobian:
         >>> from walkbmi.control.params import xi0
         >>> A = pj.jacobian(xi0())
         >>> A.shape, round(max(abs(np.linalg.eigvals(A))), 4)
-        ((21, 21), 0.9664)
+        ((21, 21), 1.0005)
         """
         t0 = time.perf_counter()
         M = self.monodromy(xi)
