@@ -123,7 +123,7 @@ def decay_plot(runs: dict, path=None, ax=None):
         if rho is not None and len(d):
             k = np.arange(len(d))
             ax.semilogy(k, d[0] * rho ** k, "--", lw=0.8, color=line.get_color(),
-                        label=f"{d[0]:.2g} x {rho:.3f}^k")
+                        label=f"{d[0]:.2g} x {rho:.4f}^k")
     ax.set_xlabel("step k")
     ax.set_ylabel("|sigma(x_k) - sigma(x*)|  (section coordinates)")
     ax.grid(alpha=0.3, which="both")

@@ -191,11 +191,11 @@ def walk_figures(runs: dict, portraits: dict, distance) -> None:
         note = admissibility_note(res.violations, contact=res.contact)
         phase_portraits(res.trajectory, axes=fig.subplots(1, 3),
                         title=f"{NAMES[tag]}: {res.status}, {res.steps} steps from the perturbed "
-                              f"start (rho(A) = {rho:.3f})\n{note}")
+                              f"start (rho(A) = {rho:.4f})\n{note}")
         save_figure(fig, portraits[tag], dpi=PORTRAIT_DPI)
     fig = Figure(figsize=(7.5, 4.8))
     ax = fig.add_subplot()
-    decay_plot({f"{NAMES[t]} (rho {rho:.3f}; {_steps_label(r)})": (r.distances, rho)
+    decay_plot({f"{NAMES[t]} (rho {rho:.4f}; {_steps_label(r)})": (r.distances, rho)
                 for t, (r, rho) in runs.items()}, ax=ax)
     ax.set_title("distance to the fixed point on the Poincare section\n"
                  f"({_contact_title(r.contact for r, _ in runs.values())})", fontsize=9)
@@ -326,7 +326,7 @@ def write_reference_figures(out: Path, replay_steps: int = 10, progress=None,
     times, q_world = world_configurations(segments, fps=REPLAY_FPS, model=model)
     shown = segments[-1].step - k0  # a unilateral walk may end before replay_steps
     caption = (f"walkbmi: xi* from the perturbed start, steps 0-{shown} "
-               f"(rho(A) = {summary['rho_xi_star']:.3f}); "
+               f"(rho(A) = {summary['rho_xi_star']:.4f}); "
                f"{admissibility_note(star.violations, replay_steps, star.contact)}")
     write_html(files["replay"], model.params, times, q_world, caption=caption)
     summary.update(replay_steps=replay_steps, replay_frames=int(times.size),
