@@ -96,8 +96,8 @@ def test_xi_file_roundtrip_and_refusals(orbit, tmp_path):
 
 @pytest.mark.slow
 def test_packaged_design_is_stable_and_walks(orbit, rollout, poincare_jacobian):
-    """The committed xi* (documented in its metadata) has the recorded rho(A) < rho(A(xi0)),
-    and a 100-step unilateral run from the documented perturbed start keeps every step
+    """The committed xi* (documented in its metadata) has the recorded rho(A) < 1 and below
+    rho(A(xi0)) (which may exceed 1: shape-only outputs need not stabilize), and a 100-step unilateral run from the documented perturbed start keeps every step
     admissible and converges to <= 1e-6 at the rate rho."""
     from walkbmi.control.params import xi0
     from walkbmi.control.xifile import default_xi_path, load_xi, xi_metadata
@@ -105,7 +105,7 @@ def test_packaged_design_is_stable_and_walks(orbit, rollout, poincare_jacobian):
 
     xi = load_xi(default_xi_path(), orbit)
     rho = np.abs(np.linalg.eigvals(poincare_jacobian.jacobian(xi))).max()
-    assert rho < np.abs(np.linalg.eigvals(poincare_jacobian.jacobian(xi0()))).max() < 1
+    assert rho < 1 and rho < np.abs(np.linalg.eigvals(poincare_jacobian.jacobian(xi0()))).max()
     assert rho == pytest.approx(xi_metadata(default_xi_path())["rho"], abs=1e-6)
     res = validate(orbit, xi, n_steps=100, rollout=rollout)
     assert res.contact == "unilateral"

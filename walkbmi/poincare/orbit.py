@@ -329,7 +329,9 @@ def invariance_error(orbit: Orbit, xi) -> dict:
     (True, True)
     """
     cl = orbit.closed_loop
-    x_next, rec = poincare_map(cl, orbit.x_star, xi, record=True)
+    # rtol 1e-12: at 1e-11 DOP853's error alone reached 1.7e-7 for some xi (1.3e-8 at 1e-12 and
+    # 1.2e-8 at 1e-13, the precision of x* itself), larger than the invariance being checked
+    x_next, rec = poincare_map(cl, orbit.x_star, xi, rtol=1e-12, record=True)
     err_u = 0.0
     for i in (1, 2, 3):
         sol = rec["sol"][i]

@@ -109,7 +109,7 @@ def decay_plot(runs: dict, path=None, ax=None):
     >>> d = 1e-3 * 0.9 ** np.arange(10)
     >>> fig = decay_plot({"xi0": (d, 0.9), "no slope": (d / 2, None)}, ax=ax)
     >>> [ln.get_label() for ln in ax.lines]
-    ['xi0', '0.001 x 0.900^k', 'no slope']
+    ['xi0', '0.001 x 0.9000^k', 'no slope']
     """
     import matplotlib.pyplot as plt  # the caller's backend is left alone
 
