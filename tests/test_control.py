@@ -67,16 +67,37 @@ def test_orbit_lies_on_the_section(orbit, model):
 
 @pytest.mark.slow
 def test_jacobian_matches_finite_differences(orbit, jac):
-    """At a random xi off xi0: A(xi0) is checked against the same finite differences by the
-    poincare stage of the design test (tests/test_design.py) and by notebook 04."""
-    from walkbmi.poincare.orbit import fd_section_jacobian
+    """At a random xi off xi0, A v against Richardson-extrapolated central differences of the
+    map along random directions v (A(xi0) is checked against the full finite-difference matrix
+    by the poincare stage of the design test, tests/test_design.py, and by notebook 04).
+
+    Why directions and Richardson: with the default output gains (eps = 0.2 s) the plain central
+    difference at h = 1e-4 has a truncation error of about 5e-6 of |A| at this xi (measured:
+    9x larger at 3e-4) and the map's integration noise (about 1e-8 at rtol 1e-12) divided by
+    2h adds as much; (4 D(h) - D(2h)) / 3 removes the h^2 term, so h can be 1e-3, where the
+    noise is 10x smaller. Four directions cost 16 maps, against 42 for the matrix."""
+    from walkbmi.poincare.map import poincare_map
 
     rng = np.random.default_rng(2)
-    for xi in (xi0() + 0.1 * rng.normal(size=N_XI),):
-        A = jac.jacobian(xi)
-        assert A.shape == (21, 21)
-        Afd = fd_section_jacobian(orbit.closed_loop, orbit.x_star, xi)
-        assert np.linalg.norm(A - Afd) / np.linalg.norm(Afd) <= 1e-5
+    xi = xi0() + 0.1 * rng.normal(size=N_XI)
+    A = jac.jacobian(xi)
+    assert A.shape == (21, 21)
+    z, ankle = section.to_coordinates(orbit.x_star), orbit.x_star[section.ELIMINATED]
+    cl = orbit.closed_loop
+
+    def P(zz):
+        x = section.from_coordinates(cl.model, zz, ankle)
+        return section.to_coordinates(poincare_map(cl, x, xi, rtol=1e-12))
+
+    def central(v, h):
+        return (P(z + h * v) - P(z - h * v)) / (2 * h)
+
+    h = 1e-3
+    for _ in range(4):
+        v = rng.normal(size=section.DIM)
+        v /= np.linalg.norm(v)
+        d = (4 * central(v, h) - central(v, 2 * h)) / 3
+        assert np.linalg.norm(A @ v - d) / np.linalg.norm(A @ v) <= 1e-5
 
 
 def test_monodromy_eigenvalues_are_those_of_A(jac):
