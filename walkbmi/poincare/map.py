@@ -1,20 +1,50 @@
-"""The closed-loop Poincare map P(x, xi) on S_{1->2} (equation (14)).
+"""The closed-loop Poincare map P(x, xi, w) on S_{1->2} (equation (14)), flat or disturbed.
 
 Starting on S_{1->2} just before toe strike: the impact Delta_{1->2}, the flat-foot flow to the
 heel-lift guard, the toe-roll flow to the swing-heel strike, Delta_{3->1} (impact + relabel), and
 the heel-roll flow back to toe strike: P = P_1 o P_3 o P_2.
+
+**The ground-height input** ``w`` (m) is the height of the tile the swing heel strikes, above
+the current stance tile (:meth:`walkbmi.hybrid.disturbance.Disturbance.heel_strike_height` of
+a one-tile terrain): the swing-heel-strike guard sits at ``w`` instead of 0, and after the
+impact the robot is lowered by ``w`` so that the new stance heel is at 0 again (the dynamics are
+invariant to a vertical shift). ``w = 0`` is the flat map. Its Jacobian ``B = dP/dw`` is
+:meth:`walkbmi.poincare.PoincareJacobian.disturbance_jacobian`.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from dataclasses import dataclass
+
 from walkbmi.control.params import check_xi
+from walkbmi.hybrid.disturbance import Disturbance
 from walkbmi.hybrid.simulator import MissedGuardError, flow_to_guard
 
 PHASE_ORDER = (2, 3, 1)  # flows after the toe strike, in order
 
 
-def closed_loop_flow(closed_loop, i, x0, xi, rtol=1e-11, dense=False, max_time=2.0):
+@dataclass(frozen=True)
+class _OffsetGuard:
+    """A guard whose surface level is raised by ``offset`` (what :func:`flow_to_guard` reads)."""
+
+    guard: object
+    offset: float
+
+    @property
+    def name(self):
+        return self.guard.name
+
+    @property
+    def direction(self):
+        return self.guard.direction
+
+    def value(self, x):
+        return self.guard.value(x) - self.offset
+
+
+def closed_loop_flow(closed_loop, i, x0, xi, rtol=1e-11, dense=False, max_time=2.0,
+                     guard_offset=0.0):
     """Integrate phase ``i`` under Gamma_i(., xi) until its guard.
 
     Parameters
@@ -32,6 +62,9 @@ def closed_loop_flow(closed_loop, i, x0, xi, rtol=1e-11, dense=False, max_time=2
         Keep the dense output of the solution.
     max_time : float
         The guard must be crossed within this time (s).
+    guard_offset : float
+        The guard is crossed where ``value(x) = guard_offset`` (the ground height of a
+        swing-heel strike, m); 0 is the flat ground.
 
     Returns
     -------
@@ -58,13 +91,16 @@ def closed_loop_flow(closed_loop, i, x0, xi, rtol=1e-11, dense=False, max_time=2
     (0.2711, 0.2711)
     """
     f = closed_loop.rhs(i)
-    return flow_to_guard(lambda _t, x: f(x, xi)[0], x0, closed_loop.hybrid.guards[i],
+    guard = closed_loop.hybrid.guards[i]
+    if guard_offset:
+        guard = _OffsetGuard(guard, float(guard_offset))
+    return flow_to_guard(lambda _t, x: f(x, xi)[0], x0, guard,
                          rtol=rtol, dense=dense, max_time=max_time,
                          error=lambda msg: MissedGuardError(f"phase {i}: {msg}"))
 
 
-def poincare_map(closed_loop, x, xi, rtol=1e-11, record=False):
-    """P(x, xi): next pre-toe-strike state from the pre-toe-strike state ``x``.
+def poincare_map(closed_loop, x, xi, rtol=1e-11, record=False, w=0.0):
+    """P(x, xi, w): next pre-toe-strike state from the pre-toe-strike state ``x``.
 
     Parameters
     ----------
@@ -77,6 +113,9 @@ def poincare_map(closed_loop, x, xi, rtol=1e-11, record=False):
         DOP853 tolerance of each phase's flow.
     record : bool
         Also return what the variational equations run along.
+    w : float
+        Ground height (m) of the swing-heel strike above the stance tile (module doc); 0, the
+        default, is the flat map.
 
     Returns
     -------
@@ -105,18 +144,32 @@ def poincare_map(closed_loop, x, xi, rtol=1e-11, record=False):
     >>> x_next = poincare_map(orbit.closed_loop, orbit.x_star, xi0())
     >>> bool(np.max(np.abs(x_next - orbit.x_star)) < 1e-7)
     True
+
+    A heel strike 1 mm higher moves the next section state, by about ``B w``
+    (:meth:`walkbmi.poincare.PoincareJacobian.disturbance_jacobian`):
+
+    >>> from walkbmi.poincare.section import COORDS
+    >>> x_up = poincare_map(orbit.closed_loop, orbit.x_star, xi0(), w=1e-3)
+    >>> dz = (x_up - x_next)[list(COORDS)]
+    >>> B = pj.disturbance_jacobian(xi0())
+    >>> bool(np.linalg.norm(dz - 1e-3 * B[:, 0]) < 0.05 * np.linalg.norm(dz))
+    True
     """
     from walkbmi.poincare.section import check_on_section
 
     xi = check_xi(xi)
     check_on_section(closed_loop.model, x)
+    w = float(w)
+    ground = Disturbance(tile_heights=(w,))  # one tile: the step's heel strike at w
     hybrid = closed_loop.hybrid
     rec = {"x_minus": {}, "x_plus": {}, "duration": {}, "sol": {}}
     xk, _ = hybrid.reset(1, np.asarray(x, dtype=float))
     rec["x_plus"][1] = xk
     for i in PHASE_ORDER:
         x0 = xk
-        xe, T, sol = closed_loop_flow(closed_loop, i, x0, xi, rtol=rtol, dense=record)
+        xe, T, sol = closed_loop_flow(closed_loop, i, x0, xi, rtol=rtol, dense=record,
+                                      guard_offset=ground.heel_strike_height(0) if i == 3
+                                      else 0.0)
         rec["sol"][i], rec["duration"][i] = sol, T
         rec["start"] = rec.get("start", {})
         rec["start"][i] = x0
@@ -125,5 +178,7 @@ def poincare_map(closed_loop, x, xi, rtol=1e-11, record=False):
             xk = xe
         else:
             xk, _ = hybrid.reset(i, xe)
+            if i == 3 and w:
+                xk = ground.shift_after_heel_strike(0, xk)  # the new stance heel at 0 again
             rec["x_plus"][hybrid.next_phase(i)] = xk
     return (xk, rec) if record else xk

@@ -31,6 +31,11 @@ through every step (slow; a check).
 
 Returns ``Abar`` with shape (21, 21, 275): ``A(xi + dxi) ~ A(xi) + sum_k Abar[:, :, k] dxi_k``,
 the matrix of equation (18).
+
+**The ground-height input.** ``B = E Pi_1 Phi_1 b`` (:mod:`walkbmi.poincare.variational`) has
+the same left vectors as A's heel-roll block and the one right vector ``b`` (the heel-roll
+start's change per metre of ground), so :meth:`Sensitivity.compute_disturbance` gets
+``Bbar = dB/dxi`` (21x1x275) from the same steps: nonzero in the ``H1`` columns only.
 """
 from __future__ import annotations
 
@@ -253,6 +258,78 @@ class Sensitivity:
                 Abar[:, :, a + n_h * N_NT:sl.stop] = XK.transpose(0, 2, 1)
         self.seconds = time.perf_counter() - t0
         return A, Abar
+
+    def compute_disturbance(self, xi):
+        """(A, A-bar, B, B-bar) at xi: the Jacobians of the disturbed map and their xi-derivatives.
+
+        ``B = dP/dw`` is the ground-height input's Jacobian
+        (:meth:`walkbmi.poincare.PoincareJacobian.disturbance_jacobian`); ``Bbar = dB/dxi`` by
+        the same reverse accumulation as A-bar (module doc). Only the heel-roll flow carries
+        ``b`` to the section, so ``Bbar`` vanishes outside the ``H1`` columns.
+
+        Parameters
+        ----------
+        xi : array_like (275,)
+            Controller parameters.
+
+        Returns
+        -------
+        A : numpy.ndarray (21, 21)
+        Abar : numpy.ndarray (21, 21, 275)
+            The same as :meth:`compute`.
+        B : numpy.ndarray (21, 1)
+        Bbar : numpy.ndarray (21, 1, 275)
+            ``B(xi + dxi) ~ B(xi) + Bbar @ dxi``; the time of the whole call is in
+            ``self.seconds``.
+
+        Raises
+        ------
+        walkbmi.control.params.XiError
+            For a malformed ``xi``.
+
+        Examples
+        --------
+        B-bar predicts the change of B for a small change of the heel-roll outputs:
+
+        >>> from walkbmi.control.params import xi0
+        >>> from walkbmi.poincare import Sensitivity
+        >>> A, Abar, B, Bbar = Sensitivity(pj).compute_disturbance(xi0())
+        >>> B.shape, Bbar.shape, bool(np.all(Bbar[:, :, 88:] == 0))
+        ((21, 1), (21, 1, 275), True)
+        >>> dxi = np.zeros(275)
+        >>> dxi[5] = 1e-6
+        >>> B_moved = pj.disturbance_jacobian(xi0() + dxi)
+        >>> bool(np.allclose(B_moved - B, Bbar @ dxi, rtol=0, atol=1e-10))
+        True
+        """
+        t0 = time.perf_counter()
+        xi = check_xi(xi)
+        A, Abar = self.compute(xi)
+        mats = unpack(xi)
+        pj = self.pj
+        S, QU, WZ = self._phase_steps(1, mats)
+        Pi = pj.saltation(1, xi)
+        E, nd = list(section.COORDS), section.DIM
+        n = S.shape[0]
+        lam = np.empty((n, nd, N_X))  # rows E of Pi_1 S_{N-1}..S_{n+1}
+        rho = np.empty((n, N_X, 1))  # S_{n-1}..S_0 b
+        lam[-1] = Pi[E]
+        for k in range(n - 1, 0, -1):
+            lam[k - 1] = lam[k] @ S[k]
+        rho[0] = pj.heel_strike_jump(xi)[:, None]
+        for k in range(n - 1):
+            rho[k + 1] = S[k] @ rho[k]
+        Phi_b = S[-1] @ rho[-1]
+        B = (Pi @ Phi_b)[E]
+        Lv = (lam[:, None] @ QU).reshape(3 * n, nd, -1)  # (step, stage) x 21 x n_u
+        Rv = (WZ @ rho[:, None]).reshape(3 * n, -1)  # (step, stage) x n_r
+        n_u, n_r = Lv.shape[2], Rv.shape[1]
+        Lt = np.ascontiguousarray(Lv.transpose(1, 2, 0))  # 21 x n_u x (step, stage)
+        X = Lt @ Rv  # 21 x n_u x n_r
+        Bbar = np.zeros((nd, 1, N_XI))
+        Bbar[:, 0, phase_slices()[1]] = X.transpose(0, 2, 1).reshape(nd, n_u * n_r)
+        self.seconds = time.perf_counter() - t0
+        return A, Abar, B, Bbar
 
     def _phase(self, i, mats):
         pj = self.pj

@@ -20,6 +20,21 @@ Jacobian (AD of the impact map and relabeling, :mod:`walkbmi.hybrid.impacts`) fo
 ``M = Pi_1 Phi_1 DDelta_31 Pi_3 Phi_3 Pi_2 Phi_2 DDelta_12`` maps into the section's tangent
 space (rank at most 21; its nonzero spectrum is A's); ``A = E M T`` in the 21 section
 coordinates.
+
+**The ground-height input** ``w`` of :func:`walkbmi.poincare.poincare_map` (the heel strike
+at height ``w``, then the robot lowered by ``w``) moves the swing-heel-strike guard, not the
+flows. Its crossing time changes by ``dt/dw = 1 / hdot`` (``hdot = grad g_3 . f_3^-``, the swing
+heel's vertical speed at the strike), so the pre-impact state by ``f_3^- / hdot``; the impact
+maps that through ``DDelta_31`` and the lowering subtracts ``e_z``. The heel-roll flow (closed
+loop autonomous: phase-based) then carries this start perturbation to the section, where its
+saltation projection removes the shift along the flow (the ``- f_1^+ dt/dw`` term of a
+fixed-time saltation jump), so
+
+    B = E Pi_1 Phi_1 b,   b = DDelta_31 f_3^- / hdot - e_z
+
+(21x1, :meth:`PoincareJacobian.disturbance_jacobian`). On the invariant orbit ``f_3^-``,
+``hdot`` and ``DDelta_31`` do not depend on xi: only ``Phi_1`` does, so ``dB/dxi`` is nonzero
+for the heel-roll outputs ``H1`` alone (:meth:`walkbmi.poincare.Sensitivity.compute_disturbance`).
 """
 from __future__ import annotations
 
@@ -34,7 +49,7 @@ from scipy.integrate import solve_ivp
 from walkbmi.compiled import CompiledFunction
 from walkbmi.control.params import ANKLE_INPUT, check_xi, unpack
 from walkbmi.control.phasing import THETA_INDEX
-from walkbmi.coordinates import N_Q, N_U, NON_TRANSLATIONAL
+from walkbmi.coordinates import IDX, N_Q, N_U, NON_TRANSLATIONAL
 from walkbmi.model.rnea import inverse_dynamics
 from walkbmi.poincare import section
 from walkbmi.poincare.map import poincare_map
@@ -366,7 +381,8 @@ GAUSS_A = np.array([[5 / 36, 2 / 9 - _S15 / 15, 5 / 36 - _S15 / 30],
 
 
 class PoincareJacobian:
-    """A(xi) on an orbit: ``jacobian(xi)`` returns A (21x21), ``monodromy(xi)`` the 28x28 M.
+    """A(xi) on an orbit: ``jacobian(xi)`` returns A (21x21), ``monodromy(xi)`` the 28x28 M,
+    ``disturbance_jacobian(xi)`` the ground-height input's B (21x1), ``jacobians(xi)`` both.
 
     The xi-independent pieces are evaluated once, at the nodes of a 3-stage Gauss-Legendre
     (order 6) discretization of each phase that steps exactly onto the breakpoints of the
@@ -602,3 +618,121 @@ class PoincareJacobian:
         A = M[list(section.COORDS)] @ self.T
         self.seconds = time.perf_counter() - t0
         return A
+
+    def heel_strike_jump(self, xi) -> np.ndarray:
+        """``b = dx_1(0) / dw`` (28,): the heel-roll start's change per metre of ground height.
+
+        ``DDelta_31 f_3^- / hdot - e_z`` (module doc): the strike ``dt/dw = 1 / hdot`` earlier
+        or later, through the impact, and the lowering of the robot by ``w``.
+
+        Parameters
+        ----------
+        xi : array_like (275,)
+            Controller parameters (``f_3^-`` is the closed loop's; on the invariant orbit the
+            nominal field, the same for every xi).
+
+        Returns
+        -------
+        numpy.ndarray (28,)
+
+        Raises
+        ------
+        walkbmi.control.params.XiError
+            For a malformed ``xi``.
+
+        Examples
+        --------
+        The post-impact configuration of the stance heel moves with the ground: along ``b``
+        the new stance heel stays at the origin (it is re-origined after the strike):
+
+        >>> from walkbmi.control.params import xi0
+        >>> b = pj.heel_strike_jump(xi0())
+        >>> x1 = pj.record["x_plus"][1]                  # the heel-roll start on the orbit
+        >>> Jh = pj.model.point_jacobian("st_h", x1[:14])
+        >>> b.shape, bool(np.abs(Jh @ b[:14]).max() < 1e-9)
+        ((28,), True)
+        """
+        xi = check_xi(xi)
+        x_end, grad = self.guard[3]
+        f = self.cl.rhs(3)(x_end, xi)[0]
+        hdot = float(grad @ f)  # the swing heel's vertical speed at the strike (< 0)
+        b = self.D31 @ f / hdot
+        b[IDX["z"]] -= 1.0
+        return b
+
+    def jacobians(self, xi):
+        """(A, B) at xi: ``A = dP/dx`` (21x21) and ``B = dP/dw`` (21x1) on the section.
+
+        Parameters
+        ----------
+        xi : array_like (275,)
+            Controller parameters.
+
+        Returns
+        -------
+        A : numpy.ndarray (21, 21)
+            As :meth:`jacobian`.
+        B : numpy.ndarray (21, 1)
+            As :meth:`disturbance_jacobian` (the heel-roll map is computed once for both).
+
+        Raises
+        ------
+        walkbmi.control.params.XiError
+            For a malformed ``xi``.
+
+        Examples
+        --------
+        >>> from walkbmi.control.params import xi0
+        >>> A, B = pj.jacobians(xi0())
+        >>> A.shape, B.shape, bool(np.array_equal(A, pj.jacobian(xi0())))
+        ((21, 21), (21, 1), True)
+        """
+        t0 = time.perf_counter()
+        xi = check_xi(xi)
+        mats = unpack(xi)
+        M2 = self._phase_map(2, mats, xi)
+        M3 = self._phase_map(3, mats, xi)
+        M1 = self._phase_map(1, mats, xi)
+        E = list(section.COORDS)
+        A = (M1 @ self.D31 @ M3 @ M2 @ self.D12)[E] @ self.T
+        B = (M1 @ self.heel_strike_jump(xi))[E][:, None]
+        self.seconds = time.perf_counter() - t0
+        return A, B
+
+    def disturbance_jacobian(self, xi) -> np.ndarray:
+        """B(xi) = dP/dw (21x1): the section state's change per metre of ground height.
+
+        ``w`` is the height of the next heel strike above the stance tile
+        (:func:`walkbmi.poincare.poincare_map`); ``B = E Pi_1 Phi_1 b`` (module doc,
+        :meth:`heel_strike_jump`), in the coordinates of :mod:`walkbmi.poincare.section`.
+
+        Parameters
+        ----------
+        xi : array_like (275,)
+            Controller parameters.
+
+        Returns
+        -------
+        numpy.ndarray (21, 1)
+
+        Raises
+        ------
+        walkbmi.control.params.XiError
+            For a malformed ``xi``.
+
+        Examples
+        --------
+        Against central differences of the disturbed map (1 mm up and down):
+
+        >>> from walkbmi.control.params import xi0
+        >>> from walkbmi.poincare import poincare_map
+        >>> from walkbmi.poincare.section import COORDS
+        >>> B = pj.disturbance_jacobian(xi0())
+        >>> P = lambda w: poincare_map(orbit.closed_loop, orbit.x_star, xi0(), w=w)[list(COORDS)]
+        >>> fd = (P(1e-3) - P(-1e-3)) / 2e-3
+        >>> B.shape, bool(np.linalg.norm(B[:, 0] - fd) < 1e-3 * np.linalg.norm(fd))
+        ((21, 1), True)
+        """
+        xi = check_xi(xi)
+        M1 = self._phase_map(1, unpack(xi), xi)
+        return (M1 @ self.heel_strike_jump(xi))[list(section.COORDS)][:, None]
