@@ -45,6 +45,16 @@ class BMISettings:
     admissibility_rows : int
         The most-binding rows of :class:`walkbmi.poincare.ContactLinearization` kept as cones
         in each step (the others have room to spare at the step's start).
+    objective : str
+        What the BMI lowers: ``"rho"`` (the paper's spectral radius), ``"hinf"`` or ``"h2"``
+        (the norm from the ground heights to the section error, :mod:`walkbmi.bmi.robust`).
+    performance_weight : float
+        ``c`` of the robust objectives' performance output ``y = c z`` (> 0).
+    norm_slack : float
+        Room of the H2 step's P-block (:func:`walkbmi.bmi.robust.h2_certificate`).
+    norm_tol : float
+        A robust run stops when an accepted step lowers the true norm by less than this
+        fraction.
 
     Examples
     --------
@@ -71,6 +81,10 @@ class BMISettings:
     margin: float = 1e-9
     admissibility_weight: float = 10.0
     admissibility_rows: int = 60
+    objective: str = "rho"
+    performance_weight: float = 1.0
+    norm_slack: float = 0.02
+    norm_tol: float = 1e-3
 
 
 #: the settings of the packaged design (``walkbmi design``)
