@@ -12,6 +12,17 @@ Each accepted iteration is checkpointed to ``<dir>/bmi_checkpoint.npz`` (xi, rho
 gamma, eta, seconds, the Ahat^l in section coordinates for Theorem 1, and the Lyapunov W^l in
 the balanced coordinates of that step, see :func:`walkbmi.bmi.step.balance`); :func:`run_bmi`
 resumes from it.
+
+**Objectives.** ``objective="rho"`` (the default) is the paper's: lower rho(A) to
+``rho_target``. ``"hinf"`` and ``"h2"`` lower the H-infinity or H2 norm from the ground-height
+sequence to the section error (:mod:`walkbmi.bmi.robust`) with the same trust region,
+conditioning cones, gain penalty, screen and checkpoints; ``rho_target`` is then the bound of
+the Lyapunov condition: rho may not exceed it, or, while above it, grow. A step is accepted
+when the norm on the true linearization (A and B recomputed at the new xi) falls and rho keeps
+that bound; the run ends after ``max_iterations`` or when an accepted step lowers the true norm
+by less than ``norm_tol``. The history records per iterate the true norm and per step the
+certified one (``norm_true``, ``norm_certified``). A checkpoint belongs to one objective (and
+performance weight): another does not resume it.
 """
 from __future__ import annotations
 
@@ -23,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from walkbmi.bmi.conditioning import gain_deviation, relative_gains
+from walkbmi.bmi.robust import NORMS, check_objective, performance_matrix, robust_step
 from walkbmi.bmi.settings import BMI_DEFAULTS as D
 from walkbmi.bmi.step import BMIError, bmi_step
 from walkbmi.control.params import check_xi, xi0
@@ -72,6 +84,17 @@ class BMIHistory:
     stopped : str
         Why the iteration ended before ``rho_target`` (the screen refused every step); empty
         otherwise.
+    objective : str
+        ``"rho"``, ``"hinf"`` or ``"h2"`` (:func:`run_bmi`).
+    performance_weight : float or list of float
+        The robust objectives' performance weight (:func:`walkbmi.bmi.robust.performance_matrix`).
+    norm_true : list of float
+        Robust objectives: the norm of the true linearization (A(xi^l), B(xi^l)) of every
+        iterate.
+    norm_certified : list of float
+        Robust objectives: the norm each accepted step's LMIs certify for its first-order model.
+    norm_predicted : list of float
+        Robust objectives: the true norm of each accepted step's first-order model.
 
     Examples
     --------
@@ -97,6 +120,11 @@ class BMIHistory:
     stopped: str = ""  # why the iteration ended before rho_target (empty: it did not)
     eta_max: float = D.eta_max
     orbit: str = ""  # fingerprint of the orbit the run belongs to (walkbmi.control.xifile)
+    objective: str = "rho"
+    performance_weight: object = D.performance_weight
+    norm_true: list = field(default_factory=list)  # robust: |G| of A(xi^l), B(xi^l)
+    norm_certified: list = field(default_factory=list)  # robust: each step's LMI bound
+    norm_predicted: list = field(default_factory=list)  # robust: |G| of the first-order model
 
     def save(self, path: Path) -> None:
         """Write the history as a checkpoint (``.npz``, atomically).
@@ -123,7 +151,10 @@ class BMIHistory:
         meta = {k: getattr(self, k) for k in ("rho", "rho_predicted", "gamma", "eta", "seconds",
                                               "sensitivity_seconds", "sdp_seconds", "rejected",
                                               "eta_max", "orbit", "admissible_rate",
-                                              "admissible_radius", "stopped")}
+                                              "admissible_radius", "stopped", "objective",
+                                              "performance_weight", "norm_true",
+                                              "norm_certified", "norm_predicted")}
+        meta["performance_weight"] = np.asarray(self.performance_weight, dtype=float).tolist()
         write_npz(path, meta=np.array(json.dumps(meta)), **arrays)
 
     @classmethod
@@ -212,8 +243,10 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
             max_iterations: int = D.max_iterations, w: float = D.w, eta_max: float = D.eta_max,
             eta_cap: float = D.eta_cap, kappa: float | None = D.kappa, mu: float = D.mu,
             checkpoint_dir=None, progress=None, fingerprint: str = "",
-            screen=None, contact=None, design_errors=None) -> BMIHistory:
-    """Iterate BMI steps from ``xi_start`` (xi0) until rho(A) <= rho_target.
+            screen=None, contact=None, design_errors=None, objective: str = D.objective,
+            performance_weight=D.performance_weight, norm_tol: float = D.norm_tol) -> BMIHistory:
+    """Iterate BMI steps from ``xi_start`` (xi0) until rho(A) <= rho_target (or, for a robust
+    objective, until the norm stops falling).
 
     The defaults are :data:`walkbmi.bmi.settings.BMI_DEFAULTS`. The conditioning cones
     (``kappa``) and the gain penalty (``mu > 0``) need an orbit's Gauss nodes
@@ -223,15 +256,19 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
     ----------
     sensitivity : walkbmi.poincare.sensitivity.Sensitivity
         ``sensitivity.compute(xi) -> (A, Abar)`` and ``sensitivity.pj.jacobian(xi) -> A``
-        (any object with these, e.g. an abstract linear family).
+        (any object with these, e.g. an abstract linear family); the robust objectives use
+        ``sensitivity.compute_disturbance(xi) -> (A, Abar, B, Bbar)`` and
+        ``sensitivity.pj.jacobians(xi) -> (A, B)`` instead.
     xi_start : ndarray, shape (275,), optional
         The first iterate (default xi0).
     rho_target : float
-        Stop when the true spectral radius is at most this.
+        Stop when the true spectral radius is at most this. Robust objectives: the bound of
+        the Lyapunov condition (rho may not exceed it, or, above it, grow).
     max_iterations : int
         Most accepted iterations.
     w : float
-        Weight of -gamma against eta in the cost (19).
+        Weight of -gamma against eta in the cost (19) (robust: of the relative norm
+        decrease).
     eta_max : float
         Initial trust region ``|dxi|^2 <= eta_max``.
     eta_cap : float
@@ -250,11 +287,12 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
     screen : callable, optional
         ``screen(xi) -> float``, the admissible success rate of the walks under ``xi`` (e.g.
         :class:`walkbmi.robustness.AdmissibilityScreen`). A step is accepted only if it lowers
-        rho (or widens the first-order admissible scale, below) **and** does not lower this
-        rate below the current iterate's; otherwise it is rejected and the trust region
-        halved, as for rho. When the screen has refused :data:`SCREEN_REFUSALS` steps in a row
-        (the trust region shrunk eightfold), the iteration stops there (``hist.stopped`` says
-        so): rho and the admissible success are in conflict at this iterate.
+        rho (or the robust norm; or widens the first-order admissible scale, below) **and**
+        does not lower this rate below the current iterate's; otherwise it is rejected and
+        the trust region halved, as for rho. When the screen has refused
+        :data:`SCREEN_REFUSALS` steps in a row (the trust region shrunk eightfold), the
+        iteration stops there (``hist.stopped`` says so): the objective and the admissible
+        success are in conflict at this iterate.
     contact : walkbmi.poincare.ContactLinearization, optional
         The first-order admissibility rows along a step; with ``design_errors`` each step keeps
         them within their margins over the ellipsoid it certifies
@@ -262,15 +300,24 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
         impose (the flat toe-strike impulse's CoP: such a landing goes heel and toe first,
         :mod:`walkbmi.hybrid.landing`) and rows without margin on the orbit are left out. A
         step that widens the certified radius by 2 % may raise rho by up to
-        :data:`ADMISSIBILITY_RHO_SLACK`.
+        :data:`ADMISSIBILITY_RHO_SLACK`. Objective ``"rho"`` only.
     design_errors : callable, optional
         ``design_errors(xi) -> Z`` (21, k): section errors the certified ellipsoid should
         contain (e.g. :meth:`walkbmi.robustness.AdmissibilityScreen.section_errors`).
+    objective : {"rho", "hinf", "h2"}
+        What the steps lower (module doc; :mod:`walkbmi.bmi.robust`).
+    performance_weight : float or array_like, shape (21,)
+        The robust objectives' performance output ``y = diag(c) z``
+        (:func:`walkbmi.bmi.robust.performance_matrix`); > 0.
+    norm_tol : float
+        A robust run stops when an accepted step lowers the true norm by less than this
+        fraction.
 
     Returns
     -------
     BMIHistory
-        Every iterate, rho, the predicted rho, the Ahat^l and W^l, and the rejected steps.
+        Every iterate, rho, the predicted rho, the Ahat^l and W^l, and the rejected steps;
+        for a robust objective also the true and certified norms.
 
     Raises
     ------
@@ -278,6 +325,10 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
         If a BMI step's SDP fails even at the smallest trust region.
     TypeError
         If ``kappa`` or ``mu`` asks for orbit data that ``sensitivity.pj`` does not have.
+    ValueError
+        For an unknown objective, a non-positive performance weight, admissibility rows with a
+        robust objective, a robust objective from an unstable start, or a checkpoint in
+        ``checkpoint_dir`` made for another objective or weight.
 
     Examples
     --------
@@ -295,6 +346,22 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
     >>> [round(r, 3) for r in hist.rho], hist.rejected
     ([1.2, 0.5], [])
 
+    The H-infinity objective on a stable family with a ground-height input: the pole at 0.9
+    moves in, the norm falls (true and certified), rho stays below its bound:
+
+    >>> A0 = np.diag([0.9, 0.5])
+    >>> B, Bbar = np.ones((2, 1)), np.zeros((2, 1, 275))
+    >>> jacobians = lambda xi: (jacobian(xi), B)
+    >>> robust = SimpleNamespace(jacobians=jacobians,
+    ...                          compute_disturbance=lambda xi: (jacobian(xi), Abar, B, Bbar))
+    >>> robust.pj = robust
+    >>> hist = run_bmi(robust, objective="hinf", max_iterations=2, eta_max=0.04, kappa=None,
+    ...                mu=0.0, rho_target=0.8)
+    >>> [round(g, 2) for g in hist.norm_true], [round(r, 2) for r in hist.rho]
+    ([10.05, 3.4, 2.04], [0.9, 0.7, 0.5])
+    >>> all(c >= t for c, t in zip(hist.norm_certified, hist.norm_predicted))
+    True
+
     On the packaged orbit (``walkbmi bmi``; about a minute):
 
     >>> from walkbmi.poincare.sensitivity import Sensitivity
@@ -302,6 +369,15 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
     >>> round(hist.rho[-1], 4)                                             # doctest: +SKIP
     0.8582
     """
+    objective = check_objective(objective)
+    robust = objective != "rho"
+    if robust:  # checked up front; C takes the section's dimension once A is known
+        performance_matrix(performance_weight, max(np.size(performance_weight), 1)
+                           if np.ndim(performance_weight) else 1)
+    weight = np.asarray(performance_weight, dtype=float).tolist()
+    if robust and contact is not None:
+        raise ValueError(f"the admissibility rows (contact) work with objective 'rho' only, "
+                         f"not {objective!r}")
     pj = sensitivity.pj
     path = Path(checkpoint_dir) / "bmi_checkpoint.npz" if checkpoint_dir else None
     hist = None
@@ -311,22 +387,41 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
             if progress:
                 progress(f"{path} belongs to another orbit ({hist.orbit or '?'}); starting over")
             hist = None
-        elif progress:
-            progress(f"resuming from {path}: {len(hist.xi) - 1} iterations done")
+        else:
+            _check_same_design(path, hist, objective, weight, robust)
+            if progress:
+                progress(f"resuming from {path}: {len(hist.xi) - 1} iterations done")
     if hist is None:
         xi = check_xi(xi0() if xi_start is None else xi_start)
-        A = pj.jacobian(xi)
-        hist = BMIHistory(xi=[xi], rho=[float(np.abs(np.linalg.eigvals(A)).max())],
-                          eta_max=eta_max, orbit=fingerprint)
+        hist = BMIHistory(xi=[xi], eta_max=eta_max, orbit=fingerprint, objective=objective,
+                          performance_weight=weight if robust else D.performance_weight)
+        if robust:
+            A, B = pj.jacobians(xi)
+            hist.norm_true = [NORMS[objective](A, B, performance_matrix(weight, A.shape[0]))]
+        else:
+            A = pj.jacobian(xi)
+        hist.rho = [float(np.abs(np.linalg.eigvals(A)).max())]
     if screen is not None and len(hist.admissible_rate) < len(hist.xi):
         hist.admissible_rate = [float(screen(np.asarray(x))) for x in hist.xi]
         if progress:
             progress(f"admissible success of the start: {hist.admissible_rate[-1]:.3f}")
     it = len(hist.xi) - 1
-    while hist.rho[-1] > rho_target and it < max_iterations:
+
+    def more_to_do():
+        if it >= max_iterations:
+            return False
+        if not robust:
+            return hist.rho[-1] > rho_target
+        g = hist.norm_true
+        return len(g) < 2 or g[-2] - g[-1] >= norm_tol * g[-2]
+
+    while more_to_do():
         t0 = time.perf_counter()
         xi = np.asarray(hist.xi[-1])
-        A, Abar = sensitivity.compute(xi)
+        if robust:
+            A, Abar, B, Bbar = sensitivity.compute_disturbance(xi)
+        else:
+            A, Abar = sensitivity.compute(xi)
         t_sens = time.perf_counter() - t0
         if (kappa or mu > 0) and not hasattr(pj, "nodes"):
             raise TypeError("the conditioning cones (kappa) and the gain penalty (mu) need the "
@@ -339,8 +434,13 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
         refusals = 0
         while True:
             try:
-                step = bmi_step(A, Abar, w=w, eta_max=hist.eta_max, decoupling=decoupling,
-                                kappa=kappa, gains=gains, mu=mu, contact=terms)
+                if robust:
+                    step = robust_step(A, Abar, B, Bbar, objective, performance_weight,
+                                       rho_bound=rho_target, w=w, eta_max=hist.eta_max,
+                                       decoupling=decoupling, kappa=kappa, gains=gains, mu=mu)
+                else:
+                    step = bmi_step(A, Abar, w=w, eta_max=hist.eta_max, decoupling=decoupling,
+                                    kappa=kappa, gains=gains, mu=mu, contact=terms)
                 sdp += step.sdp_seconds
             except BMIError:
                 if hist.eta_max < 1e-6:
@@ -348,10 +448,20 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
                 hist.eta_max /= 2
                 continue
             xi_new = xi + step.dxi
-            rho_new = float(np.abs(np.linalg.eigvals(pj.jacobian(xi_new))).max())
-            why = f"rho {rho_new:.4f}"
+            if robust:
+                A_new, B_new = pj.jacobians(xi_new)
+                norm_new = NORMS[objective](A_new, B_new,
+                                            performance_matrix(weight, A_new.shape[0]))
+                rho_new = float(np.abs(np.linalg.eigvals(A_new)).max())
+                why = f"{objective} {norm_new:.4g}, rho {rho_new:.4f}"
+                better = (norm_new < hist.norm_true[-1]
+                          and rho_new <= max(rho_target, hist.rho[-1]))
+            else:
+                rho_new = float(np.abs(np.linalg.eigvals(pj.jacobian(xi_new))).max())
+                why = f"rho {rho_new:.4f}"
+                better = rho_new < hist.rho[-1] or _more_admissible(step, rho_new, hist.rho[-1])
             screened = False
-            if rho_new < hist.rho[-1] or _more_admissible(step, rho_new, hist.rho[-1]):
+            if better:
                 if screen is None:
                     break
                 rate_new = float(screen(xi_new))
@@ -359,7 +469,7 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
                     break
                 screened = True
                 why = (f"admissible success {rate_new:.3f} < {hist.admissible_rate[-1]:.3f} "
-                       f"(rho {rho_new:.4f})")
+                       f"({why})")
             hist.rejected.append((it, hist.eta_max, rho_new) if not screened
                                  else (it, hist.eta_max, rho_new, rate_new))
             # halve the step actually taken (eta_max may not have been the active bound)
@@ -370,20 +480,28 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
             hist.eta_max = shrunk
             refusals = refusals + 1 if screened else 0
             if refusals >= SCREEN_REFUSALS:
-                break  # the steps that lower rho cost admissible walks: stop here
+                break  # the steps that lower the objective cost admissible walks: stop here
             if hist.eta_max < 1e-6:
-                raise BMIError("no step within the trust region lowers the spectral radius")
+                raise BMIError(f"no step within the trust region lowers the "
+                               f"{'spectral radius' if not robust else objective + ' norm'}")
         if refusals >= SCREEN_REFUSALS:
+            lowering = (f"lowering rho below {hist.rho[-1]:.4f}" if not robust else
+                        f"lowering the {objective} norm below {hist.norm_true[-1]:.4g}")
             hist.stopped = (f"the screen refused {refusals} steps in a row (trust region "
-                            f"down to |dxi|^2 <= {hist.eta_max:.3g}): lowering rho below "
-                            f"{hist.rho[-1]:.4f} cost admissible walks")
+                            f"down to |dxi|^2 <= {hist.eta_max:.3g}): {lowering} cost "
+                            f"admissible walks")
             if progress:
                 progress(f"stopped: {hist.stopped}")
             if path is not None:  # the refusals and the reason belong to the record
                 hist.save(path)
             break
-        predicted_gain = hist.rho[-1] - step.rho_predicted
-        if predicted_gain > 0 and hist.rho[-1] - rho_new >= 0.5 * predicted_gain:
+        if robust:
+            predicted_gain = hist.norm_true[-1] - step.norm_predicted
+            gain = hist.norm_true[-1] - norm_new
+        else:
+            predicted_gain = hist.rho[-1] - step.rho_predicted
+            gain = hist.rho[-1] - rho_new
+        if predicted_gain > 0 and gain >= 0.5 * predicted_gain:
             hist.eta_max = min(2 * hist.eta_max, eta_cap)
         it += 1
         hist.xi.append(xi_new)
@@ -391,12 +509,19 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
         if screen is not None:
             hist.admissible_rate.append(rate_new)
         hist.rho_predicted.append(step.rho_predicted)
-        if step.admissible_radius is not None:
+        if getattr(step, "admissible_radius", None) is not None:
             hist.admissible_radius.append(step.admissible_radius)
-        hist.gamma.append(step.gamma)
+        if robust:  # the Lyapunov condition certified rho(Ahat)^2 <= 1 - gamma, r = rho bound
+            hist.gamma.append(1.0 - step.rho_bound ** 2)
+            hist.W.append(step.P)
+            hist.norm_true.append(norm_new)
+            hist.norm_certified.append(step.bound)
+            hist.norm_predicted.append(step.norm_predicted)
+        else:
+            hist.gamma.append(step.gamma)
+            hist.W.append(step.W)
         hist.eta.append(step.eta)
         hist.Ahat.append(A + Abar @ step.dxi)
-        hist.W.append(step.W)
         hist.sensitivity_seconds.append(t_sens)
         hist.sdp_seconds.append(sdp)
         hist.seconds.append(time.perf_counter() - t0)
@@ -404,15 +529,35 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
             hist.save(path)
         if progress:
             extra = ""
-            if step.admissible_radius is not None:
+            if getattr(step, "admissible_radius", None) is not None:
                 extra += (f", first-order admissible up to {step.admissible_radius_start:.3g}"
                           f" -> {step.admissible_radius:.3g} x the design errors")
             if screen is not None:
                 extra += f", admissible success {hist.admissible_rate[-1]:.3f}"
-            progress(f"iteration {it}: rho {hist.rho[-2]:.4f} -> {rho_new:.4f} (predicted "
-                     f"{step.rho_predicted:.4f}), gamma {step.gamma:.4f}, |dxi|^2 {step.eta:.3g},"
-                     f" {hist.seconds[-1]:.1f} s{extra}")
+            if robust:
+                progress(f"iteration {it}: {objective} {hist.norm_true[-2]:.4g} -> "
+                         f"{norm_new:.4g} (certified {step.bound:.4g}, predicted "
+                         f"{step.norm_predicted:.4g}), rho {hist.rho[-2]:.4f} -> {rho_new:.4f}"
+                         f" (bound {step.rho_bound:.4f}), |dxi|^2 {step.eta:.3g}, "
+                         f"{hist.seconds[-1]:.1f} s{extra}")
+            else:
+                progress(f"iteration {it}: rho {hist.rho[-2]:.4f} -> {rho_new:.4f} (predicted "
+                         f"{step.rho_predicted:.4f}), gamma {step.gamma:.4f}, |dxi|^2 "
+                         f"{step.eta:.3g}, {hist.seconds[-1]:.1f} s{extra}")
     return hist
+
+
+def _check_same_design(path, hist, objective, weight, robust) -> None:
+    """Refuse to resume a checkpoint made for another objective or performance weight."""
+    if hist.objective != objective:
+        raise ValueError(f"{path} is a checkpoint of the {hist.objective!r} objective; it cannot "
+                         f"be resumed with objective {objective!r} (use another output folder "
+                         f"or remove it)")
+    if robust and not np.allclose(np.asarray(hist.performance_weight, dtype=float),
+                                  np.asarray(weight, dtype=float), rtol=1e-12, atol=0):
+        raise ValueError(f"{path} is a checkpoint of the {objective!r} objective with performance "
+                         f"weight {hist.performance_weight}; it cannot be resumed with weight "
+                         f"{weight} (use another output folder or remove it)")
 
 
 def admissibility_terms(contact, xi, design_errors):

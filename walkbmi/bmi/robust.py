@@ -31,8 +31,8 @@ The step alternates, as :func:`walkbmi.bmi.step.bmi_step` does:
 
 * P-block (dxi fixed): for H-infinity the SDP ``min gamma^2`` over (P, gamma^2) (the certified
   bound of the current model, within the solver's tolerance of its true norm); for H2 the
-  closed form ``P = Ahat^T P Ahat + C^T C + s I`` (``s`` = :attr:`BMISettings.norm_slack`
-  times ``|C|^2``: the room the next block has to move Ahat);
+  closed form of :func:`h2_certificate` (the Gramian of ``Ahat / s``, ``s`` just below 1:
+  the room the next block has to move Ahat, :attr:`BMISettings.norm_slack`);
 * dxi-block (P fixed): the SDP ``min gamma^2 / gamma_0^2 + eta / w [+ mu |c + L dxi|^2]`` with
   the lemma's LMI, the trust region ``|dxi|^2 <= eta <= eta_max``, the conditioning cones of
   :mod:`walkbmi.bmi.conditioning` and **the paper's Lyapunov condition** (20) with the
@@ -283,7 +283,14 @@ def hinf_certificate(A, B, C, margin=LMI_MARGIN):
 
 
 def h2_certificate(A, B, C, slack=D.norm_slack):
-    """The P-block of the H2 step: ``P = A^T P A + C^T C + s I``, ``s = slack |C|_2^2``.
+    """The P-block of the H2 step: ``P = (A / s)^T P (A / s) + C^T C + e I``,
+    ``s = 1 - slack (1 - rho(A))``, ``e = slack |C|^2 / 100``.
+
+    For ``slack = 0`` P is the observability Gramian (the tight certificate, no room). For
+    ``rho(A) < s < 1`` it is larger: ``P - C^T C - A^T P A = (1 - s^2)(P - C^T C) + s^2 e I``,
+    room for the dxi-block to move A in proportion to how A acts (as the rho step's W-block
+    keeps ``delta``; ``e`` makes it definite where A is singular), at the price of a certified
+    bound above the true norm.
 
     Parameters
     ----------
@@ -292,8 +299,7 @@ def h2_certificate(A, B, C, slack=D.norm_slack):
     B : array_like, shape (n, m)
     C : array_like, shape (p, n)
     slack : float
-        ``s / |C|^2``: P exceeds the observability Gramian by the Gramian of ``s I``, the room
-        the dxi-block has to move A (and the certified bound's excess).
+        In [0, 1): how far ``s`` sits from 1 towards ``rho(A)``.
 
     Returns
     -------
@@ -314,12 +320,16 @@ def h2_certificate(A, B, C, slack=D.norm_slack):
     >>> P, bound = h2_certificate(A, B, C, slack=0.0)
     >>> round(bound, 6) == round(h2_norm(A, B, C), 6)
     True
+    >>> bool(h2_certificate(A, B, C, slack=0.5)[1] > bound)
+    True
     """
     A, B, C = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, C))
-    if np.abs(np.linalg.eigvals(A)).max() >= 1:
+    rho = float(np.abs(np.linalg.eigvals(A)).max())
+    if rho >= 1:
         raise BMIError("H2 certificate: the first-order model is not stable")
-    s = slack * np.linalg.norm(C, 2) ** 2
-    P = _sym(sla.solve_discrete_lyapunov(A.T, C.T @ C + s * np.eye(A.shape[0])))
+    s = 1.0 - slack * (1.0 - rho)
+    e = slack * np.linalg.norm(C, 2) ** 2 / 100
+    P = _sym(sla.solve_discrete_lyapunov((A / s).T, C.T @ C + e * np.eye(A.shape[0])))
     return P, float(np.sqrt(max(np.trace(B.T @ P @ B), 0.0)))
 
 
@@ -382,6 +392,7 @@ def _dxi_block(objective, A, Abar, B, Bbar, C, P, W, r, w, eta_max, bound0, marg
     Bhat = B + cp.reshape(Bbar.reshape(n * m, p) @ dxi, (n, m), order="C")
     PA, PB = P @ Ahat, P @ Bhat
     cons = [cp.sum_squares(dxi) <= eta, eta <= eta_max]
+    margin = margin * max(1.0, float(np.linalg.eigvalsh(P).max()))  # relative to P's scale
     if objective == "hinf":
         M = cp.bmat([[P - C.T @ C, np.zeros((n, m)), PA.T],
                      [np.zeros((m, n)), nu * np.eye(m), PB.T],
@@ -415,7 +426,7 @@ def _lyapunov_within(Ahat, r, delta):
 
 
 def robust_step(A, Abar, B, Bbar, objective="hinf", weight=D.performance_weight, rho_bound=None,
-                w=D.w, eta_max=D.eta_max, max_alternations=D.max_alternations, tol=D.tol,
+                w=D.w, eta_max=D.eta_max, max_alternations=D.robust_alternations, tol=D.tol,
                 delta=D.delta, decoupling=None, kappa=D.kappa, gains=None, mu=D.mu,
                 margin=LMI_MARGIN, slack=D.norm_slack) -> RobustStepResult:
     """Lower the H-infinity or H2 norm of the linearized disturbed map (module doc).
@@ -441,7 +452,7 @@ def robust_step(A, Abar, B, Bbar, objective="hinf", weight=D.performance_weight,
     eta_max : float
         Trust region ``|dxi|^2 <= eta_max``.
     max_alternations : int
-        Most P/dxi alternations.
+        Most P/dxi alternations (:attr:`BMISettings.robust_alternations`).
     tol : float
         Stop when ``w`` times the cost improves by less than this.
     delta : float

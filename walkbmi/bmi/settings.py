@@ -52,6 +52,10 @@ class BMISettings:
         ``c`` of the robust objectives' performance output ``y = c z`` (> 0).
     norm_slack : float
         Room of the H2 step's P-block (:func:`walkbmi.bmi.robust.h2_certificate`).
+    robust_alternations : int
+        Most P/dxi alternations of one robust step: each costs about 5 s on the packaged orbit
+        (two SDPs) and lowers the certified H-infinity bound by a tenth to a half; the next
+        iteration goes on from the new iterate's true linearization.
     norm_tol : float
         A robust run stops when an accepted step lowers the true norm by less than this
         fraction.
@@ -83,7 +87,8 @@ class BMISettings:
     admissibility_rows: int = 60
     objective: str = "rho"
     performance_weight: float = 1.0
-    norm_slack: float = 0.02
+    norm_slack: float = 0.1
+    robust_alternations: int = 4
     norm_tol: float = 1e-3
 
 
