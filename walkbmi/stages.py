@@ -438,8 +438,10 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
 def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
               max_iterations: int = BMI_DEFAULTS.max_iterations, w: float = BMI_DEFAULTS.w,
               mu: float = BMI_DEFAULTS.mu, screen_n: int = 16, admissibility: bool = False,
+              objective: str = BMI_DEFAULTS.objective,
+              performance_weight: float = BMI_DEFAULTS.performance_weight, xi_file=None,
               log=None) -> dict:
-    """The iterative BMI from xi0 on the orbit in ``out`` (or the packaged one).
+    """The iterative BMI from xi0 (or ``xi_file``) on the orbit in ``out`` (or the packaged one).
 
     It resumes from ``out/bmi_checkpoint.npz``. The defaults are
     :data:`walkbmi.bmi.BMI_DEFAULTS` (the other settings of :func:`walkbmi.bmi.run_bmi` keep
@@ -470,14 +472,24 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
         margins for the screen's first section errors (needs the screen). Off by default:
         measured on the packaged orbit, its steps raised the first-order admissible scale of
         those errors (to 0.85 in the first step) but not the screen's success, at 2.5 times
-        the time per iteration (see the closing note of issue 12).
+        the time per iteration (see the closing note of issue 12). Objective ``"rho"`` only.
+    objective : {"rho", "hinf", "h2"}
+        ``"rho"``: the paper's spectral radius down to ``rho_target``. ``"hinf"``, ``"h2"``:
+        the H-infinity or H2 norm from the ground heights of the heel strikes to the section
+        error (:mod:`walkbmi.bmi.robust`), with ``rho_target`` the bound rho must keep (or,
+        while above it, not grow); at most ``max_iterations`` iterations.
+    performance_weight : float
+        ``c`` of the robust objectives' performance output ``y = c z`` (> 0).
+    xi_file : str or Path, optional
+        The start (a xi file, :func:`walkbmi.control.load_xi`, e.g. a rho design to make
+        robust); default xi0.
     log : callable, optional
         Receives a line per iteration.
 
     Returns
     -------
     dict
-        ``iterations``, ``rho`` (one per iterate, xi0 first), ``rho_predicted``,
+        ``objective``, ``iterations``, ``rho`` (one per iterate, the start first), ``rho_predicted``,
         ``converged``, ``rho_target``, ``gamma``, ``eta``, ``seconds_per_iteration``,
         ``sensitivity_seconds``, ``sdp_seconds``, ``bmi_seconds``, ``theorem1_in_hull``,
         ``theorem1_distance``, ``theorem1_relative_distance``, ``rejected_steps``,
@@ -487,12 +499,17 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
         ``orbit_control_error_Nm`` (largest |Gamma(x, xi*) - Gamma(x, xi0)| along the orbit),
         ``admissible_rate`` (the screen's rate per iterate; empty without a screen),
         ``stopped`` (why the iteration ended before ``rho_target``, or empty),
-        ``screen`` (its settings, or None) and ``xi_file``.
+        ``screen`` (its settings, or None) and ``xi_file``; for a robust objective also
+        ``performance_weight``, ``<objective>_true`` (the norm on the true linearization,
+        per iterate), ``<objective>_certified`` (the bound each step's LMIs certify for its
+        first-order model) and ``<objective>_predicted`` (that model's true norm), e.g.
+        ``hinf_true``.
 
     Raises
     ------
     ValueError
-        If ``w`` is not positive.
+        If ``w`` is not positive, the objective unknown or the performance weight not positive
+        (and see :func:`walkbmi.bmi.run_bmi`).
 
     Examples
     --------
@@ -520,14 +537,25 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
     from walkbmi.poincare.sensitivity import Sensitivity
     from walkbmi.poincare.variational import PoincareJacobian
 
+    from walkbmi.bmi.robust import check_objective, performance_matrix
+
     if not w > 0:
         raise ValueError(f"weight w must be positive, got {w}")
+    objective = check_objective(objective)
+    performance_matrix(performance_weight)
+    if admissibility and objective != "rho":
+        raise ValueError(f"--admissibility works with objective 'rho' only, not {objective!r}")
     if screen_n < 0:
         raise ValueError(f"screen_n must be >= 0 (0: no screen), got {screen_n}")
     out = check_writable(out)
     model = BipedModel(data)
     orbit = _load_orbit_for(model, out)
     pj = PoincareJacobian.from_orbit(orbit)
+    xi_start = None
+    if xi_file is not None:
+        from walkbmi.control.xifile import load_xi
+
+        xi_start = load_xi(xi_file, orbit)
     t0 = time.perf_counter()
     screen = None
     if screen_n:
@@ -542,14 +570,16 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
         design_errors = screen.section_errors
     hist = run_bmi(Sensitivity(pj), rho_target=rho_target, max_iterations=max_iterations, w=w,
                    mu=mu, checkpoint_dir=out, progress=log, fingerprint=orbit_fingerprint(orbit),
-                   screen=screen, contact=contact, design_errors=design_errors)
+                   screen=screen, contact=contact, design_errors=design_errors,
+                   objective=objective, performance_weight=performance_weight,
+                   xi_start=xi_start)
     xi_star = np.asarray(hist.xi[-1])
     th = theorem1_check(hist.Ahat, pj.jacobian(xi_star))
     gains = [float(np.linalg.norm(gain_deviation(pj, x, hist.xi[0])[0])) for x in hist.xi]
     # Assumption 3 says the orbit does not move with xi; measure it at xi* (no re-polish is
     # needed while this stays at the fixed point's own accuracy)
     drift = invariance_error(orbit, xi_star)
-    summary = {"iterations": len(hist.xi) - 1, "rho": hist.rho,
+    summary = {"objective": objective, "iterations": len(hist.xi) - 1, "rho": hist.rho,
                "rho_predicted": hist.rho_predicted, "converged": hist.rho[-1] <= rho_target,
                "rho_target": rho_target, "gamma": hist.gamma, "eta": hist.eta,
                "seconds_per_iteration": hist.seconds,
@@ -565,9 +595,17 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
                "admissible_radius": hist.admissible_radius,
                "screen": screen.settings() if screen is not None else None,
                "xi_file": str(out / XI_FILE)}
+    robust = {}
+    if objective != "rho":
+        robust = {"performance_weight": performance_weight,
+                  f"{objective}_true": [float(v) for v in hist.norm_true],
+                  f"{objective}_certified": [float(v) for v in hist.norm_certified],
+                  f"{objective}_predicted": [float(v) for v in hist.norm_predicted]}
+        summary.update(robust, start_xi_file=str(xi_file) if xi_file is not None else None)
     save_xi(out / XI_FILE, xi_star, orbit, rho=hist.rho[-1], rho_xi0=hist.rho[0],
             iterations=summary["iterations"], rho_history=hist.rho, weight=w, gain_penalty=mu,
-            made_by="walkbmi bmi", seconds=time.perf_counter() - t0)
+            made_by="walkbmi bmi", seconds=time.perf_counter() - t0,
+            **({"objective": objective, **robust} if robust else {}))
     from walkbmi.viz.figures import bmi_history_figure
 
     bmi_history_figure(hist, out / "figures" / "bmi_rho.png")
@@ -1019,8 +1057,15 @@ STAGES = {s.name: s for s in (
                                                   "not make less admissible (default "
                                                   "%(default)s; 0 = rho alone)", type=int),
                    Option("--admissibility", "admissibility", "keep first-order admissibility "
-                          "rows within their margins for the screen's section errors",
-                          action="store_true"))),
+                          "rows within their margins for the screen's section errors (objective "
+                          "rho only)", action="store_true"),
+                   Option("--objective", "objective", "rho (the spectral radius down to "
+                          "--rho-target), hinf or h2 (the norm from the heel strikes' ground "
+                          "heights to the section error; rho kept within --rho-target, or not "
+                          "growing above it) (default %(default)s)", type=str),
+                   Option("--performance-weight", "performance_weight", "c of the robust "
+                          "objectives' output y = c z, > 0 (default %(default)s)", type=float),
+                   _xi_option("xi0; the start, e.g. a rho design to make robust"))),
     Stage("simulate", "closed-loop walk from a perturbed start, xi* vs xi0", simulate_stage,
           inputs=(ORBIT_FILE, XI_FILE),
           outputs=(summary_file("simulate"), TRAJECTORY_FILE, *_SIMULATE_FIGURES),

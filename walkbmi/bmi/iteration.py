@@ -146,8 +146,9 @@ class BMIHistory:
         >>> BMIHistory.load(path).rho == hist.rho
         True
         """
-        arrays = {"xi": np.array(self.xi), "Ahat": np.array(self.Ahat).reshape(-1, 21, 21),
-                  "W": np.array(self.W).reshape(-1, 21, 21)}
+        n = np.shape(self.Ahat[0])[0] if self.Ahat else 21  # the section's 21, or a family's
+        arrays = {"xi": np.array(self.xi), "Ahat": np.array(self.Ahat).reshape(-1, n, n),
+                  "W": np.array(self.W).reshape(-1, n, n)}
         meta = {k: getattr(self, k) for k in ("rho", "rho_predicted", "gamma", "eta", "seconds",
                                               "sensitivity_seconds", "sdp_seconds", "rejected",
                                               "eta_max", "orbit", "admissible_rate",
