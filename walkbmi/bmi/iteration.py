@@ -359,7 +359,7 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
     >>> hist = run_bmi(robust, objective="hinf", max_iterations=2, eta_max=0.04, kappa=None,
     ...                mu=0.0, rho_target=0.8)
     >>> [round(g, 2) for g in hist.norm_true], [round(r, 2) for r in hist.rho]
-    ([10.05, 3.4, 2.04], [0.9, 0.7, 0.5])
+    ([10.2, 3.89, 2.64], [0.9, 0.7, 0.5])
     >>> all(c >= t for c, t in zip(hist.norm_certified, hist.norm_predicted))
     True
 

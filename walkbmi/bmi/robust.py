@@ -309,8 +309,8 @@ def h2_certificate(A, B, C, slack=D.norm_slack):
 
     Raises
     ------
-    walkbmi.bmi.BMIError
-        If A is not stable.
+    BMIError
+        If A is not stable (:class:`walkbmi.bmi.BMIError`).
 
     Examples
     --------
