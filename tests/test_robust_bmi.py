@@ -133,7 +133,7 @@ def test_bad_objectives_and_weights_are_refused(tmp_path, capsys):
         robust_step(fam.A0, fam.Abar, fam.B0, fam.Bbar, objective="rho")
     unstable = RobustFamily(np.diag([1.1, 0.5]), np.zeros((2, 2, N_XI)), np.ones((2, 1)),
                             np.zeros((2, 1, N_XI)))
-    with pytest.raises(ValueError, match="stable A"):
+    with pytest.raises(ValueError, match="needs a stable start"):
         run_bmi(unstable, objective="hinf", kappa=None, mu=0.0)
     from walkbmi.cli import main
 
@@ -145,13 +145,14 @@ def test_bad_objectives_and_weights_are_refused(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_one_hinf_iteration_on_the_packaged_orbit(poincare_jacobian):
-    """One H-infinity iteration from xi0: the true norm (A, B recomputed at the new xi) falls,
-    rho keeps its bound, and the certificate bounds the first-order model's norm."""
+def test_one_hinf_iteration_on_the_packaged_orbit(poincare_jacobian, xi_star):
+    """One H-infinity iteration from the packaged rho design (stable, whatever the output gains
+    make of xi0): the true norm (A, B recomputed at the new xi) falls, rho keeps its bound, and
+    the certificate bounds the first-order model's norm."""
     from walkbmi.poincare import Sensitivity
 
-    hist = run_bmi(Sensitivity(poincare_jacobian), objective="hinf", max_iterations=1,
-                   rho_target=0.8)
+    hist = run_bmi(Sensitivity(poincare_jacobian), xi_start=xi_star, objective="hinf",
+                   max_iterations=1, rho_target=0.8)
     assert len(hist.xi) == 2, hist.rejected
     assert hist.norm_true[1] < hist.norm_true[0]
     assert hist.rho[1] <= max(0.8, hist.rho[0])

@@ -402,6 +402,10 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
         else:
             A = pj.jacobian(xi)
         hist.rho = [float(np.abs(np.linalg.eigvals(A)).max())]
+    if robust and not np.isfinite(hist.norm_true[-1]):
+        raise ValueError(f"the {objective} norm needs a stable start (rho(A) = "
+                         f"{hist.rho[-1]:.4f} >= 1): lower rho first (objective 'rho') and "
+                         f"start from that design (xi_start, walkbmi bmi --xi)")
     if screen is not None and len(hist.admissible_rate) < len(hist.xi):
         hist.admissible_rate = [float(screen(np.asarray(x))) for x in hist.xi]
         if progress:

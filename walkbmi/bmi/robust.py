@@ -509,9 +509,11 @@ def robust_step(A, Abar, B, Bbar, objective="hinf", weight=D.performance_weight,
     C = performance_matrix(weight, n)
     norm = NORMS[objective]
     true0 = norm(A, B, C)
+    rho_start = float(np.abs(np.linalg.eigvals(A)).max())
     if not np.isfinite(true0):
-        raise ValueError(f"the {objective} norm needs a stable A (rho(A) >= 1): lower rho "
-                         "first (objective 'rho')")
+        raise ValueError(f"the {objective} norm needs a stable start (rho(A) = {rho_start:.4f} "
+                         f">= 1): lower rho first (objective 'rho') and start from that design "
+                         f"(walkbmi bmi --xi)")
     rho0 = float(np.abs(np.linalg.eigvals(A)).max())
     r = rho0 + delta if rho_bound is None else max(float(rho_bound), rho0 + delta)
     # balanced (z = S z_b) and scaled so that the start's true norm is 1 (linear in B and C)
