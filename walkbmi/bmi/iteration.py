@@ -54,7 +54,8 @@ class BMIHistory:
     rho_predicted : list of float
         rho(Ahat^l) of every accepted step.
     gamma : list of float
-        Each accepted step's gamma.
+        Each accepted step's gamma (robust objectives: ``1 - r^2`` of the Lyapunov condition's
+        bound r, which the step certified for its first-order model).
     eta : list of float
         Each accepted step's ``|dxi|^2`` bound.
     seconds : list of float
@@ -67,7 +68,8 @@ class BMIHistory:
         The first-order models ``A + Abar dxi`` in section coordinates (for Theorem 1).
     W : list of ndarray
         The Lyapunov matrices, in the balanced coordinates of each step
-        (:func:`walkbmi.bmi.balance`).
+        (:func:`walkbmi.bmi.balance`); for the robust objectives the norm's certificate P (in
+        the step's balanced, scaled coordinates, :mod:`walkbmi.bmi.robust`).
     rejected : list of tuple
         ``(iteration, eta_max, rho_true)`` of every rejected step, with the screen's admissible
         success rate as a fourth entry when the screen refused it.
