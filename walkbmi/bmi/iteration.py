@@ -220,11 +220,14 @@ def theorem1_check(Ahats, A_final) -> dict:
     (True, array([0.5, 0.5]))
     >>> theorem1_check([A], 0.5 * A)["in_hull"]
     False
+    >>> theorem1_check([], A)["relative_distance"]       # no accepted step: nothing to check
+    inf
     """
     from scipy.optimize import linprog
 
     if not Ahats:
-        return {"in_hull": False, "distance": float("inf"), "alpha": []}
+        return {"in_hull": False, "distance": float("inf"), "relative_distance": float("inf"),
+                "alpha": []}
     V = np.array([a.ravel() for a in Ahats]).T  # 441 x N
     n, N = V.shape
     # variables: alpha (N), slack s (n); |V alpha - a| <= s
