@@ -54,8 +54,9 @@ class BMISettings:
         Room of the H2 step's P-block (:func:`walkbmi.bmi.robust.h2_certificate`).
     robust_alternations : int
         Most P/dxi alternations of one robust step: each costs about 5 s on the packaged orbit
-        (two SDPs) and lowers the certified H-infinity bound by a tenth to a half; the next
-        iteration goes on from the new iterate's true linearization.
+        (two SDPs, the dxi-block's most), and each lowered the certified H-infinity bound of
+        the first step from xi0 by a tenth to a half; the next iteration goes on from the new
+        iterate's true linearization.
     norm_tol : float
         A robust run stops when an accepted step lowers the true norm by less than this
         fraction.
@@ -88,7 +89,7 @@ class BMISettings:
     objective: str = "rho"
     performance_weight: float = 1.0
     norm_slack: float = 0.1
-    robust_alternations: int = 4
+    robust_alternations: int = 3
     norm_tol: float = 1e-3
 
 
