@@ -40,9 +40,12 @@ The step alternates, as :func:`walkbmi.bmi.step.bmi_step` does:
   i.e. the first-order model's spectral radius stays within the bound, or, above it, does not
   grow (beyond ``delta``). ``gamma_0`` is the start's certified bound (the cost is relative).
 
-Each dxi-block starts feasible at the previous dxi, so the certified bound never rises; the
-alternation stops when the cost improves by less than ``tol / w``: a partial optimum, the
-guarantee of alternating methods (as for the rho step). Inside, the problem is balanced
+Each dxi-block starts feasible at the previous dxi; for H-infinity the P-block's optimum is at
+most the previous certified bound, so that bound never rises (for H2 the P-block's room may
+raise it by up to the slack; the best alternation is kept). The alternation stops when ``w``
+times the cost improves by less than ``tol``: a partial optimum, the guarantee of alternating
+methods (as for the rho step). Every reported bound is :func:`certified_bound` of the P at hand,
+exact whatever the solvers' tolerances. Inside, the problem is balanced
 (:func:`walkbmi.bmi.step.balance`) and scaled so that the start's true norm is 1 (the norms are
 linear in B and in C). A failed SDP raises :class:`walkbmi.bmi.BMIError`.
 """
