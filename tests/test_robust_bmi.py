@@ -159,3 +159,16 @@ def test_one_hinf_iteration_on_the_packaged_orbit(poincare_jacobian, xi_star):
     assert hist.norm_certified[0] >= hist.norm_predicted[0] * (1 - 1e-9)
     A, B = poincare_jacobian.jacobians(hist.xi[1])
     assert hinf_norm(A, B, np.eye(21)) == pytest.approx(hist.norm_true[1], rel=1e-9)
+
+
+def test_a_robust_run_stops_where_no_step_lowers_the_true_norm():
+    """A model whose sensitivity points the wrong way (the true family moves with -Abar): every
+    step raises the true norm, and after NORM_MISSES of them the run stops, saying why."""
+    from walkbmi.bmi.iteration import NORM_MISSES
+
+    fam = _family(np.random.default_rng(6))
+    wrong = RobustFamily(fam.A0, -fam.Abar, fam.B0, -fam.Bbar)
+    wrong.compute_disturbance = fam.compute_disturbance  # the model of the other family
+    hist = run_bmi(wrong, objective="hinf", max_iterations=3, eta_max=0.05, kappa=None, mu=0.0)
+    assert len(hist.xi) == 1 and len(hist.rejected) == NORM_MISSES
+    assert "did not lower the hinf norm" in hist.stopped

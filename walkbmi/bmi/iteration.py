@@ -19,8 +19,9 @@ sequence to the section error (:mod:`walkbmi.bmi.robust`) with the same trust re
 conditioning cones, gain penalty, screen and checkpoints; ``rho_target`` is then the bound of
 the Lyapunov condition: rho may not exceed it, or, while above it, grow. A step is accepted
 when the norm on the true linearization (A and B recomputed at the new xi) falls and rho keeps
-that bound; the run ends after ``max_iterations`` or when an accepted step lowers the true norm
-by less than ``norm_tol``. The history records per iterate the true norm and per step the
+that bound; the run ends after ``max_iterations``, when an accepted step lowers the true norm
+by less than ``norm_tol``, or when :data:`NORM_MISSES` steps in a row do not lower it
+(``hist.stopped`` says so). The history records per iterate the true norm and per step the
 certified one (``norm_true``, ``norm_certified``). A checkpoint belongs to one objective (and
 performance weight): another does not resume it.
 """
@@ -441,7 +442,7 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
         gains = gain_deviation(pj, xi, hist.xi[0]) if mu > 0 else None
         terms = admissibility_terms(contact, xi, design_errors) if contact is not None else None
         sdp = 0.0
-        refusals = 0
+        refusals = misses = 0
         while True:
             try:
                 if robust:
@@ -489,17 +490,26 @@ def run_bmi(sensitivity, xi_start=None, rho_target: float = D.rho_target,
                          f"eta_max {hist.eta_max:.3g} -> {shrunk:.3g}")
             hist.eta_max = shrunk
             refusals = refusals + 1 if screened else 0
+            misses = misses + 1 if robust and not screened else 0
             if refusals >= SCREEN_REFUSALS:
                 break  # the steps that lower the objective cost admissible walks: stop here
+            if misses >= NORM_MISSES:
+                break  # a robust run's local optimum at this iterate
             if hist.eta_max < 1e-6:
                 raise BMIError(f"no step within the trust region lowers the "
                                f"{'spectral radius' if not robust else objective + ' norm'}")
-        if refusals >= SCREEN_REFUSALS:
+        if refusals >= SCREEN_REFUSALS or misses >= NORM_MISSES:
             lowering = (f"lowering rho below {hist.rho[-1]:.4f}" if not robust else
                         f"lowering the {objective} norm below {hist.norm_true[-1]:.4g}")
-            hist.stopped = (f"the screen refused {refusals} steps in a row (trust region "
-                            f"down to |dxi|^2 <= {hist.eta_max:.3g}): {lowering} cost "
-                            f"admissible walks")
+            if refusals >= SCREEN_REFUSALS:
+                hist.stopped = (f"the screen refused {refusals} steps in a row (trust region "
+                                f"down to |dxi|^2 <= {hist.eta_max:.3g}): {lowering} cost "
+                                f"admissible walks")
+            else:
+                hist.stopped = (f"{misses} steps in a row did not lower the {objective} norm of "
+                                f"the true linearization with rho within its bound (trust "
+                                f"region down to |dxi|^2 <= {hist.eta_max:.3g}): the "
+                                f"alternation's local optimum at this iterate")
             if progress:
                 progress(f"stopped: {hist.stopped}")
             if path is not None:  # the refusals and the reason belong to the record
@@ -610,6 +620,10 @@ def _more_admissible(step, rho_new, rho) -> bool:
 
 #: consecutive steps refused by the screen (each halving the trust region) that end the run
 SCREEN_REFUSALS = 3
+
+#: consecutive steps of a robust objective that do not lower the true norm (each halving the
+#: trust region) that end the run: a local optimum of the alternation
+NORM_MISSES = 4
 
 #: how much rho a step that widens the certified admissible radius may cost
 ADMISSIBILITY_RHO_SLACK = 0.01
