@@ -1055,7 +1055,7 @@ STAGES = {s.name: s for s in (
                           type=float),
                    Option("--screen", "screen_n", "perturbed unilateral walks an iterate must "
                                                   "not make less admissible (default "
-                                                  "%(default)s; 0 = rho alone)", type=int),
+                                                  "%(default)s; 0 = the objective alone)", type=int),
                    Option("--admissibility", "admissibility", "keep first-order admissibility "
                           "rows within their margins for the screen's section errors (objective "
                           "rho only)", action="store_true"),
