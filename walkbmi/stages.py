@@ -477,7 +477,11 @@ def bmi_stage(out: Path, data=None, rho_target: float = BMI_DEFAULTS.rho_target,
         ``"rho"``: the paper's spectral radius down to ``rho_target``. ``"hinf"``, ``"h2"``:
         the H-infinity or H2 norm from the ground heights of the heel strikes to the section
         error (:mod:`walkbmi.bmi.robust`), with ``rho_target`` the bound rho must keep (or,
-        while above it, not grow); at most ``max_iterations`` iterations.
+        while above it, not grow); at most ``max_iterations`` iterations. They need a stable
+        start (``xi_file``: a rho design when rho(A(xi0)) >= 1). Keep the screen on: lowering
+        the norm raises the feedback gains, and on the packaged orbit eight unscreened H-infinity
+        iterations from xi0 gave a design whose default perturbed walk broke the CoP margin in
+        its first flat-foot phase.
     performance_weight : float
         ``c`` of the robust objectives' performance output ``y = c z`` (> 0).
     xi_file : str or Path, optional
