@@ -722,14 +722,14 @@ class PoincareJacobian:
 
         Examples
         --------
-        Against central differences of the disturbed map (1 mm up and down):
+        Against central differences of the disturbed map (0.1 mm up and down):
 
         >>> from walkbmi.control.params import xi0
         >>> from walkbmi.poincare import poincare_map
         >>> from walkbmi.poincare.section import COORDS
         >>> B = pj.disturbance_jacobian(xi0())
         >>> P = lambda w: poincare_map(orbit.closed_loop, orbit.x_star, xi0(), w=w)[list(COORDS)]
-        >>> fd = (P(1e-3) - P(-1e-3)) / 2e-3
+        >>> fd = (P(1e-4) - P(-1e-4)) / 2e-4
         >>> B.shape, bool(np.linalg.norm(B[:, 0] - fd) < 1e-3 * np.linalg.norm(fd))
         ((21, 1), True)
         """
