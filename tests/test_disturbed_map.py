@@ -53,8 +53,9 @@ def test_disturbed_map_is_the_simulated_one_and_flat_at_zero(orbit):
     np.testing.assert_array_equal(poincare_map(cl, x, xi, w=0.0), flat)
     # the simulator with a zero tile walks the flat ground
     np.testing.assert_allclose(simulated_map(cl, x, xi, 0.0), flat, rtol=0, atol=1e-8)
-    # a 1 cm step up: the stripped-down map and the simulator (its own guard offset and shift)
-    up, up_sim = poincare_map(cl, x, xi, w=0.01), simulated_map(cl, x, xi, 0.01)
+    # a 1 cm step up: the stripped-down map and the simulator (its own guard offset and shift),
+    # both at the tolerance 1e-12
+    up, up_sim = poincare_map(cl, x, xi, w=0.01, rtol=1e-12), simulated_map(cl, x, xi, 0.01)
     assert np.abs(up - flat).max() > 1e-3  # the step does move the section state
     np.testing.assert_allclose(up, up_sim, rtol=0, atol=1e-8)
 
