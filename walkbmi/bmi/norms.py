@@ -29,9 +29,29 @@ def _check(A, B, C):
     return A, B, C
 
 
-def _gain(A, B, C, theta):
-    """sigma_max of ``C (e^{i theta} I - A)^-1 B`` for an array of angles."""
-    theta = np.atleast_1d(theta)
+def frequency_gain(A, B, C, theta) -> np.ndarray:
+    """The gain ``sigma_max(C (e^{i theta} I - A)^-1 B)`` at each frequency ``theta``.
+
+    Parameters
+    ----------
+    A, B, C : ndarray
+        The discrete system ``z+ = A z + B w``, ``y = C z``.
+    theta : float or array_like
+        Frequencies (rad per step, 0 to pi): 0 is a constant input, pi one that alternates
+        from step to step.
+
+    Returns
+    -------
+    ndarray
+        One gain per frequency; their supremum is :func:`hinf_norm`.
+
+    Examples
+    --------
+    >>> from walkbmi.bmi.norms import frequency_gain
+    >>> frequency_gain(np.array([[0.5]]), np.ones((1, 1)), np.ones((1, 1)), [0.0, np.pi]).round(4)
+    array([2.    , 0.6667])
+    """
+    theta = np.atleast_1d(np.asarray(theta, dtype=float))
     n = A.shape[0]
     Z = np.exp(1j * theta)[:, None, None] * np.eye(n) - A
     G = C @ np.linalg.solve(Z, np.broadcast_to(B, (len(theta),) + B.shape))
@@ -74,12 +94,12 @@ def hinf_norm(A, B, C, grid: int = 2048) -> float:
     if np.abs(ev).max() >= 1:
         return float("inf")
     theta = np.unique(np.concatenate([np.linspace(0.0, np.pi, grid), np.abs(np.angle(ev))]))
-    g = _gain(A, B, C, theta)
+    g = frequency_gain(A, B, C, theta)
     k = int(np.argmax(g))
     lo, hi = theta[max(k - 1, 0)], theta[min(k + 1, len(theta) - 1)]
     best = float(g[k])
     if hi > lo:
-        res = minimize_scalar(lambda t: -_gain(A, B, C, t)[0], bounds=(lo, hi),
+        res = minimize_scalar(lambda t: -frequency_gain(A, B, C, t)[0], bounds=(lo, hi),
                               method="bounded", options={"xatol": 1e-12})
         best = max(best, float(-res.fun))
     return best

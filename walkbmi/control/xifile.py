@@ -153,31 +153,66 @@ def xi_metadata(path) -> dict:
         return json.loads(str(z["metadata"]))
 
 
-def default_xi_path() -> Path:
-    """The packaged xi* (designed by ``walkbmi design`` for the packaged orbit).
+#: the packaged designs: the rho design of ``walkbmi design`` and the H-infinity design made
+#: from it for uneven ground (``walkbmi bmi --objective hinf --xi <the rho design>``)
+PACKAGED_OBJECTIVES = ("rho", "hinf")
+
+
+def _packaged(objective: str, stem: str) -> Path:
+    if objective not in PACKAGED_OBJECTIVES:
+        raise ValueError(f"no packaged design for objective {objective!r}; packaged: "
+                         f"{', '.join(PACKAGED_OBJECTIVES)}")
+    name = f"{stem}_default.npz" if objective == "rho" else f"{stem}_{objective}_default.npz"
+    return Path(str(resources.files("walkbmi.control") / "data" / name))
+
+
+def default_xi_path(objective: str = "rho") -> Path:
+    """The packaged xi* for the packaged orbit.
+
+    Parameters
+    ----------
+    objective : {"rho", "hinf"}
+        ``"rho"``: the design of ``walkbmi design`` (the iterative BMI on rho(A));
+        ``"hinf"``: the H-infinity design for uneven ground started from it
+        (:mod:`walkbmi.bmi.robust`, notebook 10).
 
     Returns
     -------
     Path
-        ``walkbmi/control/data/xi_star_default.npz``.
+        ``walkbmi/control/data/xi_star_default.npz`` or ``xi_star_hinf_default.npz``.
+
+    Raises
+    ------
+    ValueError
+        For an objective with no packaged design.
 
     Examples
     --------
     >>> from walkbmi.control import default_xi_path
-    >>> default_xi_path().name
-    'xi_star_default.npz'
+    >>> default_xi_path().name, default_xi_path("hinf").name
+    ('xi_star_default.npz', 'xi_star_hinf_default.npz')
     """
-    return Path(str(resources.files("walkbmi.control") / "data" / "xi_star_default.npz"))
+    return _packaged(objective, "xi_star")
 
 
-def default_bmi_history_path() -> Path:
-    """The packaged checkpoint of the BMI run that made the default xi* (a
+def default_bmi_history_path(objective: str = "rho") -> Path:
+    """The packaged checkpoint of the BMI run that made a packaged xi* (a
     :class:`walkbmi.bmi.BMIHistory`: every iterate, rho, predicted rho, Ahat, W).
+
+    Parameters
+    ----------
+    objective : {"rho", "hinf"}
+        Which packaged design (:func:`default_xi_path`).
 
     Returns
     -------
     Path
-        ``walkbmi/control/data/bmi_history_default.npz``.
+        ``walkbmi/control/data/bmi_history_default.npz`` or ``bmi_history_hinf_default.npz``.
+
+    Raises
+    ------
+    ValueError
+        For an objective with no packaged design.
 
     Examples
     --------
@@ -185,5 +220,7 @@ def default_bmi_history_path() -> Path:
     >>> from walkbmi.control import default_bmi_history_path
     >>> [round(r, 4) for r in BMIHistory.load(default_bmi_history_path()).rho]
     [1.0005, 0.9463, 0.8809, 0.8509, 0.8158, 0.8023, 0.7789, 0.7549, 0.7323]
+    >>> [round(g, 1) for g in BMIHistory.load(default_bmi_history_path("hinf")).norm_true][::4]
+    [171.8, 92.8, 62.2]
     """
-    return Path(str(resources.files("walkbmi.control") / "data" / "bmi_history_default.npz"))
+    return _packaged(objective, "bmi_history")
