@@ -172,3 +172,19 @@ def test_a_robust_run_stops_where_no_step_lowers_the_true_norm():
     hist = run_bmi(wrong, objective="hinf", max_iterations=3, eta_max=0.05, kappa=None, mu=0.0)
     assert len(hist.xi) == 1 and len(hist.rejected) == NORM_MISSES
     assert "did not lower the hinf norm" in hist.stopped
+
+
+def test_packaged_hinf_design_is_what_its_history_says(orbit, poincare_jacobian):
+    """The packaged H-infinity design (notebook 10): its last iterate is the packaged xi, the
+    true norm and rho recomputed from A, B at that xi are the history's, rho keeps the bound of
+    the run, and each step lowered the true norm."""
+    from walkbmi.control import default_bmi_history_path, default_xi_path, load_xi
+
+    hist = BMIHistory.load(default_bmi_history_path("hinf"))
+    xi = load_xi(default_xi_path("hinf"), orbit)  # refuses a file made for another orbit
+    assert hist.objective == "hinf" and np.array_equal(np.asarray(hist.xi[-1]), xi)
+    A, B = poincare_jacobian.jacobians(xi)
+    assert hinf_norm(A, B, np.eye(21)) == pytest.approx(hist.norm_true[-1], rel=1e-6)
+    rho = np.abs(np.linalg.eigvals(A)).max()
+    assert rho == pytest.approx(hist.rho[-1], abs=1e-8) and rho <= 0.8
+    assert all(b < a for a, b in zip(hist.norm_true, hist.norm_true[1:]))
