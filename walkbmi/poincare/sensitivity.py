@@ -177,7 +177,7 @@ class Sensitivity:
         """A from the phase maps ``M[i]`` (saltation included) and, per phase, the factors left
         and right of it in the monodromy ``M1 D31 M3 M2 D12``."""
         D12, D31 = self.pj.D12, self.pj.D31
-        mono = M[1] @ D31 @ M[3] @ M[2] @ D12
+        mono = self.pj._monodromy(M)
         left = {2: M[1] @ D31 @ M[3], 3: M[1] @ D31, 1: np.eye(N_X)}
         right = {2: D12, 3: M[2] @ D12, 1: D31 @ M[3] @ M[2] @ D12}
         return mono[list(section.COORDS)] @ self.pj.T, left, right
@@ -211,7 +211,27 @@ class Sensitivity:
         ((21, 21, 275), True)
         """
         t0 = time.perf_counter()
-        xi = check_xi(xi)
+        A, Abar, _ = self._reverse(check_xi(xi))
+        self.seconds = time.perf_counter() - t0
+        return A, Abar
+
+    @staticmethod
+    def _sweeps(S, lam_end, rho_start):
+        """The adjoint products along one phase's Gauss steps ``S``: ``lam[k]`` = lam_end
+        S_{N-1}..S_{k+1} and ``rho[k]`` = S_{k-1}..S_0 rho_start."""
+        n = S.shape[0]
+        lam = np.empty((n,) + lam_end.shape)
+        rho = np.empty((n,) + rho_start.shape)
+        lam[-1], rho[0] = lam_end, rho_start
+        for k in range(n - 1, 0, -1):
+            lam[k - 1] = lam[k] @ S[k]
+        for k in range(n - 1):
+            rho[k + 1] = S[k] @ rho[k]
+        return lam, rho
+
+    def _reverse(self, xi):
+        """A, A-bar and what :meth:`compute_disturbance` reuses of phase 1 (its Gauss steps,
+        saltation and left sweep)."""
         mats = unpack(xi)
         pj = self.pj
         Pi, M, steps = {}, {}, {}
@@ -229,14 +249,10 @@ class Sensitivity:
         for i, sl in phase_slices().items():
             S, QU, WZ = steps[i]
             n = S.shape[0]
-            lam = np.empty((n, nd, N_X))  # rows E of left Pi S_{N-1}..S_{n+1}
-            rho = np.empty((n, N_X, nd))  # S_{n-1}..S_0 right T
-            lam[-1] = (left[i] @ Pi[i])[E]
-            for k in range(n - 1, 0, -1):
-                lam[k - 1] = lam[k] @ S[k]
-            rho[0] = right[i] @ T
-            for k in range(n - 1):
-                rho[k + 1] = S[k] @ rho[k]
+            # rows E of left Pi S_{N-1}..S_{n+1}, and S_{n-1}..S_0 right T
+            lam, rho = self._sweeps(S, (left[i] @ Pi[i])[E], right[i] @ T)
+            if i == 1:
+                lam1 = lam
             Lv = (lam[:, None] @ QU).reshape(3 * n, nd, -1)  # (step, stage) x 21 x n_u
             Rv = (WZ @ rho[:, None]).reshape(3 * n, -1, nd)  # (step, stage) x n_r x 21
             # contract over (step, stage) as one small GEMM per output row a (a batched matmul:
@@ -256,8 +272,7 @@ class Sensitivity:
                 RK = np.ascontiguousarray(Rv[:, N_NT:]).reshape(3 * n, -1)
                 XK = (Lt[:, n_h:n_h + 1] @ RK).reshape(nd, len(K2_COLUMNS), nd)
                 Abar[:, :, a + n_h * N_NT:sl.stop] = XK.transpose(0, 2, 1)
-        self.seconds = time.perf_counter() - t0
-        return A, Abar
+        return A, Abar, (steps[1], Pi[1], lam1)
 
     def compute_disturbance(self, xi):
         """(A, A-bar, B, B-bar) at xi: the Jacobians of the disturbed map and their xi-derivatives.
@@ -304,21 +319,10 @@ class Sensitivity:
         """
         t0 = time.perf_counter()
         xi = check_xi(xi)
-        A, Abar = self.compute(xi)
-        mats = unpack(xi)
-        pj = self.pj
-        S, QU, WZ = self._phase_steps(1, mats)
-        Pi = pj.saltation(1, xi)
+        A, Abar, ((S, QU, WZ), Pi, lam) = self._reverse(xi)  # lam: rows E of Pi_1 S..S
         E, nd = list(section.COORDS), section.DIM
         n = S.shape[0]
-        lam = np.empty((n, nd, N_X))  # rows E of Pi_1 S_{N-1}..S_{n+1}
-        rho = np.empty((n, N_X, 1))  # S_{n-1}..S_0 b
-        lam[-1] = Pi[E]
-        for k in range(n - 1, 0, -1):
-            lam[k - 1] = lam[k] @ S[k]
-        rho[0] = pj.heel_strike_jump(xi)[:, None]
-        for k in range(n - 1):
-            rho[k + 1] = S[k] @ rho[k]
+        _, rho = self._sweeps(S, lam[-1], self.pj.heel_strike_jump(xi)[:, None])  # S..S_0 b
         Phi_b = S[-1] @ rho[-1]
         B = (Pi @ Phi_b)[E]
         Lv = (lam[:, None] @ QU).reshape(3 * n, nd, -1)  # (step, stage) x 21 x n_u

@@ -578,12 +578,15 @@ class PoincareJacobian:
         >>> M.shape, bool(np.isclose(rho_M, rho_A))
         ((28, 28), True)
         """
-        xi = check_xi(xi)
+        return self._monodromy(self._phase_maps(check_xi(xi)))
+
+    def _phase_maps(self, xi) -> dict:
+        """Each phase's map ``Pi_i Phi_i`` (saltation included), by phase."""
         mats = unpack(xi)
-        M2 = self._phase_map(2, mats, xi)
-        M3 = self._phase_map(3, mats, xi)
-        M1 = self._phase_map(1, mats, xi)
-        return M1 @ self.D31 @ M3 @ M2 @ self.D12
+        return {i: self._phase_map(i, mats, xi) for i in (2, 3, 1)}
+
+    def _monodromy(self, maps):
+        return maps[1] @ self.D31 @ maps[3] @ maps[2] @ self.D12
 
     def jacobian(self, xi):
         """A(xi), 21x21, in the coordinates of :mod:`walkbmi.poincare.section`.
@@ -689,15 +692,15 @@ class PoincareJacobian:
         """
         t0 = time.perf_counter()
         xi = check_xi(xi)
-        mats = unpack(xi)
-        M2 = self._phase_map(2, mats, xi)
-        M3 = self._phase_map(3, mats, xi)
-        M1 = self._phase_map(1, mats, xi)
-        E = list(section.COORDS)
-        A = (M1 @ self.D31 @ M3 @ M2 @ self.D12)[E] @ self.T
-        B = (M1 @ self.heel_strike_jump(xi))[E][:, None]
+        maps = self._phase_maps(xi)
+        A = self._monodromy(maps)[list(section.COORDS)] @ self.T
+        B = self._disturbance(maps[1], xi)
         self.seconds = time.perf_counter() - t0
         return A, B
+
+    def _disturbance(self, M1, xi):
+        """B = E M1 b from the heel-roll map ``M1`` (:meth:`heel_strike_jump`)."""
+        return (M1 @ self.heel_strike_jump(xi))[list(section.COORDS)][:, None]
 
     def disturbance_jacobian(self, xi) -> np.ndarray:
         """B(xi) = dP/dw (21x1): the section state's change per metre of ground height.
@@ -734,5 +737,4 @@ class PoincareJacobian:
         ((21, 1), True)
         """
         xi = check_xi(xi)
-        M1 = self._phase_map(1, unpack(xi), xi)
-        return (M1 @ self.heel_strike_jump(xi))[list(section.COORDS)][:, None]
+        return self._disturbance(self._phase_map(1, unpack(xi), xi), xi)
