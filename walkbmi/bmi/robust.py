@@ -51,7 +51,6 @@ linear in B and in C). A failed SDP raises :class:`walkbmi.bmi.BMIError`.
 """
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,7 +59,7 @@ import scipy.linalg as sla
 from walkbmi.bmi.norms import h2_norm, hinf_norm
 from walkbmi.bmi.settings import BMI_DEFAULTS as D
 from walkbmi.bmi.step import (BMIError, _decoupling_cones, balance_scale,
-                              compress_least_squares, lyapunov_W)
+                              compress_least_squares, lyapunov_W, solve_sdp)
 
 #: the objectives of :func:`walkbmi.bmi.run_bmi` and ``walkbmi bmi --objective``
 OBJECTIVES = ("rho", "hinf", "h2")
@@ -208,25 +207,6 @@ class RobustStepResult:
 #: confirms what they return
 LMI_MARGIN = 1e-7
 
-#: Clarabel with its dense-friendly factorization, default Clarabel, then SCS (as the rho step)
-_ATTEMPTS = (("CLARABEL", {"direct_solve_method": "faer"}), ("CLARABEL", {}),
-             ("SCS", {"eps": 1e-7, "max_iters": 20000}))
-
-
-def _solve(prob, value, what):
-    errors = []
-    t0 = time.perf_counter()
-    for name, options in _ATTEMPTS:
-        try:
-            prob.solve(solver=name, **options)
-            if prob.status in ("optimal", "optimal_inaccurate") and value.value is not None:
-                return time.perf_counter() - t0, prob.status
-            errors.append(f"{name}{options or ''}: status {prob.status}")
-        except Exception as exc:  # noqa: BLE001 - solver errors and unknown options alike
-            errors.append(f"{name}{options or ''}: {exc}")
-    raise BMIError(f"SDP failed ({what}): " + "; ".join(errors))
-
-
 def _sym(M):
     return (M + M.T) / 2
 
@@ -281,7 +261,7 @@ def hinf_certificate(A, B, C, margin=LMI_MARGIN):
                  [np.zeros((m, n)), mu * np.eye(m), (P @ B).T],
                  [P @ A, P @ B, P]])
     prob = cp.Problem(cp.Minimize(mu), [_sym(M) >> margin * np.eye(2 * n + m)])
-    seconds, status = _solve(prob, mu, "bounded-real P-block")
+    seconds, status = solve_sdp(prob, mu, "bounded-real P-block")
     return _sym(np.asarray(P.value)), float(np.sqrt(max(mu.value, 0.0))), seconds, status
 
 
@@ -414,8 +394,8 @@ def _dxi_block(objective, A, Abar, B, Bbar, C, P, W, r, w, eta_max, bound0, marg
     if gains is not None:
         c, Rg = gains
         cost = cost + mu * cp.sum_squares(c + Rg @ dxi)
-    seconds, status = _solve(cp.Problem(cp.Minimize(cost), cons), dxi,
-                             f"{objective} dxi-block")
+    seconds, status = solve_sdp(cp.Problem(cp.Minimize(cost), cons), dxi,
+                                f"{objective} dxi-block")
     return (np.asarray(dxi.value), float(np.sqrt(max(nu.value, 0.0))), float(eta.value),
             seconds, status)
 

@@ -307,25 +307,37 @@ def dxi_block(A, Abar, W, w, eta_max, margin=D.margin, solver="CLARABEL", decoup
     if gains is not None and mu > 0:
         c, R = gains  # compressed by compress_least_squares
         objective = objective + mu * cp.sum_squares(c + R @ dxi)
-    prob = cp.Problem(cp.Minimize(objective), cons)
-    t0 = time.perf_counter()
-    errors = []
-    # Clarabel with its faer (dense-friendly) factorization: 1.7x faster here than the default
-    # QDLDL on this small but dense KKT system; then default Clarabel; SCS (first-order) last
+    seconds, status = solve_sdp(cp.Problem(cp.Minimize(objective), cons), dxi, "W fixed block",
+                                solver)
+    return np.asarray(dxi.value), float(gamma.value), float(eta.value), seconds, status
+
+
+def solve_sdp(prob, value, what, solver="CLARABEL"):
+    """Solve ``prob`` with the first solver that succeeds; (seconds, status).
+
+    Clarabel with its faer (dense-friendly) factorization: 1.7x faster here than the default
+    QDLDL on these small but dense KKT systems; then default Clarabel; SCS (first-order) last.
+    Success: an optimal (or optimal-inaccurate) status and a value for ``value``. Every SDP of
+    the BMI steps goes through here.
+
+    Raises
+    ------
+    BMIError
+        Naming ``what`` and each solver's status or error, if none succeeds.
+    """
     attempts = [(solver, {"direct_solve_method": "faer"}), (solver, {}),
                 ("SCS", {"eps": 1e-7, "max_iters": 20000})]
+    errors = []
+    t0 = time.perf_counter()
     for name, options in attempts:
         try:
             prob.solve(solver=name, **options)
-            if prob.status in ("optimal", "optimal_inaccurate") and dxi.value is not None:
-                break
+            if prob.status in ("optimal", "optimal_inaccurate") and value.value is not None:
+                return time.perf_counter() - t0, prob.status
             errors.append(f"{name}{options or ''}: status {prob.status}")
         except Exception as exc:  # noqa: BLE001 - solver errors and unknown options alike
             errors.append(f"{name}{options or ''}: {exc}")
-    else:
-        raise BMIError("SDP failed (W fixed block): " + "; ".join(errors))
-    seconds = time.perf_counter() - t0
-    return np.asarray(dxi.value), float(gamma.value), float(eta.value), seconds, prob.status
+    raise BMIError(f"SDP failed ({what}): " + "; ".join(errors))
 
 
 def compress_least_squares(c, L):
