@@ -381,7 +381,7 @@ class MissedGuardError(RuntimeError):
 
 
 def flow_to_guard(rhs, x0, guard=None, duration=None, rtol=1e-11, dense=False,
-                  max_time=2.0, error=MissedGuardError):
+                  max_time=2.0, error=MissedGuardError, guard_offset=0.0):
     """Integrate ``x' = rhs(t, x)`` (phase time from 0) until ``guard`` is crossed in its
     direction, or for a fixed ``duration`` when ``guard`` is None.
 
@@ -405,6 +405,9 @@ def flow_to_guard(rhs, x0, guard=None, duration=None, rtol=1e-11, dense=False,
         The guard must be crossed within this time (s).
     error : callable
         ``error(message)`` makes the exception raised for a missed guard.
+    guard_offset : float
+        The guard is crossed where ``guard.value(x) = guard_offset`` (a swing-heel strike on
+        ground ``guard_offset`` m high, as in :mod:`walkbmi.hybrid.cycle`); 0 is flat ground.
 
     Returns
     -------
@@ -434,7 +437,7 @@ def flow_to_guard(rhs, x0, guard=None, duration=None, rtol=1e-11, dense=False,
     events = None
     if guard is not None:
         def event(_t, x):
-            return guard.value(x)
+            return guard.value(x) - guard_offset
         event.terminal, event.direction = True, guard.direction
         events = [event]
     t_end = duration if guard is None else max_time

@@ -15,32 +15,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from dataclasses import dataclass
-
 from walkbmi.control.params import check_xi
 from walkbmi.hybrid.disturbance import Disturbance
 from walkbmi.hybrid.simulator import MissedGuardError, flow_to_guard
 
 PHASE_ORDER = (2, 3, 1)  # flows after the toe strike, in order
-
-
-@dataclass(frozen=True)
-class _OffsetGuard:
-    """A guard whose surface level is raised by ``offset`` (what :func:`flow_to_guard` reads)."""
-
-    guard: object
-    offset: float
-
-    @property
-    def name(self):
-        return self.guard.name
-
-    @property
-    def direction(self):
-        return self.guard.direction
-
-    def value(self, x):
-        return self.guard.value(x) - self.offset
 
 
 def closed_loop_flow(closed_loop, i, x0, xi, rtol=1e-11, dense=False, max_time=2.0,
@@ -91,12 +70,10 @@ def closed_loop_flow(closed_loop, i, x0, xi, rtol=1e-11, dense=False, max_time=2
     (0.2711, 0.2711)
     """
     f = closed_loop.rhs(i)
-    guard = closed_loop.hybrid.guards[i]
-    if guard_offset:
-        guard = _OffsetGuard(guard, float(guard_offset))
-    return flow_to_guard(lambda _t, x: f(x, xi)[0], x0, guard,
+    return flow_to_guard(lambda _t, x: f(x, xi)[0], x0, closed_loop.hybrid.guards[i],
                          rtol=rtol, dense=dense, max_time=max_time,
-                         error=lambda msg: MissedGuardError(f"phase {i}: {msg}"))
+                         error=lambda msg: MissedGuardError(f"phase {i}: {msg}"),
+                         guard_offset=float(guard_offset))
 
 
 def poincare_map(closed_loop, x, xi, rtol=1e-11, record=False, w=0.0):
