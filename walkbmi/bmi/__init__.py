@@ -10,14 +10,15 @@ strikes to the section error (:mod:`walkbmi.bmi.robust`).
 from walkbmi.bmi.conditioning import conditioning, gain_deviation, relative_gains
 from walkbmi.bmi.iteration import BMIHistory, run_bmi, theorem1_check
 from walkbmi.bmi.norms import frequency_gain, h2_norm, hinf_norm
-from walkbmi.bmi.robust import (OBJECTIVES, RobustStepResult, certified_bound, check_objective,
-                                h2_certificate, hinf_certificate, performance_matrix,
+from walkbmi.bmi.robust import (OBJECTIVES, RobustStepResult, certified_bound, certify,
+                                check_objective, h2_certificate, hinf_certificate, performance_matrix,
                                 robust_step)
 from walkbmi.bmi.settings import BMI_DEFAULTS, BMISettings
 from walkbmi.bmi.step import BMIError, StepResult, balance, bmi_step, lyapunov_W
 
 __all__ = ["BMIError", "BMIHistory", "BMISettings", "BMI_DEFAULTS", "OBJECTIVES",
            "RobustStepResult", "StepResult", "balance", "bmi_step", "certified_bound",
+           "certify",
            "check_objective", "conditioning", "frequency_gain", "gain_deviation", "h2_certificate",
            "h2_norm",
            "hinf_certificate", "hinf_norm", "lyapunov_W", "performance_matrix",

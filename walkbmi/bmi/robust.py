@@ -408,6 +408,70 @@ def _lyapunov_within(Ahat, r, delta):
     return W
 
 
+def _scaled(A, B, C, norm, Abar=None, Bbar=None):
+    """The step's coordinates: balanced (``z = S z_b``, :func:`walkbmi.bmi.step.balance_scale`)
+    and scaled so that ``norm`` (the start's true norm) becomes 1 (the norms are linear in B and
+    in C). Returns ``(Ab, Bb, Cb, Abarb, Bbarb, unscale)``; ``unscale`` turns a norm of the
+    scaled problem back into the caller's units."""
+    s = balance_scale(A)
+    Ab = A * s[None, :] / s[:, None]
+    Abarb = None if Abar is None else Abar * s[None, :, None] / s[:, None, None]
+    Cb = C * s[None, :]
+    cn = np.linalg.norm(Cb, 2)
+    Cb = Cb / cn
+    beta = norm / cn
+    Bb = B / s[:, None] / beta
+    Bbarb = None if Bbar is None else Bbar / s[:, None, None] / beta
+    return Ab, Bb, Cb, Abarb, Bbarb, beta * cn
+
+
+def certify(objective, A, B, C) -> float:
+    """The bound an LMI certificate proves for ``(A, B, C)``, computed as the robust step does.
+
+    On the raw section coordinates the SDP's P is too ill-scaled to prove anything
+    (:func:`certified_bound` of it is often inf); in the step's balanced, scaled coordinates it
+    is tight.
+
+    Parameters
+    ----------
+    objective : {"hinf", "h2"}
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, m)
+    C : array_like, shape (p, n)
+
+    Returns
+    -------
+    float
+        The certified bound in the caller's units (``inf`` if A is not stable).
+
+    Raises
+    ------
+    ValueError
+        For an objective other than ``"hinf"`` or ``"h2"``.
+    walkbmi.bmi.BMIError
+        If the certificate's SDP fails with every solver.
+
+    Examples
+    --------
+    >>> from walkbmi.bmi.norms import hinf_norm
+    >>> from walkbmi.bmi.robust import certify
+    >>> A, B, C = np.diag([0.9, 0.5]), np.ones((2, 1)), np.eye(2)
+    >>> round(certify("hinf", A, B, C), 4), round(hinf_norm(A, B, C), 4)
+    (10.198, 10.198)
+    """
+    objective = check_objective(objective)
+    if objective not in NORMS:
+        raise ValueError(f"certify bounds hinf or h2, not {objective!r}")
+    A, B, C = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, C))
+    norm = NORMS[objective](A, B, C)
+    if not np.isfinite(norm):
+        return float("inf")
+    Ab, Bb, Cb, _, _, unscale = _scaled(A, B, C, norm)
+    P = (hinf_certificate(Ab, Bb, Cb)[0] if objective == "hinf"
+         else h2_certificate(Ab, Bb, Cb)[0])
+    return unscale * certified_bound(objective, P, Ab, Bb, Cb)
+
+
 def robust_step(A, Abar, B, Bbar, objective="hinf", weight=D.performance_weight, rho_bound=None,
                 w=D.w, eta_max=D.eta_max, max_alternations=D.robust_alternations, tol=D.tol,
                 delta=D.delta, decoupling=None, kappa=D.kappa, gains=None, mu=D.mu,
@@ -499,15 +563,7 @@ def robust_step(A, Abar, B, Bbar, objective="hinf", weight=D.performance_weight,
                          f"(walkbmi bmi --xi)")
     rho0 = float(np.abs(np.linalg.eigvals(A)).max())
     r = rho0 + delta if rho_bound is None else max(float(rho_bound), rho0 + delta)
-    # balanced (z = S z_b) and scaled so that the start's true norm is 1 (linear in B and C)
-    s = balance_scale(A)
-    Ab, Abarb = A * s[None, :] / s[:, None], Abar * s[None, :, None] / s[:, None, None]
-    Cb = C * s[None, :]
-    cn = np.linalg.norm(Cb, 2)
-    Cb = Cb / cn
-    beta = true0 / cn
-    Bb, Bbarb = B / s[:, None] / beta, Bbar / s[:, None, None] / beta
-    unscale = beta * cn  # a norm of the scaled problem, in the caller's units
+    Ab, Bb, Cb, Abarb, Bbarb, unscale = _scaled(A, B, C, true0, Abar, Bbar)
     if gains is not None and mu > 0:
         gains = compress_least_squares(*gains)
     else:
