@@ -20,10 +20,10 @@ import argparse
 import json
 import os
 import platform
-import time
 
 import numpy as np
 
+from bench_sensitivity import median_of  # one timer for the benchmarks (bench/ is on the script's path)
 from walkbmi.bmi import BMI_DEFAULTS as D
 from walkbmi.bmi import bmi_step, hinf_norm, performance_matrix, robust_step
 from walkbmi.bmi.conditioning import gain_deviation, relative_gains
@@ -36,16 +36,6 @@ from walkbmi.poincare.variational import PoincareJacobian
 
 GOAL_ROBUST_S = 30.0
 RHO_BOUND = 0.8
-
-
-def median_of(fn, repeats):
-    """Median wall time of ``repeats`` calls of ``fn()`` and the last result."""
-    times, out = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times)), out
 
 
 def main(argv=None):
@@ -76,8 +66,8 @@ def main(argv=None):
         return hinf_norm(A1, B1, C)
 
     A0, B0 = pj.jacobians(xi)
-    t_rho, rho1 = median_of(rho_iteration, repeats)
-    t_hinf, norm1 = median_of(hinf_iteration, repeats)
+    t_rho, _, rho1 = median_of(rho_iteration, repeats)
+    t_hinf, _, norm1 = median_of(hinf_iteration, repeats)
     out = {"rho_iteration_s": t_rho, "hinf_iteration_s": t_hinf, "ratio": t_hinf / t_rho,
            "goal_hinf_s": GOAL_ROBUST_S, "met": t_hinf <= GOAL_ROBUST_S,
            "rho_start": float(np.abs(np.linalg.eigvals(A0)).max()), "rho_after": rho1,
