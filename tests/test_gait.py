@@ -119,6 +119,30 @@ def test_input_interpolant_is_the_collocation_quadratic():
         assert u(s)[0] == pytest.approx(f(s))
 
 
+def test_leg_jacobians_are_the_finite_difference_ones(gait, model):
+    """The polish's exact leg Jacobians (variational equation, saltation at the guard, impact)
+    against central differences of the legs themselves, on the last legs of phases 1 and 3
+    (guard and impact) and a flat-foot leg; differences of the rtol-1e-11 flows are good to
+    about 1e-5 of the largest entry (measured on whole phases: 1.0e-5, 4.6e-5, 1.4e-5)."""
+    from walkbmi.gait.polish import _legs, segment_cuts
+    from walkbmi.hybrid import HybridModel
+
+    cuts = segment_cuts(gait, 10)
+    hybrid = HybridModel(model, heel_lift_theta=gait.heel_lift_theta)
+    legs = _legs(hybrid, gait.input_functions(), {i: [t for t, _ in cuts[i]] for i in (1, 2, 3)},
+                 gait.durations[1], [3.0] * 3)
+    starts = [x for i in (1, 2, 3) for _, x in cuts[i]]
+    columns = np.random.default_rng(0).choice(28, 6, replace=False)
+    h = 1e-5
+    for k in (2, 4, 8):  # phase 1's last leg, a phase-2 leg, phase 3's last leg
+        leg, x = legs[k], starts[k]
+        assert leg.guarded == (k in (2, 8))
+        J = leg.jacobian(x)
+        fd = np.column_stack([(leg(x + h * e) - leg(x - h * e)) / (2 * h)
+                              for e in np.eye(28)[columns]])
+        assert np.abs(J[:, columns] - fd).max() < 1e-4 * np.abs(J).max(), k
+
+
 @pytest.fixture(scope="module")
 def leg_polish(gait, model):
     """The packaged gait's exact orbit found again from perturbed starts of nine shooting

@@ -137,6 +137,16 @@ class HumanTargets:
         return met
 
 
+#: collocation intervals of a human-like gait (phases 1, 2, 3), for steps of up to
+#: :data:`HUMAN_LIKE_STEP_TIME_S` and scaled up with longer ones. Its longer phases and faster
+#: swing make the default (8, 10, 6) too coarse: at 0.9 m/s the polish to the exact orbit
+#: moved the toe-strike impulse's CoP by 3.5 mm, and the re-solves with those margins added
+#: lost more (6.3 mm of CoP); with (10, 16, 12) the second solve kept every margin
+HUMAN_LIKE_INTERVALS = (10, 16, 12)
+#: the step time (s) :data:`HUMAN_LIKE_INTERVALS` were measured on (0.607 m at 0.9 m/s: 0.6749 s)
+HUMAN_LIKE_STEP_TIME_S = 0.675
+
+
 def human_like_options(speed: float, normative_step_m: float,
                        targets: HumanTargets = HumanTargets(),
                        base: GaitOptions | None = None) -> GaitOptions:
@@ -146,7 +156,8 @@ def human_like_options(speed: float, normative_step_m: float,
     (:attr:`GaitOptions.swing_knee_flexion`), the torso's roll and pitch (its joint limits) and
     the step length's band around the normative value, each :attr:`HumanTargets.nlp_reserve_deg`
     (or ``nlp_reserve_fraction``) inside the target. The phase durations of the initial guess
-    scale with the step time.
+    scale with the step time, and so do the collocation intervals (:data:`HUMAN_LIKE_INTERVALS`,
+    finer than the plain gait's) for steps longer than :data:`HUMAN_LIKE_STEP_TIME_S`.
 
     Parameters
     ----------
@@ -188,8 +199,10 @@ def human_like_options(speed: float, normative_step_m: float,
     band = targets.step_length_tolerance - targets.nlp_reserve_fraction
     T = normative_step_m / speed
     shares = np.asarray(base.durations_guess) / np.sum(base.durations_guess)
+    scale = max(1.0, T / HUMAN_LIKE_STEP_TIME_S)
+    intervals = tuple(int(np.ceil(n * scale)) for n in HUMAN_LIKE_INTERVALS)
     return dataclasses.replace(
-        base, speed=float(speed), joint_limits=limits,
+        base, speed=float(speed), joint_limits=limits, intervals=intervals,
         swing_knee_flexion=float(np.deg2rad(targets.swing_knee_min_deg) + r),
         step_length_bounds=((1 - band) * normative_step_m, (1 + band) * normative_step_m),
         durations_guess=tuple(float(s) for s in shares * T))

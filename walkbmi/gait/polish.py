@@ -10,7 +10,9 @@ Newton's method on the multiple-shooting conditions
 
 where ``phi_1`` and ``phi_3`` end on their guards (toe strike, swing-heel strike) and phase 2
 lasts its optimized duration. The Jacobian is the block-cyclic matrix of the phase maps' state
-Jacobians (forward finite differences of the integrator). At convergence the step is periodic to
+Jacobians: the variational equation along each flow (the constrained dynamics' open-loop
+linearization, :class:`walkbmi.hybrid.linearization.OpenLoopLinearization`), the saltation
+projection where a flow ends on its guard and the impact's Jacobian. At convergence the step is periodic to
 the integrator's precision, and the heel-lift threshold of the guard ``S_{2->3}`` is read off the
 end of phase 2.
 """
@@ -19,10 +21,19 @@ from __future__ import annotations
 from functools import partial
 
 import numpy as np
+from scipy.integrate import solve_ivp
 
 from walkbmi.coordinates import N_Q
 from walkbmi.gait.verify import input_interpolant
+from walkbmi.hybrid.linearization import OpenLoopLinearization
 from walkbmi.hybrid.simulator import flow_to_guard
+
+
+#: an accepted iterate that lowered the residual by less than this factor ends the iteration:
+#: Newton with the exact Jacobian converges quadratically until the integrator's floor (the
+#: human-like 0.9 m/s gait on whole phases: 6.5e-4, 1.0e-7, then 8.0e-8, 7.8e-8, 3.8e-8,
+#: 2.0e-8 at 8 s an iteration)
+FLOOR_RATIO = 0.1
 
 
 class PolishError(RuntimeError):
@@ -58,9 +69,48 @@ def _leg_flow(hybrid, i, starts, k, u_of_t, T2, guard_time, x, rtol=1e-11, dense
     return phase_flow(hybrid, i, x, u, rtol=rtol, dense=dense, max_time=guard_time)
 
 
+class _Leg:
+    """One shooting leg of the step: its flow (:func:`_leg_flow`) from a start state, then the
+    impact for the last legs of phases 1 and 3, as a map and as that map's Jacobian."""
+
+    def __init__(self, hybrid, lin, i, starts, k, u_of_t, T2, guard_time):
+        self.hybrid, self.lin, self.i = hybrid, lin, i
+        self.t0 = starts[k]
+        self.u = _shifted(u_of_t, self.t0)
+        self.flow = partial(_leg_flow, hybrid, i, starts, k, u_of_t, T2, guard_time)
+        self.guarded = k + 1 == len(starts) and i != 2  # ends on its guard, then the impact
+
+    def __call__(self, x) -> np.ndarray:
+        """The leg's end state (after the impact)."""
+        xe = self.flow(x)[0]
+        return self.hybrid.reset(self.i, xe)[0] if self.guarded else xe
+
+    def jacobian(self, x, rtol: float = 1e-9) -> np.ndarray:
+        """``d end / d x`` (28x28): the variational equation ``Phi' = A(t) Phi`` along the
+        leg's dense flow (``A`` of :meth:`OpenLoopLinearization.state_matrix`), and for a leg
+        that ends on its guard the saltation projection ``I - f grad g^T / (grad g . f)`` (the
+        crossing time moves with ``x``) and the impact's Jacobian."""
+        xe, te, sol = self.flow(x, dense=True)
+        i, lin, u = self.i, self.lin, self.u
+        n = 2 * N_Q
+
+        def rhs(t, phi):
+            return (lin.state_matrix(i, sol.sol(t), u(t)) @ phi.reshape(n, n)).ravel()
+
+        phi = solve_ivp(rhs, (0.0, te), np.eye(n).ravel(), method="DOP853", rtol=rtol,
+                        atol=rtol).y[:, -1].reshape(n, n)
+        if not self.guarded:
+            return phi
+        qdd, _ = self.hybrid.domains[i].dynamics(xe[:N_Q], xe[N_Q:], u(te))
+        f = np.concatenate([xe[N_Q:], qdd])
+        g = self.hybrid.guards[i].gradient(xe)
+        salt = np.eye(n) - np.outer(f, g) / (g @ f)
+        return self.hybrid.impacts[i].jacobian(xe) @ salt @ phi
+
+
 def _legs(hybrid, gait_inputs, cuts, T2, max_times, durations=None):
-    """One map per shooting leg, in the order of the step (:func:`_leg_flow`'s end state;
-    the last legs of phases 1 and 3 then go through the impact)."""
+    """One :class:`_Leg` per shooting leg, in the order of the step."""
+    lin = OpenLoopLinearization(hybrid)
     legs = []
     for i in (1, 2, 3):
         starts = list(cuts[i])
@@ -71,11 +121,7 @@ def _legs(hybrid, gait_inputs, cuts, T2, max_times, durations=None):
                 # phase gets (a flow that misses its guard diverges, and integrating it at
                 # rtol 1e-11 for twice the phase took minutes per Newton step)
                 guard_time = 2.0 * (durations[i - 1] - t0) + 0.05
-            flow = partial(_leg_flow, hybrid, i, starts, k, gait_inputs[i], T2, guard_time)
-            if k + 1 == len(starts) and i != 2:
-                legs.append(lambda x, flow=flow, i=i: hybrid.reset(i, flow(x)[0])[0])
-            else:
-                legs.append(lambda x, flow=flow: flow(x)[0])
+            legs.append(_Leg(hybrid, lin, i, starts, k, gait_inputs[i], T2, guard_time))
     return legs
 
 
@@ -142,7 +188,7 @@ def segment_cuts(solution, intervals_per_leg: int) -> dict:
 
 
 def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=20,
-                    fd_step=1e-7, progress=None, durations=None, cuts=None):
+                    progress=None, durations=None, cuts=None):
     """Newton on the multiple-shooting periodicity conditions.
 
     By default each phase is one shooting leg. A long open-loop phase amplifies the
@@ -151,14 +197,18 @@ def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=
     rad/s away, whatever the number of intervals); ``cuts`` splits the phases into shorter legs
     (:func:`segment_cuts`), with the continuity of the state between legs as further conditions.
 
-    The Jacobian is formed once by finite differences (84 phase integrations) and then updated
-    by Broyden's rank-one formula, refreshed by finite differences if progress stalls; the best
-    iterate is kept. A step that does not lower the residual, or whose phase misses its guard,
-    is halved (twice) before it counts as a stall; a phase gets at most twice its collocation
-    duration to reach its guard (an open-loop flow that misses it diverges, and integrating
-    it at rtol 1e-11 for seconds took minutes). The attainable residual is set by the integrator (rtol 1e-11) and the
-    instability of the open-loop gait, about 1e-7 for the default gait: iterations go on
-    towards ``target`` until they stall, and the result is accepted if it is below ``tol``.
+    Each iteration is a Newton step with the exact Jacobian: per leg the variational equation
+    along its flow, with the saltation projection and the impact's Jacobian where it ends on a
+    guard (:meth:`_Leg.jacobian`; the finite differences used before took 29 integrations of
+    every leg at rtol 1e-11 and agreed with it to about 1e-5). A step that does not lower the
+    residual, or whose leg misses its guard, is halved (twice); when no halving lowers it, or
+    an accepted residual (below ``tol``) fell by less than :data:`FLOOR_RATIO`, the iteration
+    has reached the integrator's floor and stops. A phase gets at most twice its
+    collocation duration to reach its guard (an open-loop flow that misses it diverges, and
+    integrating it at rtol 1e-11 for seconds took minutes). The attainable residual is set by
+    the integrator (rtol 1e-11) and the instability of the open-loop gait, about 1e-8 for the
+    default gait: iterations go on towards ``target`` until they stall, and the result is
+    accepted if it is below ``tol``.
 
     Parameters
     ----------
@@ -196,16 +246,10 @@ def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=
         return np.concatenate([maps[k](z[k * n:(k + 1) * n])
                                - z[((k + 1) % L) * n:((k + 1) % L + 1) * n] for k in range(L)])
 
-    def fd_jacobian(z):
+    def jacobian(z):
         J = np.zeros((L * n, L * n))
         for k in range(L):
-            x = z[k * n:(k + 1) * n]
-            fx = maps[k](x)
-            for j in range(n):
-                h = fd_step * max(1.0, abs(x[j]))
-                xp = x.copy()
-                xp[j] += h
-                J[k * n:(k + 1) * n, k * n + j] = (maps[k](xp) - fx) / h
+            J[k * n:(k + 1) * n, k * n:(k + 1) * n] = maps[k].jacobian(z[k * n:(k + 1) * n])
             nxt = (k + 1) % L
             J[k * n:(k + 1) * n, nxt * n:(nxt + 1) * n] -= np.eye(n)
         return J
@@ -213,43 +257,29 @@ def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=
     r = residual(z)
     history = [float(np.max(np.abs(r)))]
     best = (history[-1], z.copy())
-    J = None
-    it = stalls = 0
+    it = 0
     while best[0] > target and it < max_iter:
         it += 1
-        if J is None:
-            J = fd_jacobian(z)
-        dz = np.linalg.lstsq(J, -r, rcond=None)[0]
+        dz = np.linalg.lstsq(jacobian(z), -r, rcond=None)[0]
         for halving in range(3):  # the full step, then halves
             if halving:
                 dz = dz / 2
             try:
                 r_new = residual(z + dz)
-            except PolishError:  # a phase missed its guard: too long a step
+            except PolishError:  # a leg missed its guard: too long a step
                 r_new = None
             if r_new is not None and np.max(np.abs(r_new)) < best[0]:
                 break
-        if r_new is None:
-            history.append(float("inf"))
-            stalls += 1
-            J = None if stalls == 1 else J
-            if stalls > 1:
-                break
-            continue
-        J = J + np.outer(r_new - r - J @ dz, dz) / (dz @ dz)  # Broyden
+        else:  # no step lowers the residual: the integrator's floor (the Jacobian is exact)
+            history.append(float("inf") if r_new is None else float(np.max(np.abs(r_new))))
+            break
         z, r = z + dz, r_new
         history.append(float(np.max(np.abs(r))))
+        best = (history[-1], z.copy())
         if progress is not None:
             progress(it, history[-1])
-        if history[-1] < best[0]:
-            best = (history[-1], z.copy())
-            stalls = 0
-        else:
-            stalls += 1
-            z, r = best[1].copy(), residual(best[1])
-            J = None if stalls == 1 else J  # one refresh of the Jacobian, then give up
-            if stalls > 1:
-                break
+        if history[-1] < tol and history[-1] > FLOOR_RATIO * history[-2]:
+            break  # accepted, and no longer converging quadratically: at the floor
     if best[0] > tol:
         raise PolishError(f"periodicity residual {best[0]:.2e} after {it} Newton "
                           f"iterations (tolerance {tol:.0e}); history {history}")

@@ -10,6 +10,7 @@ from walkbmi.hybrid.guards import (FallMargins, Guard, fall_margins, heel_lift,
 from walkbmi.hybrid.impacts import (ImpactMap, ImpactResult, heel_strike_impact, impact,
                                     mirror_matrix, relabel, toe_strike_impact)
 from walkbmi.hybrid.impulses import ImpulsiveWrench, impulsive_wrench
+from walkbmi.hybrid.linearization import OpenLoopLinearization
 from walkbmi.hybrid.simulator import (ControllerError, HybridModel, MissedGuardError,
                                       flow_to_guard, pd_controller, place_on_ground,
                                       project_velocity)
@@ -18,7 +19,7 @@ from walkbmi.hybrid.worldframe import world_configurations, world_segments
 __all__ = ["ControllerError", "Disturbance", "DisturbanceError", "Domain", "Event", "Push",
            "PushEvent", "apply_push", "fall_offsets", "push_violations", "FallMargins", "Guard", "HybridModel",
            "ImpactMap", "ImpactResult", "ImpulsiveWrench", "Limits", "MissedGuardError",
-           "PhaseStateError", "Segment",
+           "OpenLoopLinearization", "PhaseStateError", "Segment",
            "SingularConstraintError", "Trajectory", "Violation", "check_segment",
            "fall_margins", "flow_to_guard", "heel_lift", "heel_strike_impact",
            "hip_ahead_of_heel", "impact", "impulsive_wrench", "mirror_matrix", "pd_controller",

@@ -42,15 +42,13 @@ import time
 from dataclasses import dataclass
 from functools import cached_property
 
-import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from walkbmi.compiled import CompiledFunction
 from walkbmi.control.params import ANKLE_INPUT, check_xi, unpack
 from walkbmi.control.phasing import THETA_INDEX
 from walkbmi.coordinates import IDX, N_Q, N_U, NON_TRANSLATIONAL
-from walkbmi.model.rnea import inverse_dynamics
+from walkbmi.hybrid.linearization import OpenLoopLinearization
 from walkbmi.poincare import section
 from walkbmi.poincare.map import poincare_map
 
@@ -58,7 +56,7 @@ N_X = 2 * N_Q
 REM = [j for j in range(N_U) if j != ANKLE_INPUT]
 
 
-class Linearization:
+class Linearization(OpenLoopLinearization):
     """xi-independent Jacobian pieces along an orbit's closed loop.
 
     Parameters
@@ -84,114 +82,8 @@ class Linearization:
     """
 
     def __init__(self, closed_loop):
+        super().__init__(closed_loop.hybrid)
         self.cl = closed_loop
-        self.model = closed_loop.model
-        self.hybrid = closed_loop.hybrid
-        self.B = self.model.B
-
-    def _kkt_pieces(self, i):
-        cache = self.__dict__.setdefault("_kkt", {})
-        if i not in cache:
-            m = self.model
-            q, qd = m.q_sx, m.qd_sx
-            qdd = ca.SX.sym("qdd", N_Q)
-            k = self.hybrid.domains[i].n_constraints
-            lam = ca.SX.sym("lam", k)
-            J, dJ = self.hybrid.domains[i].sx_jacobian()
-            tau = inverse_dynamics(m.params, q, qd, qdd)
-            c = J @ qdd + dJ
-            outs = [ca.jacobian(tau, q), ca.jacobian(tau, qd), ca.jacobian(J.T @ lam, q),
-                    ca.jacobian(c, q), ca.jacobian(c, qd), J, m.sx("D")]
-            fn = ca.Function(f"lin{i}_{m.hash}", [q, qd, qdd, lam], outs)
-            cache[i] = CompiledFunction(fn, compile=m._compile)
-        return cache[i]
-
-    def open_loop(self, i, x, u):
-        """``F_x`` (14x28, the qdd rows) and ``F_u`` (14x8) at (x, u).
-
-        Implicit differentiation of the constrained dynamics: one KKT solve with the mass
-        matrix, the contact Jacobian and the derivatives of the recursive Newton-Euler torques.
-
-        Parameters
-        ----------
-        i : int
-            Phase.
-        x : array_like (28,)
-        u : array_like (8,)
-
-        Returns
-        -------
-        F_x : numpy.ndarray (14, 28)
-            ``d qdd / dx``.
-        F_u : numpy.ndarray (14, 8)
-            ``d qdd / du``.
-        qdd : numpy.ndarray (14,)
-            The accelerations at (x, u).
-
-        Examples
-        --------
-        ``qdd`` is affine in u, so ``F_u`` is the input block of the input-affine form:
-
-        >>> lin = pj.lin                  # the Linearization of the orbit's closed loop
-        >>> F_x, F_u, qdd = lin.open_loop(1, orbit.x_star, np.zeros(8))
-        >>> _, g = orbit.closed_loop.hybrid.domains[1].f_g(orbit.x_star)
-        >>> F_x.shape, bool(np.allclose(F_u, g[14:]))
-        ((14, 28), True)
-        """
-        sol, qdd, _ = self._kkt_solve(i, x, u)
-        return sol[:N_Q, :N_X], sol[:N_Q, N_X:], qdd
-
-    def open_loop_forces(self, i, x, u):
-        """``d lam / dx`` (k x 28) and ``d lam / du`` (k x 8) of the constraint forces of (4).
-
-        The lower rows of the same KKT solve as :meth:`open_loop` (``k`` the phase's number of
-        constraints: 3, 6, 5).
-
-        Parameters
-        ----------
-        i : int
-            Phase.
-        x : array_like (28,)
-        u : array_like (8,)
-
-        Returns
-        -------
-        Lam_x : numpy.ndarray (k, 28)
-            ``d lam / dx`` at fixed ``u``.
-        Lam_u : numpy.ndarray (k, 8)
-            ``d lam / du``.
-        lam : numpy.ndarray (k,)
-            The constraint forces at (x, u).
-
-        Examples
-        --------
-        ``lam`` is affine in u, so ``Lam_u`` is exact for any change of the input:
-
-        >>> x, u = orbit.x_star, np.zeros(8)
-        >>> Lam_x, Lam_u, lam = pj.lin.open_loop_forces(1, x, u)
-        >>> du = np.linspace(-1.0, 1.0, 8)
-        >>> _, lam_moved = orbit.closed_loop.hybrid.domains[1].dynamics(x[:14], x[14:], u + du)
-        >>> Lam_x.shape, bool(np.allclose(lam_moved - lam, Lam_u @ du, rtol=0, atol=1e-9))
-        ((3, 28), True)
-        """
-        sol, _, lam = self._kkt_solve(i, x, u)
-        return sol[N_Q:, :N_X], sol[N_Q:, N_X:], lam
-
-    def _kkt_solve(self, i, x, u):
-        """``d(qdd, lam) / d(x, u)`` ((14 + k) x 36) by one KKT solve, and ``qdd``, ``lam``."""
-        x = np.asarray(x, dtype=float)
-        q, qd = x[:N_Q], x[N_Q:]
-        qdd, lam = self.hybrid.domains[i].dynamics(q, qd, u)
-        tq, tqd, jl, cq, cqd, J, D = self._kkt_pieces(i)(q, qd, qdd, lam)
-        k = J.shape[0]
-        K = np.block([[D, -J.T], [J, np.zeros((k, k))]])
-        rhs = np.zeros((N_Q + k, N_X + N_U))
-        rhs[:N_Q, :N_Q] = -(tq - jl)
-        rhs[:N_Q, N_Q:N_X] = -tqd
-        rhs[N_Q:, :N_Q] = -cq
-        rhs[N_Q:, N_Q:N_X] = -cqd
-        rhs[:N_Q, N_X:] = self.B
-        return np.linalg.solve(K, rhs), qdd, lam
 
     def pieces(self, i, x):
         """(F_x 28x28, F_u 28x8, W 14x28, E_u 14x8, extra) at an orbit state x.
