@@ -379,34 +379,51 @@ def verify_exact(model, gait: Gait, rtol: float = 1e-11, limits=None) -> dict:
         if ev.impulse is None:
             continue
         res = hybrid.impacts[ev.source](ev.x_minus)[1]
-        w = impulsive_wrench(model, hybrid.impacts[ev.source], ev.x_minus, res, ev.t, ev.step)
-        impacts[ev.kind] = w.summary()
-        physical_violations += w.violations(physical)
+        impacts[ev.kind], lost = _impact_report(model, hybrid, ev.source, ev.x_minus, res, ev.t,
+                                                physical)
+        physical_violations += lost
     for seg in traj.segments:
         physical_violations += check_segment(model, seg.phase, seg.step, seg.t, seg.x, seg.lam,
                                              physical)[0]
-    out = {"method": "one step", "status": traj.status, "reason": traj.reason,
-           "violations": [str(v) for v in traj.violations],
-           "admissible": traj.status == "completed" and not traj.violations,
-           "physically_admissible": traj.status == "completed" and not physical_violations,
-           "limits": dataclasses.asdict(limits),
-           "impacts": impacts,
-           "min_normal_force_N": traj.extremes.get("min_normal_force_N"),
-           "max_friction_ratio": traj.extremes.get("friction_ratio"),
-           "min_cop_margin_m": traj.extremes.get("cop_margin_m"),
-           "min_swing_clearance_m": traj.extremes.get("swing_clearance_m")}
+    out = _report("one step", traj.status, traj.reason, traj.violations, physical_violations,
+                  limits, impacts, traj.extremes)
     if traj.status == "completed":
-        end = traj.events[-1].x_plus
-        err = np.abs(end - gait.x_start)
-        out["periodicity_error"] = float(err.max())
-        out["periodicity_error_per_coordinate"] = err.tolist()
-        out["durations_s"] = [float(s.t[-1] - s.t[0]) for s in traj.segments]
-        out["impact_residuals"] = [float(e.residual) for e in traj.events if e.impulse is not None]
-        out["impact_energy_loss_J"] = [float(e.kinetic_energy_loss) for e in traj.events
-                                       if e.impulse is not None]
+        events = [e for e in traj.events if e.impulse is not None]
+        out.update(_periodicity(np.abs(traj.events[-1].x_plus - gait.x_start),
+                                [float(s.t[-1] - s.t[0]) for s in traj.segments],
+                                [float(e.residual) for e in events],
+                                [float(e.kinetic_energy_loss) for e in events]))
     else:
         out["periodicity_error"] = float("inf")
     return out
+
+
+def _impact_report(model, hybrid, i, x_minus, res, t, physical):
+    """An impact's impulsive-wrench summary and its violations of the ground's own limits."""
+    w = impulsive_wrench(model, hybrid.impacts[i], x_minus, res, t, 0)
+    return w.summary(), w.violations(physical)
+
+
+def _report(method, status, reason, violations, physical_violations, limits, impacts,
+            extremes) -> dict:
+    """The verification's admissibility figures (the keys of :func:`verify_exact`)."""
+    completed = status == "completed"
+    return {"method": method, "status": status, "reason": reason,
+            "violations": [str(v) for v in violations],
+            "admissible": completed and not violations,
+            "physically_admissible": completed and not physical_violations,
+            "limits": dataclasses.asdict(limits), "impacts": impacts,
+            "min_normal_force_N": extremes.get("min_normal_force_N"),
+            "max_friction_ratio": extremes.get("friction_ratio"),
+            "min_cop_margin_m": extremes.get("cop_margin_m"),
+            "min_swing_clearance_m": extremes.get("swing_clearance_m")}
+
+
+def _periodicity(err, durations, residuals, losses) -> dict:
+    """A completed step's periodicity error (per coordinate), durations and impacts' figures."""
+    return {"periodicity_error": float(err.max()),
+            "periodicity_error_per_coordinate": err.tolist(), "durations_s": durations,
+            "impact_residuals": residuals, "impact_energy_loss_J": losses}
 
 
 def verify_legs(model, gait: Gait, limits, rtol: float = 1e-11) -> dict:
@@ -480,24 +497,16 @@ def verify_legs(model, gait: Gait, limits, rtol: float = 1e-11) -> dict:
         jumps.append(np.abs(ev.x_plus - x_next))
         if ev.impulse is not None:
             violations += hybrid.impact_violations(i, 0, ev, res)
-            w = impulsive_wrench(model, hybrid.impacts[i], x_end, res, t_step, 0)
-            impacts[ev.kind] = w.summary()
-            physical_violations += w.violations(physical)
+            impacts[ev.kind], lost = _impact_report(model, hybrid, i, x_end, res, t_step,
+                                                    physical)
+            physical_violations += lost
             residuals.append(float(ev.residual))
             losses.append(float(ev.kinetic_energy_loss))
-    err = np.max(jumps, axis=0)
-    return {"method": "legs", "legs": sum(len(legs[i]) for i in (1, 2, 3)),
-            "status": "completed", "reason": "",
-            "violations": [str(v) for v in violations], "admissible": not violations,
-            "physically_admissible": not physical_violations,
-            "limits": dataclasses.asdict(limits), "impacts": impacts,
-            "min_normal_force_N": extremes.get("min_normal_force_N"),
-            "max_friction_ratio": extremes.get("friction_ratio"),
-            "min_cop_margin_m": extremes.get("cop_margin_m"),
-            "min_swing_clearance_m": extremes.get("swing_clearance_m"),
-            "periodicity_error": float(err.max()),
-            "periodicity_error_per_coordinate": err.tolist(), "durations_s": durations,
-            "impact_residuals": residuals, "impact_energy_loss_J": losses}
+    out = _report("legs", "completed", "", violations, physical_violations, limits, impacts,
+                  extremes)
+    out["legs"] = sum(len(legs[i]) for i in (1, 2, 3))
+    out.update(_periodicity(np.max(jumps, axis=0), durations, residuals, losses))
+    return out
 
 
 def gait_options(gait: Gait) -> GaitOptions:

@@ -8,10 +8,12 @@ from walkbmi.library.build import (LIBRARY_FIGURE, LIBRARY_ROWS, LIBRARY_SUMMARY
                                    LibrarySettings, design_task, gait_task, run_library,
                                    speed_folder)
 from walkbmi.library.examples import example_paths, example_speeds
-from walkbmi.library.speeds import LibraryError, continuation_chains, parse_speeds
+from walkbmi.library.speeds import (LibraryError, continuation_chains, continuation_plan,
+                                    parse_speeds)
 from walkbmi.library.stage import LIBRARY_STAGE, library_stage
 
 __all__ = ["LIBRARY_FIGURE", "LIBRARY_ROWS", "LIBRARY_SUMMARY", "LIBRARY_STAGE", "ROW_KEYS",
-           "LibraryError", "LibrarySettings", "continuation_chains", "design_task",
+           "LibraryError", "LibrarySettings", "continuation_chains", "continuation_plan",
+           "design_task",
            "example_paths", "example_speeds", "gait_task", "library_stage", "parse_speeds",
            "run_library", "speed_folder"]

@@ -28,7 +28,7 @@ from pathlib import Path
 
 from walkbmi.bmi.settings import BMI_DEFAULTS
 from walkbmi.io import write_json
-from walkbmi.library.speeds import LibraryError, continuation_chains, parse_speeds
+from walkbmi.library.speeds import LibraryError, continuation_plan, parse_speeds
 
 LIBRARY_ROWS = "library.parquet"
 LIBRARY_SUMMARY = "library.json"
@@ -412,21 +412,17 @@ def run_library(out, speeds, settings: LibrarySettings = LibrarySettings(), work
     executor = choose_executor(workers, scheduler)
     out = check_writable(Path(out))
     _check_settings(out, settings)
-    up, down = continuation_chains(speeds, GaitOptions().speed if anchor is None else anchor)
+    plan = continuation_plan(speeds, GaitOptions().speed if anchor is None else anchor)
     cfg = dataclasses.asdict(settings)
     bar = _bar(len(speeds), progress)
-    rows = []
     if executor.kind == "serial":
-        first = None
-        for chain in (up, down):
-            previous = first if chain is down else None
-            for v in chain:
-                previous = gait_task(out, v, cfg, previous, data)
-                first = first or previous
-                rows.append(design_task(out, previous, cfg, data))
-                bar.update(1)
+        gaits, rows = {}, []
+        for v, start in plan:
+            gaits[v] = gait_task(out, v, cfg, gaits.get(start), data)
+            rows.append(design_task(out, gaits[v], cfg, data))
+            bar.update(1)
     else:
-        rows = _run_on_dask(out, up, down, cfg, executor, data, bar)
+        rows = _run_on_dask(out, plan, cfg, executor, data, bar)
     bar.close()
     table = pd.DataFrame(rows, columns=list(ROW_KEYS)).sort_values("speed_mps")
     return table.reset_index(drop=True), executor
@@ -441,31 +437,26 @@ def _bar(total, progress):
                 disable=not progress)
 
 
-def _run_on_dask(out, up, down, cfg, executor, data, bar) -> list:
-    """The two chains as Dask futures: gait after gait, each design after its gait."""
+def _run_on_dask(out, plan, cfg, executor, data, bar) -> list:
+    """The continuation as Dask futures: each gait after its warm start, each design after
+    its gait; the gaits first."""
     from distributed import as_completed
 
     from walkbmi.robustness.distributed import local_client, scheduler_client
 
     if executor.kind == "local":
-        client, cluster = local_client(min(executor.workers, len(up) + len(down)))
+        client, cluster = local_client(min(executor.workers, len(plan)))
     else:
         client, cluster = scheduler_client(executor.address), None
     try:
-        designs = []
-        gaits = {}
-        for chain in (up, down):
-            previous = gaits.get(up[0]) if chain is down else None
-            for v in chain:
-                # the chains first: every design waits for its gait, the next gait only for
-                # this one
-                previous = client.submit(gait_task, str(out), v, cfg, previous, data,
-                                         key=f"gait-{v:.2f}-{time.time_ns()}", pure=False,
-                                         priority=10)
-                gaits[v] = previous
-                designs.append(client.submit(design_task, str(out), previous, cfg, data,
-                                             key=f"design-{v:.2f}-{time.time_ns()}",
-                                             pure=False))
+        gaits, designs = {}, []
+        for v, start in plan:
+            # every design waits for its gait, the next gait only for its warm start
+            gaits[v] = client.submit(gait_task, str(out), v, cfg, gaits.get(start), data,
+                                     key=f"gait-{v:.2f}-{time.time_ns()}", pure=False,
+                                     priority=10)
+            designs.append(client.submit(design_task, str(out), gaits[v], cfg, data,
+                                         key=f"design-{v:.2f}-{time.time_ns()}", pure=False))
         rows = []
         for _, row in as_completed(designs, loop=client.loop, with_results=True):
             rows.append(row)

@@ -107,3 +107,34 @@ def continuation_chains(speeds, anchor: float) -> tuple:
     speeds = tuple(speeds)
     start = int(np.argmin([abs(v - anchor) for v in speeds]))
     return speeds[start:], tuple(reversed(speeds[:start]))
+
+
+def continuation_plan(speeds, anchor: float) -> list:
+    """The continuation as a list of (speed, the speed whose gait warm-starts it), in an order
+    where every warm start comes before the gaits it starts (:func:`continuation_chains`).
+
+    Parameters
+    ----------
+    speeds : sequence of float
+        Increasing speeds.
+    anchor : float
+        Where the continuation starts.
+
+    Returns
+    -------
+    list of (float, float or None)
+        None for the anchor (the built-in guess).
+
+    Examples
+    --------
+    >>> from walkbmi.library.speeds import continuation_plan
+    >>> continuation_plan((0.6, 0.7, 0.8, 0.9), 0.8)
+    [(0.8, None), (0.9, 0.8), (0.7, 0.8), (0.6, 0.7)]
+    """
+    up, down = continuation_chains(speeds, anchor)
+    plan = []
+    for chain, previous in ((up, None), (down, up[0])):
+        for v in chain:
+            plan.append((v, previous))
+            previous = v
+    return plan
