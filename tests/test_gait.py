@@ -130,7 +130,7 @@ def test_leg_jacobians_are_the_finite_difference_ones(gait, model):
     cuts = segment_cuts(gait, 10)
     hybrid = HybridModel(model, heel_lift_theta=gait.heel_lift_theta)
     legs = _legs(hybrid, gait.input_functions(), {i: [t for t, _ in cuts[i]] for i in (1, 2, 3)},
-                 gait.durations[1], [3.0] * 3)
+                 gait.durations[1], gait.durations)
     starts = [x for i in (1, 2, 3) for _, x in cuts[i]]
     columns = np.random.default_rng(0).choice(28, 6, replace=False)
     h = 1e-5

@@ -11,7 +11,7 @@ from walkbmi.jsonable import jsonable
 from walkbmi.coordinates import N_Q
 from walkbmi.gait.gaitfile import FORMAT, Gait
 from walkbmi.gait.nlp import GaitOptions, solve_gait
-from walkbmi.gait.polish import (PolishError, leg_flows, nlp_inputs, phase_flow,
+from walkbmi.gait.polish import (PolishError, guard_time, leg_flows, nlp_inputs, phase_flow,
                                  polish_periodic, segment_cuts)
 from walkbmi.gait.verify import verify_gait
 from walkbmi.hybrid.admissibility import Limits, check_segment
@@ -35,7 +35,7 @@ class GaitVerificationError(RuntimeError):
     """
 
 
-def exact_samples(hybrid, starts, inputs, T2, n=SAMPLES_PER_PHASE, legs=None):
+def exact_samples(hybrid, starts, inputs, T2, n=SAMPLES_PER_PHASE, legs=None, durations=None):
     """Dense samples of the exact orbit per phase, the durations and the heel-lift threshold.
 
     With ``legs`` (the polish's shooting legs) each leg is integrated from its own polished
@@ -58,6 +58,9 @@ def exact_samples(hybrid, starts, inputs, T2, n=SAMPLES_PER_PHASE, legs=None):
         Phase -> list of ``(phase time, state)`` where its legs start (``leg_starts`` of
         :func:`walkbmi.gait.polish.polish_periodic`); default one leg per phase, from
         ``starts``.
+    durations : sequence of 3 float, optional
+        The collocation's phase durations, which bound each phase's time to its guard
+        (:func:`walkbmi.gait.polish.guard_time`).
 
     Returns
     -------
@@ -68,16 +71,18 @@ def exact_samples(hybrid, starts, inputs, T2, n=SAMPLES_PER_PHASE, legs=None):
     theta : float
         Heel-lift threshold (theta at the end of phase 2).
     """
-    phases, durations = {}, []
+    phases, ends = {}, []
     theta = None
     for i in (1, 2, 3):
+        T = None if durations is None else durations[i - 1]
         if legs is None:
             xe, te, sol = phase_flow(hybrid, i, starts[i], inputs[i],
-                                     duration=T2 if i == 2 else None, dense=True)
+                                     duration=T2 if i == 2 else None, dense=True,
+                                     max_time=guard_time(T))
             t = np.linspace(0.0, te, n)
             x = sol.sol(t).T
         else:
-            pieces = leg_flows(hybrid, i, legs[i], inputs[i], T2)
+            pieces = leg_flows(hybrid, i, legs[i], inputs[i], T2, duration=T)
             te, xe = pieces[-1][1], pieces[-1][3]
             t = np.linspace(0.0, te, n)
             x = _sample_legs(pieces, t)
@@ -86,10 +91,10 @@ def exact_samples(hybrid, starts, inputs, T2, n=SAMPLES_PER_PHASE, legs=None):
         lam = np.array([hybrid.domains[i].dynamics(xx[:N_Q], xx[N_Q:], uu)[1]
                         for xx, uu in zip(x, u)])
         phases[i] = {"t": t, "q": x[:, :N_Q], "qd": x[:, N_Q:], "u": u, "lam": lam}
-        durations.append(te)
+        ends.append(te)
         if i == 2:
             theta = hybrid.guards[2].measure(xe)  # the heel-lift guard's threshold
-    return phases, np.array(durations), theta
+    return phases, np.array(ends), theta
 
 
 def _sample_legs(pieces, t):
@@ -299,7 +304,7 @@ def _exact_gait(model, hybrid, opts, sol, pol, inputs, polish_seconds, collocati
     metadata and its verification."""
     legs = pol["leg_starts"] if pol["legs"] > 3 else None
     phases, durations, theta = exact_samples(hybrid, pol["starts"], inputs, sol.durations[1],
-                                             legs=legs)
+                                             legs=legs, durations=sol.durations)
     gait_inputs = {i: {"t": sol.phases[i]["t"] - sol.phases[i]["t"][0], "u": sol.phases[i]["u"]}
                    for i in (1, 2, 3)}
     x_start = pol["starts"][1]
@@ -472,7 +477,8 @@ def verify_legs(model, gait: Gait, limits, rtol: float = 1e-11) -> dict:
     violations, physical_violations, extremes, impacts = [], [], {}, {}
     jumps, durations, residuals, losses, t_step = [], [], [], [], 0.0
     for i in (1, 2, 3):
-        pieces = leg_flows(hybrid, i, legs[i], inputs[i], gait.durations[1], rtol=rtol)
+        pieces = leg_flows(hybrid, i, legs[i], inputs[i], gait.durations[1], rtol=rtol,
+                           duration=gait.durations[i - 1])
         for (_, _, _, xe), (_, x_next) in zip(pieces[:-1], legs[i][1:]):
             jumps.append(np.abs(xe - x_next))
         t = np.concatenate([t0 + sol.t for t0, _, sol, _ in pieces])

@@ -12,9 +12,9 @@ where ``phi_1`` and ``phi_3`` end on their guards (toe strike, swing-heel strike
 lasts its optimized duration. The Jacobian is the block-cyclic matrix of the phase maps' state
 Jacobians: the variational equation along each flow (the constrained dynamics' open-loop
 linearization, :class:`walkbmi.hybrid.linearization.OpenLoopLinearization`), the saltation
-projection where a flow ends on its guard and the impact's Jacobian. At convergence the step is periodic to
-the integrator's precision, and the heel-lift threshold of the guard ``S_{2->3}`` is read off the
-end of phase 2.
+projection where a flow ends on its guard and the impact's Jacobian. At convergence the step is
+periodic to the integrator's precision, and the heel-lift threshold of the guard ``S_{2->3}`` is
+read off the end of phase 2.
 """
 from __future__ import annotations
 
@@ -56,28 +56,28 @@ def phase_flow(hybrid, i, x0, u_of_t, duration=None, rtol=1e-11, dense=False,
                          error=lambda msg: PolishError(f"phase {i}: {msg}"))
 
 
-def _leg_flow(hybrid, i, starts, k, u_of_t, T2, guard_time, x, rtol=1e-11, dense=False):
+def _leg_flow(hybrid, i, starts, k, u_of_t, T2, time_limit, x, rtol=1e-11, dense=False):
     """The flow of leg ``k`` of phase ``i`` (its legs start at the phase times ``starts``) from
     ``x``: to where the next leg starts, to ``T2`` for phase 2's last leg, or onto the guard
-    within ``guard_time`` for the last leg of phases 1 and 3. Returns :func:`phase_flow`'s."""
+    within ``time_limit`` for the last leg of phases 1 and 3. Returns :func:`phase_flow`'s."""
     t0 = starts[k]
     u = _shifted(u_of_t, t0)
     if k + 1 < len(starts):
         return phase_flow(hybrid, i, x, u, duration=starts[k + 1] - t0, rtol=rtol, dense=dense)
     if i == 2:
         return phase_flow(hybrid, 2, x, u, duration=T2 - t0, rtol=rtol, dense=dense)
-    return phase_flow(hybrid, i, x, u, rtol=rtol, dense=dense, max_time=guard_time)
+    return phase_flow(hybrid, i, x, u, rtol=rtol, dense=dense, max_time=time_limit)
 
 
 class _Leg:
     """One shooting leg of the step: its flow (:func:`_leg_flow`) from a start state, then the
     impact for the last legs of phases 1 and 3, as a map and as that map's Jacobian."""
 
-    def __init__(self, hybrid, lin, i, starts, k, u_of_t, T2, guard_time):
+    def __init__(self, hybrid, lin, i, starts, k, u_of_t, T2, time_limit):
         self.hybrid, self.lin, self.i = hybrid, lin, i
         self.t0 = starts[k]
         self.u = _shifted(u_of_t, self.t0)
-        self.flow = partial(_leg_flow, hybrid, i, starts, k, u_of_t, T2, guard_time)
+        self.flow = partial(_leg_flow, hybrid, i, starts, k, u_of_t, T2, time_limit)
         self.guarded = k + 1 == len(starts) and i != 2  # ends on its guard, then the impact
 
     def __call__(self, x) -> np.ndarray:
@@ -108,20 +108,41 @@ class _Leg:
         return self.hybrid.impacts[i].jacobian(xe) @ salt @ phi
 
 
-def _legs(hybrid, gait_inputs, cuts, T2, max_times, durations=None):
+def guard_time(duration: float | None, t0: float = 0.0) -> float:
+    """How long a leg that starts at phase time ``t0`` may take to reach its phase's guard:
+    twice the rest of the phase's (collocation) ``duration``, plus 0.05 s; 3 s minus ``t0``
+    when the duration is not known. An open-loop flow that misses its guard diverges, and
+    integrating it at rtol 1e-11 for seconds took minutes per Newton step.
+
+    Parameters
+    ----------
+    duration : float or None
+        The phase's duration (s).
+    t0 : float
+        Where the leg starts (phase time, s).
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> from walkbmi.gait.polish import guard_time
+    >>> round(guard_time(0.1), 3), round(guard_time(0.1, 0.08), 3), guard_time(None)
+    (0.25, 0.09, 3.0)
+    """
+    return 3.0 - t0 if duration is None else 2.0 * (duration - t0) + 0.05
+
+
+def _legs(hybrid, gait_inputs, cuts, T2, durations=None):
     """One :class:`_Leg` per shooting leg, in the order of the step."""
     lin = OpenLoopLinearization(hybrid)
     legs = []
     for i in (1, 2, 3):
         starts = list(cuts[i])
-        for k, t0 in enumerate(starts):
-            if t0 == 0.0 or durations is None:
-                guard_time = max_times[i - 1] - t0
-            else:  # the last of several legs: twice its own collocation time, as a whole
-                # phase gets (a flow that misses its guard diverges, and integrating it at
-                # rtol 1e-11 for twice the phase took minutes per Newton step)
-                guard_time = 2.0 * (durations[i - 1] - t0) + 0.05
-            legs.append(_Leg(hybrid, lin, i, starts, k, gait_inputs[i], T2, guard_time))
+        T = None if durations is None else durations[i - 1]
+        legs += [_Leg(hybrid, lin, i, starts, k, gait_inputs[i], T2, guard_time(T, t0))
+                 for k, t0 in enumerate(starts)]
     return legs
 
 
@@ -129,7 +150,7 @@ def _shifted(u_of_t, t0):
     return u_of_t if t0 == 0.0 else (lambda t: u_of_t(t0 + t))
 
 
-def leg_flows(hybrid, i, cuts, u_of_t, T2, rtol=1e-11, max_time: float = 3.0) -> list:
+def leg_flows(hybrid, i, cuts, u_of_t, T2, rtol=1e-11, duration: float | None = None) -> list:
     """Integrate phase ``i`` leg by leg from the legs' own start states (dense output).
 
     Parameters
@@ -145,8 +166,9 @@ def leg_flows(hybrid, i, cuts, u_of_t, T2, rtol=1e-11, max_time: float = 3.0) ->
         Duration of phase 2 (its last leg ends there; those of phases 1 and 3 on the guard).
     rtol : float
         Integration tolerance.
-    max_time : float
-        The guard must be crossed within this phase time.
+    duration : float, optional
+        The phase's duration, which bounds the last leg's time to the guard
+        (:func:`guard_time`).
 
     Returns
     -------
@@ -157,8 +179,8 @@ def leg_flows(hybrid, i, cuts, u_of_t, T2, rtol=1e-11, max_time: float = 3.0) ->
     starts = [t for t, _ in cuts]
     out = []
     for k, (t0, x0) in enumerate(cuts):
-        xe, te, sol = _leg_flow(hybrid, i, starts, k, u_of_t, T2, max_time - t0, x0, rtol=rtol,
-                                dense=True)
+        xe, te, sol = _leg_flow(hybrid, i, starts, k, u_of_t, T2, guard_time(duration, t0),
+                                x0, rtol=rtol, dense=True)
         out.append((t0, t0 + te, sol, xe))
     return out
 
@@ -203,9 +225,8 @@ def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=
     every leg at rtol 1e-11 and agreed with it to about 1e-5). A step that does not lower the
     residual, or whose leg misses its guard, is halved (twice); when no halving lowers it, or
     an accepted residual (below ``tol``) fell by less than :data:`FLOOR_RATIO`, the iteration
-    has reached the integrator's floor and stops. A phase gets at most twice its
-    collocation duration to reach its guard (an open-loop flow that misses it diverges, and
-    integrating it at rtol 1e-11 for seconds took minutes). The attainable residual is set by
+    has reached the integrator's floor and stops. A leg gets :func:`guard_time` to reach its
+    guard. The attainable residual is set by
     the integrator (rtol 1e-11) and the instability of the open-loop gait, about 1e-8 for the
     default gait: iterations go on towards ``target`` until they stall, and the result is
     accepted if it is below ``tol``.
@@ -219,8 +240,8 @@ def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=
     T2 : float
         Duration of the flat-foot phase.
     durations : sequence of 3 float, optional
-        The collocation's phase durations (s), which bound the time to each guard (3 s each
-        when omitted).
+        The collocation's phase durations (s), which bound the time to each guard
+        (:func:`guard_time`).
     cuts : dict, optional
         Phase -> list of ``(phase time, 28-state)`` where its legs start, the phase's start
         first (:func:`segment_cuts`); default one leg per phase, from ``starts``.
@@ -232,11 +253,10 @@ def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=
         ``legs`` (how many shooting legs), ``leg_starts`` (phase -> list of ``(phase time,
         polished state)``).
     """
-    max_times = [3.0] * 3 if durations is None else [2.0 * T + 0.05 for T in durations]
     if cuts is None:
         cuts = {i: [(0.0, starts[i])] for i in (1, 2, 3)}
     maps = _legs(hybrid, inputs, {i: [t for t, _ in cuts[i]] for i in (1, 2, 3)}, T2,
-                 max_times, durations)
+                 durations)
     first = np.cumsum([0] + [len(cuts[i]) for i in (1, 2)])  # each phase's first leg
     L = len(maps)
     n = 2 * N_Q

@@ -113,6 +113,16 @@ class OpenLoopLinearization:
         Returns
         -------
         numpy.ndarray (28, 28)
+
+        Examples
+        --------
+        The upper blocks are ``d qd / dx``; the lower ones :meth:`open_loop`'s ``F_x``:
+
+        >>> from walkbmi.hybrid.linearization import OpenLoopLinearization
+        >>> lin = OpenLoopLinearization(hybrid)
+        >>> A = lin.state_matrix(2, orbit.x_star, np.zeros(8))
+        >>> bool(np.all(A[:14, 14:] == np.eye(14))), bool(np.all(A[:14, :14] == 0))
+        (True, True)
         """
         A = np.zeros((N_X, N_X))
         A[:N_Q, N_Q:] = np.eye(N_Q)
