@@ -197,3 +197,32 @@ def test_leg_by_leg_verification_agrees_with_the_one_step_one(leg_polish, gait, 
             w["normal_impulse_Ns"], rel=1e-4), kind
     with pytest.raises(ValueError, match="whole phases"):
         verify_legs(model, gait, None)
+
+
+def test_warm_start_polishes_first_on_the_legs_that_worked_for_it(gait, model, monkeypatch):
+    """make_gait's polish variant order: from a warm start polished on legs of k intervals it
+    starts with k (no minute spent on whole phases first); a re-solve for lost margins starts
+    with the variant that worked on the first solve."""
+    import copy
+
+    import walkbmi.gait.generate as generate
+    from walkbmi.gait import Gait
+
+    legged = Gait(gait.phases, gait.inputs, gait.x_start, copy.deepcopy(gait.metadata))
+    legged.metadata["polish"]["leg_intervals"] = 2
+    starts, shortfalls = [], iter([{"cop_margin_m": 1e-3}, {}])
+
+    def fake(model, opts, progress, log, guess=None, start=None):
+        starts.append(start)
+        made = Gait(gait.phases, gait.inputs, gait.x_start, copy.deepcopy(gait.metadata))
+        made.metadata["polish"]["leg_intervals"] = 1 if len(starts) == 1 else start
+        return made
+
+    monkeypatch.setattr(generate, "_solve_and_polish", fake)
+    monkeypatch.setattr(generate, "margin_shortfall", lambda report, limits: next(shortfalls))
+    generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=legged)
+    assert starts == [2, 1]
+    starts.clear()
+    shortfalls = iter([{}])
+    generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=gait)
+    assert starts == [None]  # the packaged gait was polished on whole phases

@@ -130,7 +130,8 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     guess : Gait or GaitSolution, optional
         Warm start, e.g. the gait of a nearby speed (:func:`walkbmi.gait.guess.guess_from_gait`
         makes a :class:`Gait` one); the built-in kinematic guess otherwise. Every solve,
-        the margin re-solves included, starts from it.
+        the margin re-solves included, starts from it; a :class:`Gait`'s polish on shooting
+        legs (``metadata["polish"]["leg_intervals"]``) is tried first.
 
     Returns
     -------
@@ -164,11 +165,14 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     t0 = time.perf_counter()
     limits = opts.limits(model)
     attempts = []
+    # the polish starts with the shooting legs that worked for the warm start's gait, and a
+    # re-solve with those that worked the first time (whole phases fail for a human-like gait,
+    # at a minute or more each time)
+    start = ((guess.metadata.get("polish") or {}).get("leg_intervals")
+             if isinstance(guess, Gait) else None)
     for attempt in range(1, MARGIN_ATTEMPTS + 1):
-        # a re-solve starts its polish with the legs that worked (whole phases failed
-        # the first time for a human-like gait and would fail again, at a minute each)
         gait = _solve_and_polish(model, opts, progress, log, guess,
-                                 start=attempts[-1]["leg_intervals"] if attempts else None)
+                                 start=attempts[-1]["leg_intervals"] if attempts else start)
         v = gait.metadata["verification"]
         if v["status"] != "completed" or v["periodicity_error"] > 1e-4:
             raise GaitVerificationError(
