@@ -221,8 +221,9 @@ def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=
 
     Each iteration is a Newton step with the exact Jacobian: per leg the variational equation
     along its flow, with the saltation projection and the impact's Jacobian where it ends on a
-    guard (:meth:`_Leg.jacobian`; the finite differences used before took 29 integrations of
-    every leg at rtol 1e-11 and agreed with it to about 1e-5). A step that does not lower the
+    guard (:meth:`_Leg.jacobian`). Central differences agree with it to 1e-5 of its largest
+    entry; the forward differences used before (29 integrations of every leg at rtol 1e-11,
+    step 1e-7) were 6-7 times slower and off by 3-6 % (``bench/bench_polish.py``). A step that does not lower the
     residual, or whose leg misses its guard, is halved (twice); when no halving lowers it, or
     an accepted residual (below ``tol``) fell by less than :data:`FLOOR_RATIO`, the iteration
     has reached the integrator's floor and stops. A leg gets :func:`guard_time` to reach its

@@ -1,0 +1,80 @@
+"""Benchmark of the gait polish's Jacobian: exact (variational) against finite differences.
+
+Run with ``python bench/bench_polish.py`` (about 2 minutes on 2 cores, warm compile cache). On
+the packaged plain 0.8 m/s gait (three shooting legs, whole phases) and the packaged human-like
+0.8 m/s gait (its polished shooting legs) it forms the block Jacobian of the polish's
+periodicity conditions twice, side by side: by the variational equation along each leg with the
+saltation projection and the impact's Jacobian (what :func:`walkbmi.gait.polish.polish_periodic`
+does), and by forward finite differences of the legs (what it did before: 29 integrations of
+every leg at rtol 1e-11, step 1e-7). It reports the seconds, their ratio (finite differences /
+exact) and the largest difference relative to the largest entry. The last line of stdout is one
+JSON object with every number.
+"""
+from __future__ import annotations
+
+import json
+import platform
+import sys
+import time
+
+import numpy as np
+
+
+def fd_leg_jacobian(leg, x, step=1e-7):
+    """Forward differences of one leg's map (the polish's former Jacobian)."""
+    fx = leg(x)
+    J = np.empty((x.size, x.size))
+    for j in range(x.size):
+        h = step * max(1.0, abs(x[j]))
+        xp = x.copy()
+        xp[j] += h
+        J[:, j] = (leg(xp) - fx) / h
+    return J
+
+
+def case(name, gait, model):
+    from walkbmi.gait.polish import _legs
+    from walkbmi.hybrid import HybridModel
+
+    saved = (gait.metadata.get("polish") or {}).get("leg_starts")
+    if saved:
+        cuts = {i: [(row[0], np.asarray(row[1:], dtype=float)) for row in saved[str(i)]]
+                for i in (1, 2, 3)}
+    else:
+        cuts = {i: [(0.0, np.concatenate([gait.phases[i]["q"][0], gait.phases[i]["qd"][0]]))]
+                for i in (1, 2, 3)}
+    hybrid = HybridModel(model, heel_lift_theta=gait.heel_lift_theta)
+    legs = _legs(hybrid, gait.input_functions(), {i: [t for t, _ in cuts[i]] for i in (1, 2, 3)},
+                 gait.durations[1], gait.durations)
+    starts = [x for i in (1, 2, 3) for _, x in cuts[i]]
+    legs[0].jacobian(starts[0])  # compiles (or loads) the linearization first
+    t = time.perf_counter()
+    exact = [leg.jacobian(x) for leg, x in zip(legs, starts)]
+    exact_s = time.perf_counter() - t
+    t = time.perf_counter()
+    fd = [fd_leg_jacobian(leg, x) for leg, x in zip(legs, starts)]
+    fd_s = time.perf_counter() - t
+    diff = max(float(np.abs(a - b).max() / np.abs(a).max()) for a, b in zip(exact, fd))
+    return {"case": name, "legs": len(legs), "exact_seconds": exact_s, "fd_seconds": fd_s,
+            "fd_over_exact": fd_s / exact_s, "max_relative_difference": diff}
+
+
+def main() -> list:
+    from walkbmi.gait import default_gait_path, load_gait
+    from walkbmi.library import example_paths
+    from walkbmi.model import BipedModel
+
+    model = BipedModel()
+    results = [case("plain 0.8 m/s (whole phases)", load_gait(default_gait_path(), model), model),
+               case("human-like 0.8 m/s (legs)",
+                    load_gait(example_paths(0.8, human_like=True)["gait"], model), model)]
+    for r in results:
+        print(f"{r['case']:32s} {r['legs']:3d} legs  exact {r['exact_seconds']:6.2f} s  "
+              f"finite differences {r['fd_seconds']:6.2f} s  ratio {r['fd_over_exact']:5.1f}  "
+              f"difference {r['max_relative_difference']:.1e}", file=sys.stderr)
+    print(json.dumps({"machine": platform.processor() or platform.machine(), "cases": results}))
+    return results
+
+
+if __name__ == "__main__":
+    main()
