@@ -1,4 +1,5 @@
-"""The committed default library (``figures/library/``) and its packaged speeds, recomputed.
+"""The committed libraries (``figures/library/``, plain NLP, and ``figures/library/human_like/``)
+and their packaged speeds, recomputed.
 
 The rows were written by ``walkbmi library``; here the packaged gaits, orbits and designs of some
 speeds must give the same rho(A(xi0)), rho(A(xi*)) and kinematics as their rows, independently
@@ -14,15 +15,19 @@ import pytest
 from walkbmi.library import ROW_KEYS, example_paths, example_speeds, parse_speeds
 
 ROOT = Path(__file__).resolve().parents[1]
-LIBRARY = ROOT / "figures" / "library"
+LIBRARIES = {False: ROOT / "figures" / "library", True: ROOT / "figures" / "library" / "human_like"}
 
 
-@pytest.fixture(scope="module")
-def summary():
-    return json.loads((LIBRARY / "library.json").read_text())
+@pytest.fixture(scope="module", params=[False, True], ids=["plain", "human_like"])
+def library(request):
+    """(human_like, folder, summary) of one committed library."""
+    folder = LIBRARIES[request.param]
+    return request.param, folder, json.loads((folder / "library.json").read_text())
 
 
-def test_the_committed_library_has_a_row_per_speed(summary):
+def test_the_committed_library_has_a_row_per_speed(library):
+    human_like, LIBRARY, summary = library
+    assert summary["settings"]["human_like"] == human_like
     rows = summary["rows"]
     assert [r["speed_mps"] for r in rows] == summary["speeds"] == sorted(summary["speeds"])
     assert set(summary["speeds"]) <= set(parse_speeds("0.5:1.4:0.1"))
@@ -38,26 +43,28 @@ def test_the_committed_library_has_a_row_per_speed(summary):
     assert (LIBRARY / "library.png").stat().st_size > 10_000
 
 
-def test_the_least_stable_gait_and_the_paper_speed_are_packaged(summary):
-    assert 0.8 in example_speeds()
-    assert summary["least_stable_speed_mps"] in example_speeds()
+def test_the_least_stable_gait_and_the_paper_speed_are_packaged(library):
+    human_like, _, summary = library
+    assert 0.8 in example_speeds(human_like)
+    assert summary["least_stable_speed_mps"] in example_speeds(human_like)
     ok = [r for r in summary["rows"] if r["status"] == "ok"]
     assert summary["least_stable_speed_mps"] == max(ok, key=lambda r: r["rho_xi0"])["speed_mps"]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("speed", example_speeds())
-def test_a_packaged_speed_reproduces_its_row(speed, model):
+@pytest.mark.parametrize("human_like, speed", [(h, v) for h in (False, True)
+                                               for v in example_speeds(h)])
+def test_a_packaged_speed_reproduces_its_row(human_like, speed, model):
     from walkbmi.control import load_xi, xi0
     from walkbmi.gait import gait_kinematics, load_gait
     from walkbmi.hybrid import HybridModel
     from walkbmi.poincare import PoincareJacobian
     from walkbmi.poincare.orbit import load_orbit
 
-    paths = example_paths(speed)
+    paths = example_paths(speed, human_like)
     row = json.loads(paths["row"].read_text())
-    committed = {r["speed_mps"]: r for r in json.loads((LIBRARY / "library.json").read_text())
-                 ["rows"]}[speed]
+    summary = json.loads((LIBRARIES[human_like] / "library.json").read_text())
+    committed = {r["speed_mps"]: r for r in summary["rows"]}[speed]
     for key in ("rho_xi0", "rho_xi_star", "basin_success", "peak_swing_knee_deg"):
         assert row[key] == committed[key], key
     orbit = load_orbit(paths["orbit"], HybridModel(model))
