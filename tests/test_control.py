@@ -155,3 +155,25 @@ def test_sensitivity_matches_finite_differences_of_A(jac):
         h = 1e-5
         fd = (jac.jacobian(xi + h * v) - jac.jacobian(xi - h * v)) / (2 * h)
         assert np.linalg.norm(Abar @ v - fd) / np.linalg.norm(fd) <= 1e-4
+
+
+def test_fixed_point_halves_a_newton_step_that_overshoots(orbit, monkeypatch):
+    """On a contracting linear map P(z) = z* + (z - z*) / 2, a Jacobian that makes every full
+    Newton step three times too long (overshoot: the residual doubles) still converges, by the
+    halved steps, to the fixed point."""
+    import walkbmi.poincare.orbit as orbit_module
+
+    z_star = section.to_coordinates(orbit.x_star)
+
+    def linear_map(cl, x, xi):
+        z = z_star + 0.5 * (section.to_coordinates(x) - z_star)
+        return section.from_coordinates(cl.model, z, x[section.ELIMINATED])
+
+    monkeypatch.setattr(orbit_module, "poincare_map", linear_map)
+    wrong = lambda x, xi: np.eye(section.DIM) - 0.5 / 3 * np.eye(section.DIM)  # noqa: E731
+    start = section.from_coordinates(orbit.closed_loop.model, z_star + 2e-6,
+                                     orbit.x_star[section.ELIMINATED])
+    x, history = orbit_module.fixed_point(orbit.closed_loop, start, xi0(), jacobian=wrong)
+    assert history[0] == pytest.approx(1e-6, rel=1e-6) and history[1] > 1.9e-6  # overshoot
+    assert history[-1] < 1e-7 and len(history) == 1 + 2 * 6  # each step: full, then halved
+    assert np.abs(section.to_coordinates(x) - z_star).max() < 1e-7

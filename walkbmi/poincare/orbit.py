@@ -165,12 +165,19 @@ def fd_section_jacobian(cl, x, xi, h=1e-4, rtol=1e-12):
     return np.array(cols).T
 
 
+#: halvings of a Newton step of :func:`fixed_point` that does not lower the residual
+HALVINGS = 2
+
+
 def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter=6,
                 log=None):
     """Newton on P(x, xi) = x in section coordinates.
 
     Iterates towards ``target`` until the residual stops decreasing (the map is computed to
     about 1e-9 by the integrator at rtol 1e-11) and accepts the best iterate if it is below
+    ``tol``. A step that does not lower the residual is halved, up to :data:`HALVINGS` times,
+    before the iteration stops: on the human-like gaits, whose orbits are far less stable (rho
+    up to 6), full steps from 2-3e-7 raised the residual and the iteration stopped above
     ``tol``.
 
     Parameters
@@ -198,7 +205,7 @@ def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter
     x : ndarray, shape (28,)
         The best iterate.
     history : list of float
-        The residual of every iterate.
+        The residual of every evaluation of the map (halved steps included).
 
     Raises
     ------
@@ -216,26 +223,42 @@ def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter
     (1, True)
     """
     model = cl.model
-    x = section.from_coordinates(model, section.to_coordinates(x_guess),
-                                 x_guess[section.ELIMINATED])
-    history, best = [], None
-    for it in range(max_iter + 1):
-        r = section.to_coordinates(poincare_map(cl, x, xi)) - section.to_coordinates(x)
-        history.append(float(np.max(np.abs(r))))
-        if log:
-            log(f"fixed point {it}: residual {history[-1]:.2e}")
-        if best is not None and history[-1] >= best[0]:
-            break
-        best = (history[-1], x)
-        if history[-1] <= target or it == max_iter:
+
+    def moved(x, dz):
+        return section.from_coordinates(model, section.to_coordinates(x) + dz,
+                                        x[section.ELIMINATED])
+
+    def residual(x):
+        return section.to_coordinates(poincare_map(cl, x, xi)) - section.to_coordinates(x)
+
+    x = moved(x_guess, 0.0)
+    r = residual(x)
+    history = [float(np.max(np.abs(r)))]
+    best = (history[0], x)
+    if log:
+        log(f"fixed point 0: residual {history[0]:.2e}")
+    for it in range(1, max_iter + 1):
+        if best[0] <= target:
             break
         A = jacobian(x, xi) if jacobian is not None else fd_section_jacobian(cl, x, xi)
         dz = np.linalg.solve(A - np.eye(section.DIM), -r)
-        x = section.from_coordinates(model, section.to_coordinates(x) + dz,
-                                     x[section.ELIMINATED])
+        for halving in range(HALVINGS + 1):  # the full step, then halves
+            x_new = moved(x, dz / 2**halving)
+            r_new = residual(x_new)
+            history.append(float(np.max(np.abs(r_new))))
+            if log:
+                log(f"fixed point {it}: residual {history[-1]:.2e}"
+                    + (f" (step / {2**halving})" if halving else ""))
+            if history[-1] < best[0]:
+                break
+        else:  # no halving lowers it: the integrator's floor
+            break
+        x, r = x_new, r_new
+        best = (history[-1], x)
     if best[0] > tol:
-        raise OrbitError(f"closed-loop fixed point residual {best[0]:.2e} after "
-                         f"{len(history) - 1} Newton iterations; history {history}")
+        raise OrbitError(f"closed-loop fixed point residual {best[0]:.2e} (tolerance "
+                         f"{tol:.0e}) after {len(history)} evaluations of the map; history "
+                         f"{history}")
     return best[1], history
 
 
