@@ -3,8 +3,8 @@
 The committed libraries' rows are in ``figures/library/`` (the default, plain-NLP library) and
 ``figures/library/human_like/`` (``--human-like``); the gait, orbit, xi* and row of a few speeds
 are packaged here (``walkbmi/library/data/speed_<v>/`` and ``human_like_<v>/``): the 0.8 m/s
-gait of each (the speed of the paper and of ``walkbmi design``) and the default library's least
-stable one (its largest rho(A(xi0))). Notebook 09 reads them.
+gait of each (the speed of the paper and of ``walkbmi design``) and each library's least stable
+one (its largest rho(A(xi0))). Notebook 09 reads them.
 """
 from __future__ import annotations
 
@@ -36,7 +36,7 @@ def example_speeds(human_like: bool = False) -> tuple:
     --------
     >>> from walkbmi.library.examples import example_speeds
     >>> 0.8 in example_speeds(), example_speeds(human_like=True)
-    (True, (0.8,))
+    (True, (0.7, 0.8))
     """
     prefix = _prefix(human_like)
     return tuple(sorted(float(p.name[len(prefix):]) for p in _data().glob(f"{prefix}*")
