@@ -110,7 +110,12 @@ def test_monodromy_eigenvalues_are_those_of_A(jac):
     ev_A = np.linalg.eigvals(A)
     mags_M = np.sort(np.abs(ev_M))[::-1]
     mags_A = np.sort(np.abs(ev_A))[::-1]
-    np.testing.assert_allclose(mags_M[:21], mags_A, rtol=1e-5, atol=1e-7)
+    # eigenvalues near zero (M's seven structural zeros among them) are ill-conditioned: a
+    # rounding error eps moves a k-fold zero by about eps^(1/k) (measured up to 1.3e-7 on one
+    # machine, 6e-9 on another); the spectrum is compared above that floor
+    big = mags_A > 1e-6
+    np.testing.assert_allclose(mags_M[:big.sum()], mags_A[big], rtol=1e-5, atol=1e-7)
+    assert np.all(mags_M[big.sum():] < 1e-6) and big.sum() >= 15
     assert np.all(mags_M[21:] <= 1e-7)
 
 

@@ -76,8 +76,10 @@ def walks(orbit):
                     "push": Disturbance(pushes=(Push(1, 3, 0.03, (0.0, 0.0, 0.0)),)),
                     "push_real": Disturbance(pushes=(Push(1, 3, 0.03, (0.3, 0.0, 0.0)),))
                     }.items():
+        # the reference at rtol 1e-12: at its default 1e-10 it is itself 1.7e-6 from the
+        # 1e-12 walk (measured), where the fast rollout is 3-4e-9 from it
         ref = cl.hybrid.simulate(x0, cl.controller(xi), n_steps=3, disturbance=d,
-                                 samples_per_phase=30, bilateral=True)
+                                 samples_per_phase=30, bilateral=True, rtol=1e-12, atol=1e-12)
         fast = rollout.simulate(x0, xi, n_steps=3, disturbance=d, bilateral=True)
         out[name] = (d, ref, fast)
     out["flat"] = rollout.simulate(x0, xi, n_steps=3, bilateral=True)
@@ -102,7 +104,7 @@ def test_both_simulators_agree_on_disturbed_walks(walks):
         _, ref, fast = walks[name]
         assert ref.status == fast.status == "completed", name
         assert [s.phase for s in ref.segments] == [s.phase for s in fast.segments]
-        np.testing.assert_allclose(fast.final_state(), ref.final_state(), atol=1e-6)
+        np.testing.assert_allclose(fast.final_state(), ref.final_state(), atol=1e-7)
         for a, b in zip(ref.events, fast.events):
             assert a.t == pytest.approx(b.t, abs=1e-7)
     _, ref, fast = walks["push_real"]

@@ -51,8 +51,10 @@ def test_disturbed_map_is_the_simulated_one_and_flat_at_zero(orbit):
     cl, x, xi = orbit.closed_loop, orbit.x_star, xi0()
     flat = poincare_map(cl, x, xi)
     np.testing.assert_array_equal(poincare_map(cl, x, xi, w=0.0), flat)
-    # the simulator with a zero tile walks the flat ground
-    np.testing.assert_allclose(simulated_map(cl, x, xi, 0.0), flat, rtol=0, atol=1e-8)
+    # the simulator with a zero tile walks the flat ground (both at the tolerance 1e-12: the
+    # default 1e-11 map is 1.6e-8 from it)
+    np.testing.assert_allclose(simulated_map(cl, x, xi, 0.0), poincare_map(cl, x, xi, rtol=1e-12),
+                               rtol=0, atol=1e-8)
     # a 1 cm step up: the stripped-down map and the simulator (its own guard offset and shift),
     # both at the tolerance 1e-12
     up, up_sim = poincare_map(cl, x, xi, w=0.01, rtol=1e-12), simulated_map(cl, x, xi, 0.01)
