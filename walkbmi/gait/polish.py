@@ -25,7 +25,7 @@ from scipy.integrate import solve_ivp
 
 from walkbmi.coordinates import N_Q
 from walkbmi.gait.verify import input_interpolant
-from walkbmi.hybrid.linearization import OpenLoopLinearization
+from walkbmi.hybrid.linearization import OpenLoopLinearization, saltation
 from walkbmi.hybrid.simulator import flow_to_guard
 
 
@@ -103,8 +103,7 @@ class _Leg:
             return phi
         qdd, _ = self.hybrid.domains[i].dynamics(xe[:N_Q], xe[N_Q:], u(te))
         f = np.concatenate([xe[N_Q:], qdd])
-        g = self.hybrid.guards[i].gradient(xe)
-        salt = np.eye(n) - np.outer(f, g) / (g @ f)
+        salt = saltation(f, self.hybrid.guards[i].gradient(xe))
         return self.hybrid.impacts[i].jacobian(xe) @ salt @ phi
 
 

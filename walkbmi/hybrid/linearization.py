@@ -19,6 +19,13 @@ from walkbmi.model.rnea import inverse_dynamics
 N_X = 2 * N_Q
 
 
+def saltation(f, grad) -> np.ndarray:
+    """The saltation projection ``I - f grad^T / (grad . f)`` of a flow with vector field ``f``
+    crossing a guard of gradient ``grad``: how a start perturbation reaches the guard once the
+    crossing time moves with it (rank 27, range tangent to the guard)."""
+    return np.eye(len(f)) - np.outer(f, grad) / (grad @ f)
+
+
 class OpenLoopLinearization:
     """``d(qdd, lam) / d(x, u)`` of each phase's constrained dynamics, for any input.
 

@@ -48,7 +48,7 @@ from scipy.integrate import solve_ivp
 from walkbmi.control.params import ANKLE_INPUT, check_xi, unpack
 from walkbmi.control.phasing import THETA_INDEX
 from walkbmi.coordinates import IDX, N_Q, N_U, NON_TRANSLATIONAL
-from walkbmi.hybrid.linearization import OpenLoopLinearization
+from walkbmi.hybrid.linearization import OpenLoopLinearization, saltation
 from walkbmi.poincare import section
 from walkbmi.poincare.map import poincare_map
 
@@ -391,8 +391,7 @@ class PoincareJacobian:
         (True, True)
         """
         x_end, g = self.guard[i]
-        f = self.cl.rhs(i)(x_end, xi)[0]
-        return np.eye(N_X) - np.outer(f, g) / (g @ f)
+        return saltation(self.cl.rhs(i)(x_end, xi)[0], g)
 
     def _break_times(self, i):
         """Phase times at which theta crosses the desired evolution's breakpoints."""
