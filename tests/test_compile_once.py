@@ -183,3 +183,33 @@ def test_compile_all_builds_in_parallel_once_and_agrees_with_one_by_one(tmp_path
     v = np.array([0.1, -0.2, 0.3])
     for f, ref in zip(batch + again, [*fns, *fns, fns[1]]):
         np.testing.assert_allclose(f(v)[0], np.asarray(ref(v)).ravel(), rtol=0, atol=1e-15)
+
+
+def test_processes_that_start_together_compile_a_library_once(tmp_path):
+    """Two processes needing the same missing library (xdist or Dask workers starting at once):
+    the compiler runs once, and both load the library it made."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    log = tmp_path / "compiles.log"
+    wrapper = tmp_path / "cc.sh"  # a compiler that logs each run and is slow enough to overlap
+    wrapper.write_text(f"#!/bin/sh\necho run >> {log}\nsleep 1\nexec {cc} \"$@\"\n")
+    wrapper.chmod(0o755)
+    script = ("import casadi as ca, numpy as np\n"
+              "from walkbmi.compiled import CompiledFunction\n"
+              "x = ca.SX.sym('x', 2)\n"
+              "f = CompiledFunction(ca.Function('together', [x], [ca.sumsqr(x) + 1]))\n"
+              "print(f.compiled, float(f(np.array([1.0, 2.0]))[0][0]))\n")
+    env = {**os.environ, "WALKBMI_CACHE": str(tmp_path / "cache"), "CC": str(wrapper)}
+    procs = [subprocess.Popen([sys.executable, "-c", script], env=env, stdout=subprocess.PIPE,
+                              text=True) for _ in range(2)]
+    outs = [p.communicate(timeout=120)[0].split() for p in procs]
+    assert all(p.returncode == 0 for p in procs)
+    assert outs == [["True", "6.0"], ["True", "6.0"]]
+    assert log.read_text().split() == ["run"]
+    assert len(list((tmp_path / "cache").glob("together_*.so"))) == 1

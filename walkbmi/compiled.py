@@ -20,6 +20,7 @@ import tempfile
 import threading
 import time
 import warnings
+from contextlib import contextmanager
 from pathlib import Path
 
 import casadi as ca
@@ -126,7 +127,33 @@ def _source_and_library(fn: ca.Function, flags, cc: str) -> tuple:
 
 def _build(name: str, source: str, lib: Path, flags, cc: str, timed: bool = True) -> Path | None:
     """Compile ``source`` to ``lib`` (None, with a warning, if the compiler fails); ``timed``
-    adds its seconds to :func:`compile_stats` (a parallel batch adds its wall time instead)."""
+    adds its seconds to :func:`compile_stats` (a parallel batch adds its wall time instead).
+
+    One process at a time compiles a given library: the others (pytest-xdist or Dask workers
+    that start together) wait for it and load its result instead of compiling it again."""
+    with _build_lock(lib):
+        if lib.exists():  # built by another process while this one waited
+            return lib
+        return _compile(name, source, lib, flags, cc, timed)
+
+
+@contextmanager
+def _build_lock(lib: Path):
+    """An exclusive lock on ``<lib>.lock`` across processes (none where ``fcntl`` is missing)."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: concurrent builds stay possible, and harmless (atomic write)
+        yield
+        return
+    with open(lib.with_suffix(".lock"), "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _compile(name: str, source: str, lib: Path, flags, cc: str, timed: bool) -> Path | None:
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp) / f"{name}.c"
         src.write_text(source)

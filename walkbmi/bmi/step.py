@@ -40,7 +40,9 @@ The product Ahat W is bilinear in (dxi, W). We alternate two convex blocks:
 * W-block: with dxi fixed, the best W solves ``Ahat W Ahat^T <= (1 - gamma) W``; we take the
   discrete Lyapunov solution for ``Ahat / (rho(Ahat) + delta)`` (closed form), which attains
   ``gamma = 1 - (rho(Ahat) + delta)^2``, within ``delta`` of the supremum ``1 - rho(Ahat)^2``;
-* dxi-block: with W fixed, (20)-(21) is an LMI in (dxi, gamma, eta): one SDP.
+* dxi-block: with W fixed, (20)-(21) is an LMI in (dxi, gamma, eta): one SDP, posed after the
+  congruence by W's Cholesky factor (``[[I, Y], [Y^T, (1 - gamma) I]] >= 0``,
+  ``Y = L^-1 Ahat L``), the same constraint without W's condition number.
 
 Convergence property: every dxi-block starts feasible at the previous dxi (so no step can make
 the objective worse than the previous block's value, up to the W-block's margin ``delta``), and
@@ -286,10 +288,18 @@ def dxi_block(A, Abar, W, w, eta_max, margin=D.margin, solver="CLARABEL", decoup
     dxi = cp.Variable(p)
     gamma = cp.Variable()
     eta = cp.Variable()
-    AW = A @ W
-    AbarW = np.einsum("ijk,jl->ilk", Abar, W).reshape(n * n, p)
-    AhatW = AW + cp.reshape(AbarW @ dxi, (n, n), order="C")
-    M = cp.bmat([[W, AhatW], [AhatW.T, (1 - gamma) * W]])
+    # (20) after the congruence diag(L^-1, L^-1), W = L L^T: [[I, Y], [Y^T, (1 - gamma) I]] with
+    # Y = L^-1 Ahat L. The same set of (dxi, gamma), but W's condition number (1e4-4e5 on the
+    # orbits here) leaves the LMI: Clarabel then solves to "optimal" and gives the same step on
+    # 1 or 2 threads and with either factorization, where in W's coordinates it stopped
+    # "inaccurate" and the steps differed by 1e-3 in gamma (measured on the hard case's first SDP)
+    L = np.linalg.cholesky(W)
+    Y0 = sla.solve_triangular(L, A @ L, lower=True)
+    Ybar = sla.solve_triangular(L, np.einsum("ijk,jl->ilk", Abar, L).reshape(n, n * p),
+                                lower=True).reshape(n * n, p)
+    Y = Y0 + cp.reshape(Ybar @ dxi, (n, n), order="C")
+    I = np.eye(n)
+    M = cp.bmat([[I, Y], [Y.T, (1 - gamma) * I]])
     Ms = (M + M.T) / 2
     # (21) by the Schur complement is |dxi|^2 <= eta: a second-order cone (a 276x276 PSD block
     # would say the same at far greater cost)
@@ -315,17 +325,19 @@ def dxi_block(A, Abar, W, w, eta_max, margin=D.margin, solver="CLARABEL", decoup
 def solve_sdp(prob, value, what, solver="CLARABEL"):
     """Solve ``prob`` with the first solver that succeeds; (seconds, status).
 
-    Clarabel with its faer (dense-friendly) factorization: 1.7x faster here than the default
-    QDLDL on these small but dense KKT systems; then default Clarabel; SCS (first-order) last.
-    Success: an optimal (or optimal-inaccurate) status and a value for ``value``. Every SDP of
-    the BMI steps goes through here.
+    Clarabel with its faer factorization on **one thread**: on these small, dense KKT systems
+    faer's threads cost more than they give (the hard case's first SDP, 2 cores: 2.3 s on one
+    thread, 5.1 s on two); then QDLDL; SCS (first-order) last. Success: an optimal (or
+    optimal-inaccurate) status and a value for ``value``. Every SDP of the BMI steps goes
+    through here.
 
     Raises
     ------
     BMIError
         Naming ``what`` and each solver's status or error, if none succeeds.
     """
-    attempts = [(solver, {"direct_solve_method": "faer"}), (solver, {}),
+    attempts = [(solver, {"direct_solve_method": "faer", "max_threads": 1}),
+                (solver, {"direct_solve_method": "qdldl"}),
                 ("SCS", {"eps": 1e-7, "max_iters": 20000})]
     errors = []
     t0 = time.perf_counter()
