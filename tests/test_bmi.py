@@ -165,3 +165,31 @@ def test_checkpoint_of_another_orbit_is_not_resumed(tmp_path):
     assert any("another orbit" in m for m in messages)
     np.testing.assert_array_equal(again.xi[0], xi0())  # started over from xi0
     assert again.orbit == "orbit-b" and again.rho[0] == pytest.approx(1.2)
+
+
+@pytest.mark.parametrize("other", [{"direct_solve_method": "qdldl"},
+                                   {"direct_solve_method": "faer", "max_threads": 2}])
+def test_the_dxi_block_does_not_depend_on_the_factorization_or_threads(monkeypatch, other):
+    """A hard case's shape (rho 6, eigenvalues spread over six decades, so W's condition number
+    is 6e4): the dxi-block's SDP gives the same certificate and predicted rho with QDLDL or two
+    faer threads as with the default (faer, one thread). Posed in W's own coordinates (before
+    the congruence by its Cholesky factor) gamma moved by 5e-7 and rho by 5e-8 here."""
+    import walkbmi.bmi.step as st
+
+    rng = np.random.default_rng(3)
+    n, p = 21, 275
+    V = rng.normal(size=(n, n))
+    A, Abar = st.balance(V @ np.diag(6.0 * np.logspace(0, -6, n)) @ np.linalg.inv(V),
+                         rng.normal(size=(n, n, p)) * 0.05)
+    W, _ = st.lyapunov_W(A)
+    assert np.linalg.cond(W) > 1e4
+
+    def solve(attempts):
+        monkeypatch.setattr(st, "SDP_ATTEMPTS", attempts)
+        dxi, gamma, eta, _, status = st.dxi_block(A, Abar, W, w=1000.0, eta_max=1.0)
+        assert status == "optimal"
+        return gamma, eta, np.abs(np.linalg.eigvals(A + Abar @ dxi)).max()
+
+    ref = solve(st.SDP_ATTEMPTS[:1])
+    got = solve([("CLARABEL", other)])
+    assert got == pytest.approx(ref, rel=0, abs=1e-8)

@@ -322,12 +322,19 @@ def dxi_block(A, Abar, W, w, eta_max, margin=D.margin, solver="CLARABEL", decoup
     return np.asarray(dxi.value), float(gamma.value), float(eta.value), seconds, status
 
 
+#: the solvers :func:`solve_sdp` tries, in order, with their options
+SDP_ATTEMPTS = [("CLARABEL", {"direct_solve_method": "faer", "max_threads": 1}),
+                ("CLARABEL", {"direct_solve_method": "qdldl"}),
+                ("SCS", {"eps": 1e-7, "max_iters": 20000})]
+
+
 def solve_sdp(prob, value, what, solver="CLARABEL"):
     """Solve ``prob`` with the first solver that succeeds; (seconds, status).
 
-    Clarabel with its faer factorization on **one thread**: on these small, dense KKT systems
-    faer's threads cost more than they give (the hard case's first SDP, 2 cores: 2.3 s on one
-    thread, 5.1 s on two); then QDLDL; SCS (first-order) last. Success: an optimal (or
+    The solvers are :data:`SDP_ATTEMPTS` (``solver`` in place of Clarabel's name): Clarabel with
+    its faer factorization on **one thread**, since on these small, dense KKT systems faer's
+    threads cost more than they give (the hard case's first SDP, 2 cores: 2.3 s on one thread,
+    5.1 s on two); then QDLDL; SCS (first-order) last. Success: an optimal (or
     optimal-inaccurate) status and a value for ``value``. Every SDP of the BMI steps goes
     through here.
 
@@ -336,9 +343,8 @@ def solve_sdp(prob, value, what, solver="CLARABEL"):
     BMIError
         Naming ``what`` and each solver's status or error, if none succeeds.
     """
-    attempts = [(solver, {"direct_solve_method": "faer", "max_threads": 1}),
-                (solver, {"direct_solve_method": "qdldl"}),
-                ("SCS", {"eps": 1e-7, "max_iters": 20000})]
+    attempts = [(solver if name == "CLARABEL" else name, options)
+                for name, options in SDP_ATTEMPTS]
     errors = []
     t0 = time.perf_counter()
     for name, options in attempts:
