@@ -77,9 +77,11 @@ def walks(orbit):
                     "push_real": Disturbance(pushes=(Push(1, 3, 0.03, (0.3, 0.0, 0.0)),))
                     }.items():
         # the reference at rtol 1e-12: at its default 1e-10 it is itself 1.7e-6 from the
-        # 1e-12 walk (measured), where the fast rollout is 3-4e-9 from it
-        ref = cl.hybrid.simulate(x0, cl.controller(xi), n_steps=3, disturbance=d,
-                                 samples_per_phase=30, bilateral=True, rtol=1e-12, atol=1e-12)
+        # 1e-12 walk (measured), where the fast rollout is 3-4e-9 from it. The zero push is
+        # compared with the undisturbed fast walk only: no reference (35 s) for it
+        ref = None if name == "push" else cl.hybrid.simulate(
+            x0, cl.controller(xi), n_steps=3, disturbance=d, samples_per_phase=30,
+            bilateral=True, rtol=1e-12, atol=1e-12)
         fast = rollout.simulate(x0, xi, n_steps=3, disturbance=d, bilateral=True)
         out[name] = (d, ref, fast)
     out["flat"] = rollout.simulate(x0, xi, n_steps=3, bilateral=True)

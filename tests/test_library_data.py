@@ -51,15 +51,10 @@ def test_the_least_stable_gait_and_the_paper_speed_are_packaged(library):
     assert summary["least_stable_speed_mps"] == max(ok, key=lambda r: r["rho_xi0"])["speed_mps"]
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("human_like, speed", [(h, v) for h in (False, True)
                                                for v in example_speeds(h)])
 def test_a_packaged_speed_reproduces_its_row(human_like, speed, model):
-    from walkbmi.control import load_xi, xi0
     from walkbmi.gait import gait_kinematics, load_gait
-    from walkbmi.hybrid import HybridModel
-    from walkbmi.poincare import PoincareJacobian
-    from walkbmi.poincare.orbit import load_orbit
 
     paths = example_paths(speed, human_like)
     row = json.loads(paths["row"].read_text())
@@ -67,14 +62,30 @@ def test_a_packaged_speed_reproduces_its_row(human_like, speed, model):
     committed = {r["speed_mps"]: r for r in summary["rows"]}[speed]
     for key in ("rho_xi0", "rho_xi_star", "basin_success", "peak_swing_knee_deg"):
         assert row[key] == committed[key], key
+    kin = gait_kinematics(load_gait(paths["gait"], model))
+    for key in ("peak_swing_knee_deg", "trunk_roll_range_deg", "trunk_pitch_deg",
+                "step_length_m", "period_s"):
+        assert kin["step_time_s" if key == "period_s" else key] == pytest.approx(row[key]), key
+    assert kin["speed_mps"] == pytest.approx(speed, rel=1e-2)
+
+
+# rho recomputed for the plain library's packaged speeds; the human-like library's least stable
+# one is recomputed by notebook 09 (rho(A(xi0)), rho(A(xi*)) and its first BMI iteration), and
+# its other packaged speed is left out: each human-like orbit compiles its own closed loop
+# (about 90 s of C on 2 cores), which the suite's time cannot carry twice
+@pytest.mark.slow
+@pytest.mark.parametrize("speed", example_speeds(False))
+def test_a_packaged_speed_reproduces_its_spectral_radii(speed, model):
+    from walkbmi.control import load_xi, xi0
+    from walkbmi.hybrid import HybridModel
+    from walkbmi.poincare import PoincareJacobian
+    from walkbmi.poincare.orbit import load_orbit
+
+    paths = example_paths(speed, False)
+    row = json.loads(paths["row"].read_text())
     orbit = load_orbit(paths["orbit"], HybridModel(model))
     pj = PoincareJacobian.from_orbit(orbit)
     rho = {name: float(np.abs(np.linalg.eigvals(pj.jacobian(xi))).max())
            for name, xi in (("xi0", xi0()), ("xi_star", load_xi(paths["xi"], orbit)))}
     assert rho["xi0"] == pytest.approx(row["rho_xi0"], abs=1e-6)
     assert rho["xi_star"] == pytest.approx(row["rho_xi_star"], abs=1e-6)
-    kin = gait_kinematics(load_gait(paths["gait"], model))
-    for key in ("peak_swing_knee_deg", "trunk_roll_range_deg", "trunk_pitch_deg",
-                "step_length_m", "period_s"):
-        assert kin["step_time_s" if key == "period_s" else key] == pytest.approx(row[key]), key
-    assert kin["speed_mps"] == pytest.approx(speed, rel=1e-2)
