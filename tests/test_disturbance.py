@@ -62,7 +62,8 @@ def test_disturbance_arithmetic_and_errors(hybrid):
 
 @pytest.fixture(scope="module")
 def walks(orbit):
-    """Three-step walks of xi* under one terrain and one push, with both simulators."""
+    """Three-step walks of xi*: on tiles with a push (both simulators), under a zero push and
+    undisturbed (the fast rollout)."""
     from walkbmi.control.rollout import Rollout
     from walkbmi.control.xifile import default_xi_path, load_xi
     from walkbmi.validation import orbit_start
@@ -72,9 +73,10 @@ def walks(orbit):
     x0 = orbit_start(orbit)
     rollout = Rollout(cl)
     out = {}
-    for name, d in {"terrain": Disturbance(tile_heights=(0.002, -0.001, 0.0)),
+    # one walk on tiles with a push in it (each reference walk costs 35 s)
+    for name, d in {"disturbed": Disturbance(tile_heights=(0.002, -0.001, 0.0),
+                                             pushes=(Push(1, 3, 0.03, (0.3, 0.0, 0.0)),)),
                     "push": Disturbance(pushes=(Push(1, 3, 0.03, (0.0, 0.0, 0.0)),)),
-                    "push_real": Disturbance(pushes=(Push(1, 3, 0.03, (0.3, 0.0, 0.0)),))
                     }.items():
         # the reference at rtol 1e-12: at its default 1e-10 it is itself 1.7e-6 from the
         # 1e-12 walk (measured), where the fast rollout is 3-4e-9 from it. The zero push is
@@ -89,7 +91,7 @@ def walks(orbit):
 
 
 def test_heel_strikes_on_the_tile_and_the_next_step_starts_on_it(walks, model):
-    d, ref, fast = walks["terrain"]
+    d, ref, fast = walks["disturbed"]
     for traj in (ref, fast):
         assert traj.status == "completed"
         strikes = [e for e in traj.events if e.kind == "swing-heel strike"]
@@ -102,14 +104,13 @@ def test_heel_strikes_on_the_tile_and_the_next_step_starts_on_it(walks, model):
 
 
 def test_both_simulators_agree_on_disturbed_walks(walks):
-    for name in ("terrain", "push_real"):
-        _, ref, fast = walks[name]
-        assert ref.status == fast.status == "completed", name
-        assert [s.phase for s in ref.segments] == [s.phase for s in fast.segments]
-        np.testing.assert_allclose(fast.final_state(), ref.final_state(), atol=1e-7)
-        for a, b in zip(ref.events, fast.events):
-            assert a.t == pytest.approx(b.t, abs=1e-7)
-    _, ref, fast = walks["push_real"]
+    _, ref, fast = walks["disturbed"]
+    assert ref.status == fast.status == "completed"
+    assert [s.phase for s in ref.segments] == [s.phase for s in fast.segments]
+    np.testing.assert_allclose(fast.final_state(), ref.final_state(), atol=1e-7)
+    assert len(ref.events) == len(fast.events) > 0
+    for a, b in zip(ref.events, fast.events):
+        assert a.t == pytest.approx(b.t, abs=1e-7)
     assert len(ref.pushes) == len(fast.pushes) == 1
     for traj in (ref, fast):   # the push lands on its instant, and splits its phase in two
         p = traj.pushes[0]
