@@ -150,6 +150,11 @@ def test_relabel_twice_is_identity(model, domains, rng):
 
 
 def _swing_domains(model):
+    """The three domains on the swing foot, evaluated by CasADi's VM: compiling their dynamics
+    (used once here) took 24 s."""
+    from walkbmi.model import BipedModel
+
+    model = BipedModel(model.data_path, compile=False)
     return {1: Domain(1, "sw heel", (ContactRows("sw_h"),), model),
             2: Domain(2, "sw flat", (ContactRows("sw_h"), ContactRows("sw_foot_rotation")), model),
             3: Domain(3, "sw toes", (ContactRows("sw_lt"), ContactRows("sw_rt", (1, 2))), model)}
