@@ -292,7 +292,7 @@ def dxi_block(A, Abar, W, w, eta_max, margin=D.margin, solver="CLARABEL", decoup
     # Y = L^-1 Ahat L. The same set of (dxi, gamma), but W's condition number (1e4-4e5 on the
     # orbits here) leaves the LMI: Clarabel then solves to "optimal" and gives the same step on
     # 1 or 2 threads and with either factorization, where in W's coordinates it stopped
-    # "inaccurate" and the steps differed by 1e-3 in gamma (measured on the hard case's first SDP)
+    # "inaccurate" and the steps differed by 5e-4 of gamma (measured on the hard case's first SDP)
     L = np.linalg.cholesky(W)
     Y0 = sla.solve_triangular(L, A @ L, lower=True)
     Ybar = sla.solve_triangular(L, np.einsum("ijk,jl->ilk", Abar, L).reshape(n, n * p),
