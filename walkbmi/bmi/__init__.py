@@ -14,12 +14,12 @@ from walkbmi.bmi.robust import (OBJECTIVES, RobustStepResult, certified_bound, c
                                 check_objective, h2_certificate, hinf_certificate, performance_matrix,
                                 robust_step)
 from walkbmi.bmi.settings import BMI_DEFAULTS, BMISettings
-from walkbmi.bmi.step import BMIError, StepResult, balance, bmi_step, lyapunov_W
+from walkbmi.bmi.step import BMIError, StepResult, balance, bmi_step, lyapunov_lmi, lyapunov_W
 
 __all__ = ["BMIError", "BMIHistory", "BMISettings", "BMI_DEFAULTS", "OBJECTIVES",
            "RobustStepResult", "StepResult", "balance", "bmi_step", "certified_bound",
            "certify",
            "check_objective", "conditioning", "frequency_gain", "gain_deviation", "h2_certificate",
            "h2_norm",
-           "hinf_certificate", "hinf_norm", "lyapunov_W", "performance_matrix",
+           "hinf_certificate", "hinf_norm", "lyapunov_W", "lyapunov_lmi", "performance_matrix",
            "relative_gains", "robust_step", "run_bmi", "theorem1_check"]

@@ -36,7 +36,8 @@ The step alternates, as :func:`walkbmi.bmi.step.bmi_step` does:
 * dxi-block (P fixed): the SDP ``min gamma^2 / gamma_0^2 + eta / w [+ mu |c + L dxi|^2]`` with
   the lemma's LMI, the trust region ``|dxi|^2 <= eta <= eta_max``, the conditioning cones of
   :mod:`walkbmi.bmi.conditioning` and **the paper's Lyapunov condition** (20) with the
-  W-block's W: ``[[W, Ahat W], [., r^2 W]] >= 0`` for ``r = max(rho_bound, rho(A) + delta)``,
+  W-block's W: ``[[W, Ahat W], [., r^2 W]] >= 0`` (:func:`walkbmi.bmi.step.lyapunov_lmi`) for
+  ``r = max(rho_bound, rho(A) + delta)``,
   i.e. the first-order model's spectral radius stays within the bound, or, above it, does not
   grow (beyond ``delta``). ``gamma_0`` is the start's certified bound (the cost is relative).
 
@@ -59,7 +60,7 @@ import scipy.linalg as sla
 from walkbmi.bmi.norms import h2_norm, hinf_norm
 from walkbmi.bmi.settings import BMI_DEFAULTS as D
 from walkbmi.bmi.step import (BMIError, _decoupling_cones, balance_scale,
-                              compress_least_squares, lyapunov_W, solve_sdp)
+                              compress_least_squares, lyapunov_W, lyapunov_lmi, solve_sdp)
 
 #: the objectives of :func:`walkbmi.bmi.run_bmi` and ``walkbmi bmi --objective``
 OBJECTIVES = ("rho", "hinf", "h2")
@@ -385,9 +386,7 @@ def _dxi_block(objective, A, Abar, B, Bbar, C, P, W, r, w, eta_max, bound0, marg
         L = np.linalg.cholesky(P).T  # P = L^T L: trace(Bhat^T P Bhat) = |L Bhat|_F^2
         M = cp.bmat([[P - C.T @ C, PA.T], [PA, P]])
         cons += [_sym(M) >> margin * np.eye(2 * n), cp.sum_squares(L @ Bhat) <= nu]
-    AW = Ahat @ W
-    R = cp.bmat([[W, AW], [AW.T, r ** 2 * W]])  # the Lyapunov condition (20), rho <= r
-    cons.append(_sym(R) >> margin * np.eye(2 * n))
+    cons.append(lyapunov_lmi(A, Abar, W, dxi, r ** 2, margin))  # (20): rho <= r
     if decoupling:
         cons += _decoupling_cones(dxi, decoupling, kappa)
     cost = nu / bound0 ** 2 + eta / w

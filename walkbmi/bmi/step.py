@@ -272,6 +272,57 @@ def _decoupling_cones(dxi, decoupling, kappa):
     return cons
 
 
+def lyapunov_lmi(A, Abar, W, dxi, scale, margin=D.margin):
+    """The Lyapunov condition (20) for fixed W as a cvxpy constraint, affine in ``dxi``.
+
+    ``[[W, Ahat W], [*, scale W]] >= 0`` is posed after the congruence ``diag(L^-1, L^-1)``,
+    ``W = L L^T``: ``[[I, Y], [Y^T, scale I]] >= margin I`` with ``Y = L^-1 Ahat L``. The same
+    set of (dxi, scale), without W's condition number (1e4-4e5 on the orbits here): Clarabel
+    then solves to "optimal" and gives the same step on 1 or 2 threads and with either
+    factorization, where in W's coordinates it stopped "inaccurate" and the steps differed by
+    5e-4 of gamma (measured on the human-like hard case's first SDP).
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    Abar : ndarray, shape (n, n, p)
+        ``Ahat = A + Abar @ dxi``.
+    W : ndarray, shape (n, n)
+        Symmetric positive definite (:func:`lyapunov_W`).
+    dxi : cvxpy.Variable, shape (p,)
+    scale : cvxpy expression or float
+        ``1 - gamma`` (the rho objective) or ``r^2`` (a bound rho <= r).
+    margin : float
+        Strictness of the inequality.
+
+    Returns
+    -------
+    cvxpy.Constraint
+
+    Examples
+    --------
+    >>> import cvxpy as cp
+    >>> from walkbmi.bmi import lyapunov_lmi
+    >>> dxi = cp.Variable(1)
+    >>> Abar = np.zeros((1, 1, 1)); Abar[0, 0, 0] = 1.0
+    >>> prob = cp.Problem(cp.Minimize(dxi[0]), [lyapunov_lmi(np.eye(1), Abar, np.eye(1), dxi,
+    ...                                                       0.25, 0.0)])
+    >>> round(prob.solve(solver="CLARABEL"), 4)          # |1 + dxi| <= 0.5
+    -1.5
+    """
+    import cvxpy as cp
+
+    n, _, p = Abar.shape
+    L = np.linalg.cholesky(W)
+    Y0 = sla.solve_triangular(L, A @ L, lower=True)
+    Ybar = sla.solve_triangular(L, np.einsum("ijk,jl->ilk", Abar, L).reshape(n, n * p),
+                                lower=True).reshape(n * n, p)
+    Y = Y0 + cp.reshape(Ybar @ dxi, (n, n), order="C")
+    I = np.eye(n)
+    M = cp.bmat([[I, Y], [Y.T, scale * I]])
+    return (M + M.T) / 2 >> margin * np.eye(2 * n)
+
+
 def dxi_block(A, Abar, W, w, eta_max, margin=D.margin, solver="CLARABEL", decoupling=None,
               kappa=D.kappa, gains=None, mu=D.mu, contact=None,
               contact_rows=D.admissibility_rows, gamma_floor=None):
@@ -288,23 +339,10 @@ def dxi_block(A, Abar, W, w, eta_max, margin=D.margin, solver="CLARABEL", decoup
     dxi = cp.Variable(p)
     gamma = cp.Variable()
     eta = cp.Variable()
-    # (20) after the congruence diag(L^-1, L^-1), W = L L^T: [[I, Y], [Y^T, (1 - gamma) I]] with
-    # Y = L^-1 Ahat L. The same set of (dxi, gamma), but W's condition number (1e4-4e5 on the
-    # orbits here) leaves the LMI: Clarabel then solves to "optimal" and gives the same step on
-    # 1 or 2 threads and with either factorization, where in W's coordinates it stopped
-    # "inaccurate" and the steps differed by 5e-4 of gamma (measured on the hard case's first SDP)
-    L = np.linalg.cholesky(W)
-    Y0 = sla.solve_triangular(L, A @ L, lower=True)
-    Ybar = sla.solve_triangular(L, np.einsum("ijk,jl->ilk", Abar, L).reshape(n, n * p),
-                                lower=True).reshape(n * n, p)
-    Y = Y0 + cp.reshape(Ybar @ dxi, (n, n), order="C")
-    I = np.eye(n)
-    M = cp.bmat([[I, Y], [Y.T, (1 - gamma) * I]])
-    Ms = (M + M.T) / 2
     # (21) by the Schur complement is |dxi|^2 <= eta: a second-order cone (a 276x276 PSD block
     # would say the same at far greater cost)
-    cons = [Ms >> margin * np.eye(2 * n), cp.sum_squares(dxi) <= eta, eta <= eta_max,
-            gamma <= 1]
+    cons = [lyapunov_lmi(A, Abar, W, dxi, 1 - gamma, margin), cp.sum_squares(dxi) <= eta,
+            eta <= eta_max, gamma <= 1]
     if decoupling:
         cons += _decoupling_cones(dxi, decoupling, kappa)
     objective = -gamma + eta / w  # (19) divided by w: better scaled
