@@ -335,8 +335,7 @@ def dxi_block(A, Abar, W, w, eta_max, margin=D.margin, solver="CLARABEL", decoup
     ``gamma`` at least that (the start's), so admissibility is not bought with rho."""
     import cvxpy as cp
 
-    n, _, p = Abar.shape
-    dxi = cp.Variable(p)
+    dxi = cp.Variable(Abar.shape[2])
     gamma = cp.Variable()
     eta = cp.Variable()
     # (21) by the Schur complement is |dxi|^2 <= eta: a second-order cone (a 276x276 PSD block
