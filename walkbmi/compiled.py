@@ -54,6 +54,13 @@ def _compiler() -> str | None:
     return os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
 
 
+#: The C compiler's flags (besides ``-shared -fPIC``). CasADi's generated code is one long
+#: straight-line function per output block (about 1 MB of C for a closed-loop phase); at -O1,
+#: GCC 12 spends a third of its time in temporary-expression replacement and the dominator
+#: optimizations, which do not make that code faster (measured by ``bench/bench_compile.py``:
+#: compile 0.65-0.7x of plain -O1, the same or faster calls, bit-identical results).
+FLAGS = ("-O1", "-fno-tree-ter", "-fno-tree-dominator-opts")
+
 #: C compiles of this process: how many and the seconds spent (:func:`compile_stats`)
 _STATS = {"functions": 0, "seconds": 0.0}
 _LOCK = threading.Lock()
@@ -78,7 +85,7 @@ def compile_stats() -> dict:
     return dict(_STATS)
 
 
-def compile_library(fn: ca.Function, flags=("-O1",)) -> Path | None:
+def compile_library(fn: ca.Function, flags=FLAGS, links=()) -> Path | None:
     """Generate C for ``fn`` and compile it to a cached shared library.
 
     The library's name holds a hash of the C source, the flags and the compiler, so each
@@ -91,6 +98,9 @@ def compile_library(fn: ca.Function, flags=("-O1",)) -> Path | None:
         The function to compile.
     flags : sequence of str
         Compiler flags (besides ``-shared -fPIC``).
+    links : sequence of Path
+        Shared libraries ``fn``'s C calls into (its external functions,
+        :meth:`walkbmi.control.ClosedLoop.rhs_casadi`), linked by their absolute paths.
 
     Returns
     -------
@@ -109,23 +119,30 @@ def compile_library(fn: ca.Function, flags=("-O1",)) -> Path | None:
     cc = _compiler()
     if cc is None:
         return None
-    source, lib = _source_and_library(fn, flags, cc)
-    return lib if lib.exists() else _build(fn.name(), source, lib, flags, cc)
+    links = _absolute(links)
+    source, lib = _source_and_library(fn, flags, cc, links)
+    return lib if lib.exists() else _build(fn.name(), source, lib, flags, cc, links)
 
 
-def _source_and_library(fn: ca.Function, flags, cc: str) -> tuple:
-    """The C source of ``fn`` and the cache path its library has (a hash of source, flags and
-    compiler in the name)."""
+def _absolute(links) -> tuple:
+    return tuple(str(Path(link).resolve()) for link in links)
+
+
+def _source_and_library(fn: ca.Function, flags, cc: str, links=()) -> tuple:
+    """The C source of ``fn`` and the cache path its library has (a hash of source, flags,
+    compiler and linked libraries in the name)."""
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
         cg.add(fn)
         cg.generate(tmp + os.sep)
         source = (Path(tmp) / f"{fn.name()}.c").read_text()
-    key = hashlib.sha256((source + " ".join(flags) + cc).encode()).hexdigest()[:16]
+    text = source + " ".join(flags) + cc + " ".join(links)
+    key = hashlib.sha256(text.encode()).hexdigest()[:16]
     return source, cache_dir() / f"{fn.name()}_{key}.so"
 
 
-def _build(name: str, source: str, lib: Path, flags, cc: str, timed: bool = True) -> Path | None:
+def _build(name: str, source: str, lib: Path, flags, cc: str, links=(),
+           timed: bool = True) -> Path | None:
     """Compile ``source`` to ``lib`` (None, with a warning, if the compiler fails); ``timed``
     adds its seconds to :func:`compile_stats` (a parallel batch adds its wall time instead).
 
@@ -134,7 +151,7 @@ def _build(name: str, source: str, lib: Path, flags, cc: str, timed: bool = True
     with _build_lock(lib):
         if lib.exists():  # built by another process while this one waited
             return lib
-        return _compile(name, source, lib, flags, cc, timed)
+        return _compile(name, source, lib, flags, cc, links, timed)
 
 
 @contextmanager
@@ -153,13 +170,14 @@ def _build_lock(lib: Path):
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
-def _compile(name: str, source: str, lib: Path, flags, cc: str, timed: bool) -> Path | None:
+def _compile(name: str, source: str, lib: Path, flags, cc: str, links,
+             timed: bool) -> Path | None:
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp) / f"{name}.c"
         src.write_text(source)
         out = Path(tmp) / "out.so"
         t0 = time.perf_counter()
-        proc = subprocess.run([cc, *flags, "-shared", "-fPIC", str(src), "-o", str(out)],
+        proc = subprocess.run([cc, *flags, "-shared", "-fPIC", str(src), *links, "-o", str(out)],
                               capture_output=True, text=True)
         with _LOCK:
             _STATS["functions"] += 1
@@ -172,7 +190,7 @@ def _compile(name: str, source: str, lib: Path, flags, cc: str, timed: bool) -> 
     return lib
 
 
-def compile_all(fns, compile: bool = True, flags=("-O1",)) -> list:
+def compile_all(fns, compile: bool = True, flags=FLAGS, links=()) -> list:
     """:class:`CompiledFunction` of each of ``fns``, the missing libraries compiled in parallel.
 
     The C compiler runs as a separate process per function, so a stage that needs several
@@ -187,6 +205,8 @@ def compile_all(fns, compile: bool = True, flags=("-O1",)) -> list:
         False: CasADi's VM for all (as :class:`CompiledFunction`).
     flags : sequence of str
         Compiler flags (besides ``-shared -fPIC``).
+    links : sequence of Path
+        Shared libraries that the functions' C calls into (as :func:`compile_library`'s).
 
     Returns
     -------
@@ -209,13 +229,14 @@ def compile_all(fns, compile: bool = True, flags=("-O1",)) -> list:
     cc = _compiler() if compile else None
     if cc is None:
         return [CompiledFunction(fn, compile=compile) for fn in fns]
-    found = [_source_and_library(fn, flags, cc) for fn in fns]
+    links = _absolute(links)
+    found = [_source_and_library(fn, flags, cc, links) for fn in fns]
     todo = [(fn.name(), source, lib) for fn, (source, lib) in zip(fns, found)
             if not lib.exists()]
     t0 = time.perf_counter()
     with ThreadPoolExecutor(max_workers=max(1, min(len(todo), os.cpu_count() or 1))) as pool:
         built = dict(zip((lib for _, _, lib in todo),
-                         pool.map(lambda t: _build(*t, flags, cc, timed=False), todo)))
+                         pool.map(lambda t: _build(*t, flags, cc, links, timed=False), todo)))
     if todo:
         with _LOCK:
             _STATS["seconds"] += time.perf_counter() - t0
@@ -244,6 +265,8 @@ class CompiledFunction:
     ----------
     compiled : bool
         Whether calls go through compiled C (False: CasADi's VM).
+    library : Path or None
+        The shared library (None with CasADi's VM).
 
     Raises
     ------
@@ -274,6 +297,7 @@ class CompiledFunction:
         self._out_dense = [fn.sparsity_out(i).is_dense() for i in range(fn.n_out())]
         lib = library if library is not None else (compile_library(fn) if compile else None)
         self.compiled = lib is not None
+        self.library = lib
         if not self.compiled:
             return
         self._lib = ctypes.CDLL(str(lib))

@@ -39,7 +39,6 @@ import casadi as ca
 import numpy as np
 
 from walkbmi.compiled import CompiledFunction, compile_all
-from walkbmi.control.desired import DesiredEvolution
 from walkbmi.control.params import check_xi
 from walkbmi.control.phasing import THETA_INDEX
 from walkbmi.coordinates import N_Q
@@ -80,62 +79,6 @@ def _cooper_verner():
                   (301 + 53 * s) / 72, (28 - 28 * s) / 45, (49 - 7 * s) / 18]
     b = np.array([1 / 20, 0, 0, 0, 0, 0, 0, 49 / 180, 16 / 45, 49 / 180, 1 / 20])
     return A, b
-
-
-class _SymbolicPiece:
-    """One Chebyshev piece of a :class:`PiecewiseChebyshev` with symbolic coefficients: called
-    like it (``piece(th, order)``), so :class:`ClosedLoop` builds its controllers on it."""
-
-    def __init__(self, name, degree, dim, orders):
-        self.lo, self.hi = ca.SX.sym(f"{name}_lo"), ca.SX.sym(f"{name}_hi")
-        self.c = {o: ca.SX.sym(f"{name}_c{o}", degree + 1, dim) for o in orders}
-        self.dim = dim
-
-    def symbols(self):
-        return [self.lo, self.hi, *(ca.vec(self.c[o]) for o in sorted(self.c))]
-
-    def __call__(self, th, order=0):
-        c = self.c[order]
-        s = (2 * th - (self.lo + self.hi)) / (self.hi - self.lo)
-        b1 = b2 = ca.SX.zeros(self.dim, 1)
-        for k in range(c.shape[0] - 1, 0, -1):  # Clenshaw, as PiecewiseChebyshev
-            b1, b2 = 2 * s * b1 - b2 + c[k, :].T, b1
-        return s * b1 - b2 + c[0, :].T
-
-    @staticmethod
-    def values(pw, k, orders):
-        """The numbers for the symbols of piece ``k`` of ``pw`` (derivative series scaled)."""
-        a, b = pw.breaks[k], pw.breaks[k + 1]
-        out = [np.array([a, b])]
-        for o in sorted(orders):
-            c = pw.coefs[k]
-            if o:
-                c = np.polynomial.chebyshev.chebder(c, o, axis=0) * (2 / (b - a)) ** o
-            padded = np.zeros_like(pw.coefs[k])
-            padded[:c.shape[0]] = c
-            out.append(padded.ravel(order="F"))
-        return np.concatenate(out)
-
-
-def _piece_closed_loop(cl, i):
-    """Phase i's closed loop on one piece: ``(f SX in (x, xi, p), p SX, [p values per piece])``."""
-    d = cl.desired
-    degree = d.q_d[i].coefs.shape[1] - 1
-    q_d = _SymbolicPiece("q_d", degree, d.q_d[i].dim, (0, 1, 2))
-    rate = _SymbolicPiece("rate", degree, 1, (0,))
-    u_ankle = _SymbolicPiece("u_ankle", degree, 1, (0,))
-    one = DesiredEvolution({j: q_d for j in (1, 2, 3)}, {j: rate for j in (1, 2, 3)}, u_ankle)
-    syms = q_d.symbols() + (rate.symbols() + u_ankle.symbols() if i == 2 else [])
-    values = []
-    for k in range(len(d.q_d[i].breaks) - 1):
-        parts = [_SymbolicPiece.values(d.q_d[i], k, (0, 1, 2))]
-        if i == 2:
-            parts += [_SymbolicPiece.values(d.theta_rate[i], k, (0,)),
-                      _SymbolicPiece.values(d.u_ankle, k, (0,))]
-        values.append(np.concatenate(parts))
-    f = ca.Function("f", [cl.x_sx, cl.xi_sx, ca.vertcat(*syms)],
-                    [cl.sx_closed_loop_for(i, one)])
-    return f, values
 
 
 class Rollout:
@@ -195,9 +138,10 @@ class Rollout:
         evolution; ``x_mid`` is the state at ``s + h/2``, ``dt_mid`` its time from the start."""
         cl, m = self.cl, self.model
         A, b = _cooper_verner()
-        out = {}
+        out, links = {}, set()
         for i in (1, 2, 3):
-            f, _ = self._pieces[i]
+            f, linked = cl.rhs_casadi(i)  # compiled once, called by the stepper's C
+            links.update(linked)
             guard = self.hybrid.guards[i]
             gdot = ca.Function("gdot", [cl.x_sx],
                                [ca.jtimes(guard.surface, m.q_sx, m.qd_sx)])
@@ -224,11 +168,8 @@ class Rollout:
             out[i] = ca.Function(f"rk8_{i}_{m.hash}_{cl.structure_hash}", [x, xi, p, h, w],
                                  [xn, dt, guard.sx(xn), gdot(xn),
                                   self.hybrid.fall_margins[i].sx(xn), mid[0], mid[1]])
-        return dict(zip(out, compile_all(out.values(), compile=m._compile)))  # in parallel
-
-    @cached_property
-    def _pieces(self):
-        return {i: _piece_closed_loop(self.cl, i) for i in (1, 2, 3)}
+        return dict(zip(out, compile_all(out.values(), compile=m._compile,
+                                         links=sorted(links))))  # in parallel
 
     @cached_property
     def _rk4_steppers(self):
@@ -399,26 +340,10 @@ class Rollout:
         bad = np.flatnonzero(fm.values(x) - offsets < 0)
         return fm.names[bad[0]] if bad.size else "fall margin negative"
 
-    @cached_property
-    def _forces(self):
-        """Per phase, compiled ``(x, xi) -> (Gamma_i(x, xi), lam(x, Gamma_i))``: a sample's
-        inputs and contact forces in one call (the same SX as the controller's and the
-        domain's; the fit's parameters ``cl.p_value`` bound)."""
-        cl, m = self.cl, self.model
-        out = {}
-        for i in (1, 2, 3):
-            _, _, u, _, lam = self.hybrid.domains[i].sx_dynamics()
-            gamma = cl.sx_control(i)
-            out[i] = ca.Function(f"forces_{i}_{m.hash}_{cl.structure_hash}",
-                                 [cl.x_sx, cl.xi_sx, cl.p_sx],
-                                 [gamma, ca.substitute(lam, u, gamma)])
-        compiled = dict(zip(out, compile_all(out.values(), compile=m._compile)))  # in parallel
-        return {i: (lambda x, xi, fn=compiled[i], p=cl.p_value: fn(x, xi, p)) for i in compiled}
-
     def _inputs_and_forces(self, seg, xi):
         """Inputs Gamma_i and contact forces at a segment's samples (for admissibility)."""
         if self.method == "rk8":
-            fn = self._forces[seg.phase]
+            fn = self.cl.control_and_forces(seg.phase)
             pairs = [fn(x, xi) for x in seg.x]
             seg.u = np.array([u for u, _ in pairs])
             seg.lam = np.array([lam for _, lam in pairs])
@@ -518,7 +443,7 @@ class _Phase:
         self.offset, self.fall_offsets, self.t_stop = guard_offset, fall_offsets, t_stop
         self.stepper = rollout._steppers[i]
         self.breaks = np.asarray(rollout.cl.desired.q_d[i].breaks, dtype=float)
-        self.piece_values = rollout._pieces[i][1]
+        self.piece_values = rollout.cl.pieces[i].values
         self.calls = 0
 
     # a step from the state (x, g, gd) with the piece k: returns the state record of its end

@@ -16,12 +16,16 @@ The closed loop ``f_cl,i(x, xi) = f_i(x) + g_i(x) Gamma_i(x, xi)`` is one CasADi
 ``(x, xi)``, so its Jacobians (variational equations) and mixed second derivatives (sensitivity)
 are exact by AD.
 
-The desired evolution enters that expression as a third symbol, its parameter vector ``p``
-(:meth:`walkbmi.control.DesiredEvolution.parameters`), not as constants: the generated C then
-depends only on the model, the fit's structure and the gains, so it compiles once per model and
-structure and every fit (both rounds of the orbit, every gait) reuses it. Each
-:class:`ClosedLoop` binds its own fit's ``p`` (:class:`BoundFunction`), so callers still call
-``rhs(i)(x, xi)``.
+The desired evolution enters that expression as a third symbol, not as constants. Symbolically
+(:meth:`ClosedLoop.sx_closed_loop`) it is the fit's whole parameter vector ``p``
+(:meth:`walkbmi.control.DesiredEvolution.parameters`); the compiled functions take one piece's
+coefficients instead (:mod:`walkbmi.control.pieces`), and :class:`PieceFunction` passes the piece
+that holds ``x``'s ``theta``. The generated C then depends only on the model, the structure and
+the gains: it compiles once per model and structure, every fit (both rounds of the orbit, every
+gait) reuses it, and one function per phase serves the controller, the contact forces
+(:meth:`ClosedLoop.control_and_outputs`, :meth:`ClosedLoop.control_and_forces`) and, compiled
+once, the closed loop that the rollout's integrator calls (:meth:`ClosedLoop.rhs`,
+:meth:`ClosedLoop.rhs_casadi`). Callers still call ``rhs(i)(x, xi)``.
 """
 from __future__ import annotations
 
@@ -36,6 +40,7 @@ from walkbmi.compiled import CompiledFunction, compile_all
 from walkbmi.control.desired import DesiredEvolution
 from walkbmi.control.params import ANKLE_INPUT, N_XI, check_xi, unpack
 from walkbmi.control.phasing import THETA_INDEX
+from walkbmi.control.pieces import PhasePieces
 from walkbmi.coordinates import N_Q, N_U
 
 
@@ -97,20 +102,24 @@ class GainSettings:
 _SHARED: dict = {}
 
 
-class BoundFunction:
-    """A compiled function of ``(x, xi, p)`` called as ``fn(x, xi)``, with ``p`` bound.
+class PieceFunction:
+    """A compiled function of ``(x, xi, p)``, ``p`` one piece of the desired evolution, called
+    as ``fn(x, xi)``: the piece holding ``x``'s ``theta`` is bound on each call.
 
     Parameters
     ----------
     function : walkbmi.compiled.CompiledFunction
         Of ``(x, xi, p)``; shared by the closed loops of one structure.
-    p : ndarray
-        The parameter vector of one fit.
+    pieces : walkbmi.control.pieces.PhasePieces
+        The fit's pieces of this phase.
+    outputs : tuple of int, optional
+        The outputs of ``function`` a call returns (default: all).
 
     Attributes
     ----------
     function : walkbmi.compiled.CompiledFunction
         The shared compiled function.
+    pieces : walkbmi.control.pieces.PhasePieces
     name : str
         Its name.
     compiled : bool
@@ -121,15 +130,15 @@ class BoundFunction:
     >>> from walkbmi.control import xi0
     >>> f = orbit.closed_loop.rhs(1)
     >>> (a,) = f(orbit.x_star, xi0())
-    >>> (b,) = f.function(orbit.x_star, xi0(), orbit.closed_loop.p_value)
+    >>> (b,) = f.function(orbit.x_star, xi0(), f.pieces.values_at(orbit.x_star))
     >>> bool(np.array_equal(a, b))
     True
     """
 
-    def __init__(self, function: CompiledFunction, p):
+    def __init__(self, function: CompiledFunction, pieces, outputs=None):
         self.function = function
-        self.p = np.array(p, dtype=float)
-        self.p.setflags(write=False)
+        self.pieces = pieces
+        self.outputs = None if outputs is None else tuple(outputs)
         self.name = function.name
         self.compiled = function.compiled
 
@@ -139,7 +148,7 @@ class BoundFunction:
         return self.function.fn
 
     def __call__(self, x, xi):
-        """Evaluate at ``(x, xi)`` and the bound ``p``.
+        """Evaluate at ``(x, xi)`` on the piece holding ``x``'s ``theta``.
 
         Parameters
         ----------
@@ -149,9 +158,10 @@ class BoundFunction:
         Returns
         -------
         tuple of ndarray
-            The outputs of :attr:`function`.
+            The selected outputs of :attr:`function`.
         """
-        return self.function(x, xi, self.p)
+        out = self.function(x, xi, self.pieces.values_at(x))
+        return out if self.outputs is None else tuple(out[k] for k in self.outputs)
 
 
 class ClosedLoop:
@@ -327,21 +337,45 @@ class ClosedLoop:
         """
         return self._sx[i][0]
 
-    def _compiled(self, kind, i, outs_fn):
-        """Phase ``i``'s compiled ``kind`` (``outs_fn(j)``: phase j's outputs), bound to this
-        fit's p. The first call compiles the three phases together, in parallel."""
+    @cached_property
+    def pieces(self):
+        """Each phase's desired evolution as one symbolic piece, and this fit's pieces.
+
+        Returns
+        -------
+        dict
+            Phase -> :class:`walkbmi.control.pieces.PhasePieces`.
+        """
+        return {i: PhasePieces(self.desired, i) for i in (1, 2, 3)}
+
+    @cached_property
+    def _sx_piece(self):
+        """Per phase, on one piece: ``(f_cl, Gamma, L_g L_f y, y, ydot, lam)`` in
+        ``(x_sx, xi_sx, pieces[i].symbol)``; ``lam`` the contact forces under ``Gamma``."""
+        out = {}
+        for i in (1, 2, 3):
+            u, A, y, yd, qdd = self._control_sx(i, self.pieces[i].one)
+            _, _, u_sym, _, lam = self.hybrid.domains[i].sx_dynamics()
+            out[i] = (ca.vertcat(self.model.qd_sx, qdd), u, A, y, yd,
+                      ca.substitute(lam, u_sym, u))
+        return out
+
+    def _compiled(self, kind, i, outs_fn, outputs=None):
+        """Phase ``i``'s compiled ``kind`` (``outs_fn(j)``: phase j's outputs, on one piece),
+        called on the piece of ``x``. The first call compiles the three phases together, in
+        parallel; every closed loop of the same model, structure and gains shares it."""
         cache = self.__dict__.setdefault("_cfun", {})
-        name = f"{kind}{i}"
+        name = (kind, i, outputs)
         if name not in cache:
             keys = {j: (f"{kind}{j}_{self.model.hash}_{self.structure_hash}", self.model._compile)
                     for j in (1, 2, 3)}
             missing = [j for j in (1, 2, 3) if keys[j] not in _SHARED]
             if missing:
-                fns = [ca.Function(keys[j][0], [self.x_sx, self.xi_sx, self.p_sx], outs_fn(j))
-                       for j in missing]
+                fns = [ca.Function(keys[j][0], [self.x_sx, self.xi_sx, self.pieces[j].symbol],
+                                   outs_fn(j)) for j in missing]
                 for j, compiled in zip(missing, compile_all(fns, compile=self.model._compile)):
                     _SHARED[keys[j]] = compiled
-            cache[name] = BoundFunction(_SHARED[keys[i]], self.p_value)
+            cache[name] = PieceFunction(_SHARED[keys[i]], self.pieces[i], outputs)
         return cache[name]
 
     @cached_property
@@ -364,7 +398,7 @@ class ClosedLoop:
 
         Returns
         -------
-        BoundFunction
+        PieceFunction
             Called as ``rhs(x, xi)``, it returns a one-tuple ``(f_cl,i,)``; compiled once per
             model, structure and gains (any fit of that structure shares it).
 
@@ -375,7 +409,41 @@ class ClosedLoop:
         >>> f.shape, bool(np.array_equal(f[:14], orbit.x_star[14:]))   # qdot = qd
         ((28,), True)
         """
-        return self._compiled("fcl", i, lambda j: [self.sx_closed_loop(j)])
+        return self._compiled("fcl", i, lambda j: [self._sx_piece[j][0]])
+
+    def rhs_casadi(self, i):
+        """``f_cl,i`` as a CasADi function of ``(x, xi, p)``, ``p`` one piece (the values of
+        ``pieces[i]``), to call inside another CasADi function, and the libraries to link it with.
+
+        Where :meth:`rhs` is compiled, this is its library as an external function: C generated
+        for a function that calls it declares it and links to that library, so the closed loop is
+        compiled once however many integrators call it. Otherwise it is the SX function.
+
+        Parameters
+        ----------
+        i : int
+            Phase.
+
+        Returns
+        -------
+        f : casadi.Function
+            ``(x, xi, p) -> f_cl,i``.
+        links : tuple of Path
+            The shared libraries that C calling ``f`` must link (empty for the SX function).
+
+        Examples
+        --------
+        >>> from walkbmi.control import xi0
+        >>> f, links = orbit.closed_loop.rhs_casadi(2)
+        >>> p = orbit.closed_loop.pieces[2].values_at(orbit.x_star)
+        >>> (ref,) = orbit.closed_loop.rhs(2)(orbit.x_star, xi0())
+        >>> bool(np.array_equal(np.ravel(f(orbit.x_star, xi0(), p)), ref))
+        True
+        """
+        compiled = self.rhs(i).function
+        if compiled.compiled:
+            return ca.external(compiled.name, str(compiled.library)), (compiled.library,)
+        return compiled.fn, ()
 
     def rhs_jacobian(self, i):
         """Compiled ``(x, xi) -> (f_cl,i, d f_cl,i / dx)``.
@@ -387,7 +455,7 @@ class ClosedLoop:
 
         Returns
         -------
-        BoundFunction
+        PieceFunction
             Called as ``fn(x, xi)``, it returns ``(f (28,), df/dx (28, 28))`` by AD.
 
         Examples
@@ -401,7 +469,7 @@ class ClosedLoop:
         ((28, 28), True)
         """
         def outs(j):
-            f = self.sx_closed_loop(j)
+            f = self._sx_piece[j][0]
             return [f, ca.jacobian(f, self.x_sx)]
         return self._compiled("fclJ", i, outs)
 
@@ -415,7 +483,7 @@ class ClosedLoop:
 
         Returns
         -------
-        BoundFunction
+        PieceFunction
             Called as ``fn(x, xi)``, it returns ``Gamma_i`` (8,), ``L_g L_f y`` (8x8; 7x7 in
             phase 2), the outputs ``y`` and their rates ``ydot``.
 
@@ -426,7 +494,33 @@ class ClosedLoop:
         >>> u.shape, A.shape, y.shape
         ((8,), (7, 7), (7,))
         """
-        return self._compiled("ctl", i, lambda j: list(self._sx[j][:4]))
+        return self._compiled("ctl", i, lambda j: list(self._sx_piece[j][1:]), (0, 1, 2, 3))
+
+    def control_and_forces(self, i):
+        """Compiled ``(x, xi) -> (u, lam)``: ``Gamma_i`` and the contact forces under it (the
+        same compiled function as :meth:`control_and_outputs`).
+
+        Parameters
+        ----------
+        i : int
+            Phase.
+
+        Returns
+        -------
+        PieceFunction
+            Called as ``fn(x, xi)``, it returns ``Gamma_i`` (8,) and the stance contact forces
+            ``lam`` of the domain's constrained dynamics (4) with that input.
+
+        Examples
+        --------
+        >>> from walkbmi.control import xi0
+        >>> u, lam = orbit.closed_loop.control_and_forces(1)(orbit.x_star, xi0())
+        >>> dom = orbit.closed_loop.hybrid.domains[1]
+        >>> _, ref = dom.dynamics(orbit.x_star[:14], orbit.x_star[14:], u)
+        >>> bool(np.allclose(lam, ref, rtol=1e-10, atol=1e-8))
+        True
+        """
+        return self._compiled("ctl", i, lambda j: list(self._sx_piece[j][1:]), (0, 4))
 
     def control(self, i, x, xi):
         """``Gamma_i(x, xi)``; raises :class:`SingularDecouplingError` if L_g L_f y is singular.
