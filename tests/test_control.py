@@ -65,11 +65,31 @@ def test_orbit_lies_on_the_section(orbit, model):
     np.testing.assert_allclose(x, orbit.x_star, atol=1e-10)
 
 
+def test_the_fd_check_finds_one_wrong_entry(orbit, jac):
+    """walkbmi.poincare.fd_check along two random directions (the poincare stage's check):
+    A(xi0) passes at its plain central-difference accuracy, and one entry of A changed by 1 %
+    of A's largest entry (two random entries, one at a time) raises the error a hundredfold."""
+    from walkbmi.poincare import fd_check
+
+    A = jac.jacobian(xi0())
+    good = fd_check(orbit.closed_loop, orbit.x_star, xi0(), A, directions=2, seed=3)
+    assert good["relative_error"] < 1e-5 and good["directions"] == 2
+    rng = np.random.default_rng(4)
+    for _ in range(2):
+        bad = A.copy()
+        bad[tuple(rng.integers(0, 21, size=2))] += 0.01 * np.abs(A).max()
+        wrong = fd_check(orbit.closed_loop, orbit.x_star, xi0(), bad, directions=2, seed=3)
+        assert wrong["relative_error"] > 100 * good["relative_error"]
+    with pytest.raises(ValueError, match="directions"):
+        fd_check(orbit.closed_loop, orbit.x_star, xi0(), A, directions=-1)
+
+
 @pytest.mark.slow
 def test_jacobian_matches_finite_differences(orbit, jac):
     """At a random xi off xi0, A v against Richardson-extrapolated central differences of the
     map along random directions v (A(xi0) is checked against the full finite-difference matrix
-    by the poincare stage of the design test, tests/test_design.py, and by notebook 04).
+    by notebook 04, and along random directions by the poincare stage of the design test,
+    tests/test_design.py, and by test_the_fd_check_finds_one_wrong_entry).
 
     Why directions and Richardson: with the default output gains (eps = 0.2 s) the plain central
     difference at h = 1e-4 has a truncation error of about 5e-6 of |A| at this xi (measured:

@@ -414,7 +414,8 @@ def _load_orbit_for(model, out: Path):
     return load_orbit(path if path.exists() else default_orbit_path(), HybridModel(model))
 
 
-def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool = True) -> dict:
+def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool = True,
+                   fd_directions: int = 4) -> dict:
     """A(xi) (xi0 unless ``xi_file``) by variational equations, checked by finite differences.
 
     The orbit is ``out/orbit.npz`` if there is one, else the packaged orbit. Writes ``A.npy``
@@ -429,7 +430,11 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
     xi_file : str or Path, optional
         A xi file (:func:`walkbmi.control.load_xi`); default xi0.
     finite_differences : bool
-        Also compute A by finite differences (about 30 s) and report the relative error.
+        Check A against central finite differences of the map and report the relative error
+        (:func:`walkbmi.poincare.fd_check`).
+    fd_directions : int
+        Random directions of that check (two map evaluations each, about 1 s); 0: the whole
+        matrix, all 21 coordinates (42 evaluations, about 30 s).
 
     Returns
     -------
@@ -437,7 +442,12 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
         ``section_dim``, ``spectral_radius``, ``eigenvalues`` ([re, im] pairs, largest modulus
         first), ``jacobian_seconds`` (including the once-per-orbit setup),
         ``jacobian_seconds_per_xi``; with finite differences also ``fd_relative_error``,
-        ``finite_difference_seconds`` and ``speedup_vs_finite_differences``.
+        ``fd_directions``, ``fd_seed`` and ``finite_difference_seconds``.
+
+    Raises
+    ------
+    ValueError
+        If ``fd_directions`` is negative.
 
     Examples
     --------
@@ -451,13 +461,15 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
     """
     import numpy as np
 
-    from walkbmi.poincare.orbit import fd_section_jacobian
+    from walkbmi.poincare.orbit import fd_check
     from walkbmi.control.params import xi0
     from walkbmi.control.xifile import load_xi
     from walkbmi.model.numeric import BipedModel
     from walkbmi.poincare.section import DIM
     from walkbmi.poincare.variational import PoincareJacobian
 
+    if int(fd_directions) != fd_directions or fd_directions < 0:
+        raise ValueError(f"fd_directions must be an integer >= 0, got {fd_directions!r}")
     out = check_writable(out)
     model = BipedModel(data)
     orbit = _load_orbit_for(model, out)
@@ -472,11 +484,10 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
                                sorted(ev, key=lambda e: -abs(e))],
                "jacobian_seconds": t_jac, "jacobian_seconds_per_xi": pj.seconds}
     if finite_differences:
-        t1 = time.perf_counter()
-        Afd = fd_section_jacobian(orbit.closed_loop, orbit.x_star, xi)
-        summary["finite_difference_seconds"] = time.perf_counter() - t1
-        summary["fd_relative_error"] = float(np.linalg.norm(A - Afd) / np.linalg.norm(Afd))
-        summary["speedup_vs_finite_differences"] = summary["finite_difference_seconds"] / t_jac
+        check = fd_check(orbit.closed_loop, orbit.x_star, xi, A, directions=fd_directions)
+        summary.update(fd_relative_error=check["relative_error"],
+                       fd_directions=check["directions"], fd_seed=check["seed"],
+                       finite_difference_seconds=check["seconds"])
     write_npy(out / JACOBIAN_FILE, A)
     write_json(out / summary_file("poincare"), summary)
     return summary
@@ -1090,7 +1101,10 @@ STAGES = {s.name: s for s in (
           done=JACOBIAN_FILE, check=_check_model,
           options=(_xi_option("xi0"),
                    Option("--no-fd", "finite_differences", "skip the finite-difference check",
-                          action="store_false"))),
+                          action="store_false"),
+                   Option("--fd-directions", "fd_directions", "random directions of the "
+                          "finite-difference check (default %(default)s; 0: all 21 "
+                          "coordinates, about 30 s)", type=int))),
     Stage("bmi", "iterative BMI: from xi0 to rho(A(xi)) <= --rho-target", bmi_stage,
           inputs=(ORBIT_FILE, BMI_CHECKPOINT_FILE),
           outputs=(summary_file("bmi"), XI_FILE, BMI_CHECKPOINT_FILE, "figures/bmi_rho.png"),

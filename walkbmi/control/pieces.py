@@ -14,6 +14,8 @@ same piece ``if_else`` picks), so
 """
 from __future__ import annotations
 
+from bisect import bisect_right
+
 import casadi as ca
 import numpy as np
 
@@ -153,7 +155,7 @@ class PhasePieces:
                 parts += [SymbolicPiece.values(desired.theta_rate[i], k, (0,)),
                           SymbolicPiece.values(desired.u_ankle, k, (0,))]
             self.values.append(np.concatenate(parts))
-        self._interior = self.breaks[1:-1]
+        self._interior = [float(b) for b in self.breaks[1:-1]]  # bisect: a call per rhs
 
     def index(self, x) -> int:
         """The piece holding the state's ``theta`` (the end pieces extrapolate).
@@ -177,7 +179,7 @@ class PhasePieces:
         >>> pieces.index(x)
         0
         """
-        return int(np.searchsorted(self._interior, x[THETA_INDEX], side="right"))
+        return bisect_right(self._interior, x[THETA_INDEX])
 
     def values_at(self, x) -> np.ndarray:
         """The values of the piece holding the state's ``theta``.

@@ -119,7 +119,7 @@ def desired_from_gait(hybrid, gait) -> tuple[DesiredEvolution, dict]:
     return fit_desired(samples, breaks, ANKLE_INPUT), t_nodes
 
 
-def fd_section_jacobian(cl, x, xi, h=1e-4, rtol=1e-12):
+def fd_section_jacobian(cl, x, xi, h=1e-4, rtol=1e-12, directions=None):
     """Central finite differences of P in section coordinates: the Jacobian's reference.
 
     The variational Jacobian (:mod:`walkbmi.poincare.variational`) is tested against it, and
@@ -134,14 +134,23 @@ def fd_section_jacobian(cl, x, xi, h=1e-4, rtol=1e-12):
     xi : ndarray, shape (275,)
         Controller parameters.
     h : float
-        Step in each section coordinate.
+        Step along each direction (in section coordinates).
     rtol : float
         Relative tolerance of the integrations of the map.
+    directions : ndarray, shape (21, k), optional
+        Differentiate along these columns only: ``dP/dz @ directions`` (two evaluations of
+        the map per column). Default: the 21 coordinates, the whole Jacobian.
 
     Returns
     -------
-    ndarray, shape (21, 21)
-        ``dP/dz`` in section coordinates (:mod:`walkbmi.poincare.section`).
+    ndarray, shape (21, 21) or (21, k)
+        ``dP/dz`` in section coordinates (:mod:`walkbmi.poincare.section`), or its product
+        with ``directions``.
+
+    Raises
+    ------
+    ValueError
+        If ``directions`` is not a (21, k) array.
 
     Examples
     --------
@@ -151,18 +160,88 @@ def fd_section_jacobian(cl, x, xi, h=1e-4, rtol=1e-12):
     >>> A = fd_section_jacobian(orbit.closed_loop, orbit.x_star, xi0())   # doctest: +SKIP
     >>> round(float(np.abs(np.linalg.eigvals(A)).max()), 4)                # doctest: +SKIP
     1.0005
+
+    Along one direction, two evaluations:
+
+    >>> from walkbmi.poincare import fd_section_jacobian
+    >>> v = np.ones((21, 1)) / np.sqrt(21)
+    >>> Av = fd_section_jacobian(orbit.closed_loop, orbit.x_star, xi0(), directions=v)
+    >>> Av.shape
+    (21, 1)
     """
     z = section.to_coordinates(x)
     ankle = x[section.ELIMINATED]
+    V = np.eye(section.DIM) if directions is None else np.asarray(directions, dtype=float)
+    if V.ndim != 2 or V.shape[0] != section.DIM:
+        raise ValueError(f"directions must be a ({section.DIM}, k) array, got shape {V.shape}")
     cols = []
-    for k in range(section.DIM):
-        e = np.zeros(section.DIM)
-        e[k] = h
+    for e in V.T * h:
         xp = section.from_coordinates(cl.model, z + e, ankle)
         xm = section.from_coordinates(cl.model, z - e, ankle)
         cols.append((section.to_coordinates(poincare_map(cl, xp, xi, rtol))
                      - section.to_coordinates(poincare_map(cl, xm, xi, rtol))) / (2 * h))
     return np.array(cols).T
+
+
+def fd_check(cl, x, xi, A, directions: int = 4, seed: int = 0) -> dict:
+    """Check a Jacobian of P against central finite differences along random directions.
+
+    ``A v`` against the finite difference along ``v`` for ``directions`` random unit vectors
+    (seeded): an error in any entry of ``A`` shows in almost every direction, at two
+    evaluations of the map per direction instead of 42 for the whole matrix.
+
+    Parameters
+    ----------
+    cl : walkbmi.control.virtual.ClosedLoop
+        The closed loop.
+    x : ndarray, shape (28,)
+        The state on the section where ``A`` was taken.
+    xi : ndarray, shape (275,)
+        Controller parameters.
+    A : ndarray, shape (21, 21)
+        The Jacobian to check (section coordinates).
+    directions : int
+        Random directions; 0: the 21 coordinates (the whole matrix).
+    seed : int
+        Seed of the directions.
+
+    Returns
+    -------
+    dict
+        ``relative_error`` (``||A V - FD|| / ||FD||``, Frobenius), ``directions`` (21 for the
+        whole matrix), ``seed`` and ``seconds``.
+
+    Raises
+    ------
+    ValueError
+        If ``directions`` is negative or ``A`` is not 21 x 21.
+
+    Examples
+    --------
+    >>> from walkbmi.control import xi0
+    >>> from walkbmi.poincare import PoincareJacobian, fd_check
+    >>> A = PoincareJacobian.from_orbit(orbit).jacobian(xi0())
+    >>> check = fd_check(orbit.closed_loop, orbit.x_star, xi0(), A, directions=1)
+    >>> check["relative_error"] < 1e-5, check["directions"]
+    (True, 1)
+    """
+    import time
+
+    A = np.asarray(A, dtype=float)
+    if A.shape != (section.DIM, section.DIM):
+        raise ValueError(f"A must be {section.DIM} x {section.DIM}, got shape {A.shape}")
+    if int(directions) != directions or directions < 0:
+        raise ValueError(f"directions must be an integer >= 0, got {directions!r}")
+    t0 = time.perf_counter()
+    if directions == 0:
+        V = np.eye(section.DIM)
+    else:
+        V = np.random.default_rng(seed).normal(size=(section.DIM, int(directions)))
+        V /= np.linalg.norm(V, axis=0)
+    fd = fd_section_jacobian(cl, x, xi, directions=V)
+    return {"relative_error": float(np.linalg.norm(A @ V - fd) / np.linalg.norm(fd)),
+            "directions": int(V.shape[1]), "seed": int(seed),
+            "seconds": time.perf_counter() - t0}
 
 
 #: halvings of a Newton step of :func:`fixed_point` that does not lower the residual
