@@ -29,7 +29,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from walkbmi.compiled import CompiledFunction
+from walkbmi.compiled import CompiledFunction, compile_all
 from walkbmi.coordinates import N_Q, N_U
 
 
@@ -210,9 +210,18 @@ class Domain:
     # -- numeric ---------------------------------------------------------------------------
     @cached_property
     def _dyn(self) -> CompiledFunction:
-        q, qd, u, qdd, lam = self.sx_dynamics()
-        fn = ca.Function(f"phase{self.index}_dyn_{self.model.hash}", [q, qd, u], [qdd, lam])
-        return CompiledFunction(fn, compile=self.model._compile)
+        # the walking cycle's domains compile their dynamics together, on all cores (each is
+        # about 0.7 MB of C): the first domain asked sets the others' _dyn too
+        todo = [d for d in getattr(self, "_siblings", ()) if d is not self
+                and "_dyn" not in d.__dict__] if self.model._compile else []
+        fns = []
+        for d in [self, *todo]:
+            q, qd, u, qdd, lam = d.sx_dynamics()
+            fns.append(ca.Function(f"phase{d.index}_dyn_{d.model.hash}", [q, qd, u], [qdd, lam]))
+        mine, *others = compile_all(fns, compile=self.model._compile)
+        for d, compiled in zip(todo, others):
+            d.__dict__["_dyn"] = compiled
+        return mine
 
     @cached_property
     def _jac(self) -> CompiledFunction:
@@ -411,8 +420,11 @@ def walking_domains(model) -> dict:
     >>> {i: (d.name, d.n_constraints) for i, d in walking_domains(model).items()}
     {1: ('heel-roll', 3), 2: ('flat-foot', 6), 3: ('toe-roll', 5)}
     """
-    return {
+    domains = {
         1: Domain(1, "heel-roll", (ContactRows("st_h"),), model),
         2: Domain(2, "flat-foot", (ContactRows("st_h"), ContactRows("st_foot_rotation")), model),
         3: Domain(3, "toe-roll", (ContactRows("st_rt"), ContactRows("st_lt", (1, 2))), model),
     }
+    for d in domains.values():
+        d._siblings = tuple(domains.values())  # compiled together (Domain._dyn)
+    return domains

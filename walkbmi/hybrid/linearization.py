@@ -12,7 +12,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from walkbmi.compiled import CompiledFunction
+from walkbmi.compiled import compile_all
 from walkbmi.coordinates import N_Q, N_U
 from walkbmi.model.rnea import inverse_dynamics
 
@@ -56,19 +56,20 @@ class OpenLoopLinearization:
 
     def _kkt_pieces(self, i):
         cache = self.__dict__.setdefault("_kkt", {})
-        if i not in cache:
+        if i not in cache:  # the three phases at once, compiled in parallel (0.7-0.9 MB of C each)
             m = self.model
             q, qd = m.q_sx, m.qd_sx
             qdd = ca.SX.sym("qdd", N_Q)
-            k = self.hybrid.domains[i].n_constraints
-            lam = ca.SX.sym("lam", k)
-            J, dJ = self.hybrid.domains[i].sx_jacobian()
-            tau = inverse_dynamics(m.params, q, qd, qdd)
-            c = J @ qdd + dJ
-            outs = [ca.jacobian(tau, q), ca.jacobian(tau, qd), ca.jacobian(J.T @ lam, q),
-                    ca.jacobian(c, q), ca.jacobian(c, qd), J, m.sx("D")]
-            fn = ca.Function(f"lin{i}_{m.hash}", [q, qd, qdd, lam], outs)
-            cache[i] = CompiledFunction(fn, compile=m._compile)
+            todo, fns = [j for j in (1, 2, 3) if j not in cache], []
+            for j in todo:
+                lam = ca.SX.sym("lam", self.hybrid.domains[j].n_constraints)
+                J, dJ = self.hybrid.domains[j].sx_jacobian()
+                tau = inverse_dynamics(m.params, q, qd, qdd)
+                c = J @ qdd + dJ
+                outs = [ca.jacobian(tau, q), ca.jacobian(tau, qd), ca.jacobian(J.T @ lam, q),
+                        ca.jacobian(c, q), ca.jacobian(c, qd), J, m.sx("D")]
+                fns.append(ca.Function(f"lin{j}_{m.hash}", [q, qd, qdd, lam], outs))
+            cache.update(zip(todo, compile_all(fns, compile=m._compile)))
         return cache[i]
 
     def open_loop(self, i, x, u):
