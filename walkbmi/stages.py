@@ -355,9 +355,7 @@ def orbit_stage(out: Path, data=None, log=None, eps: float | None = None) -> dic
     dict
         ``fixed_point_residual`` (at the saved x*), ``newton_history``, ``invariance_error``
         (largest fixed-point displacement over three random xi near xi0),
-        ``control_invariance_error``, ``common_fixed_point`` (the refinement of x* along the
-        map's slow directions, :func:`walkbmi.poincare.orbit.common_fixed_point`), ``periods_s``,
-        ``gains``, ``seconds``, ``orbit_file``.
+        ``control_invariance_error``, ``periods_s``, ``gains``, ``seconds``, ``orbit_file``.
 
     Examples
     --------
@@ -397,13 +395,10 @@ def orbit_stage(out: Path, data=None, log=None, eps: float | None = None) -> dic
     rng = np.random.default_rng(0)
     inv = [invariance_error(orbit, xi0() + 0.1 * rng.normal(size=xi0().size)) for _ in range(3)]
     save_orbit(orbit, out / ORBIT_FILE, model.hash, gait.metadata)
-    common = orbit.info.get("common_fixed_point")
-    summary = {"fixed_point_residual": common["xi0_residual"] if common and common["refined"]
-               else min(orbit.info["newton_history_2"]),
+    summary = {"fixed_point_residual": min(orbit.info["newton_history_2"]),
                "newton_history": [orbit.info["newton_history_1"], orbit.info["newton_history_2"]],
                "invariance_error": max(e["fixed_point_error"] for e in inv),
                "control_invariance_error": max(e["control_error"] for e in inv),
-               "common_fixed_point": orbit.info.get("common_fixed_point"),
                "periods_s": [orbit.durations[i] for i in (1, 2, 3)],
                "gains": {"eps": gains.eps, "kp": gains.kp, "kd": gains.kd},
                "seconds": time.perf_counter() - t0, "orbit_file": str(out / ORBIT_FILE)}

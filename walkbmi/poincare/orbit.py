@@ -247,12 +247,6 @@ def fd_check(cl, x, xi, A, directions: int = 4, seed: int = 0) -> dict:
 #: halvings of a Newton step of :func:`fixed_point` that does not lower the residual
 HALVINGS = 2
 
-#: :func:`common_fixed_point` refines a fixed point whose ``A - I`` has a singular value below
-#: this (a direction in which P barely moves, so the residual does not locate x* along it)
-SLOW = 1e-3
-
-#: seed of the extra xi of :func:`build_orbit`'s :func:`common_fixed_point`
-COMMON_SEED = 11
 
 
 def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter=6,
@@ -348,87 +342,6 @@ def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter
     return best[1], history
 
 
-def common_fixed_point(cl, x, xis, jacobian, tol=1e-7, max_iter=2, log=None):
-    """Locate x* along the map's slow directions: Gauss-Newton on ``P(x, xi_k) = x`` for several
-    xi at once.
-
-    On an invariant orbit (Assumption 3) x* is the fixed point for every xi. For one xi, an
-    eigenvalue of A near 1 leaves x* undetermined along its eigenvector: with the packaged
-    orbit's 1.0005 a residual at the integrator's floor (1e-9) allows about 2e-6 there, which
-    P(x*, xi) - x* at other xi shows as about 1e-7. Stacking the conditions of a few xi makes
-    that direction well posed (the stacked system's smallest singular value 0.046 against
-    2.4e-5 for xi0 alone, measured on the packaged gait).
-
-    Parameters
-    ----------
-    cl : walkbmi.control.virtual.ClosedLoop
-        The closed loop.
-    x : ndarray, shape (28,)
-        The fixed point for ``xis[0]`` (from :func:`fixed_point`).
-    xis : sequence of ndarray
-        Controller parameters; the first is the one ``x`` was found for.
-    jacobian : callable
-        ``jacobian(x, xi) -> A`` (21 x 21), as :func:`fixed_point`'s.
-    tol : float
-        The residual for ``xis[0]`` that a refined point must keep.
-    max_iter : int
-        Most Gauss-Newton steps.
-    log : callable, optional
-        Receives a line per step.
-
-    Returns
-    -------
-    x : ndarray, shape (28,)
-        The refined point, or ``x`` itself when ``A(xis[0]) - I`` has no singular value below
-        :data:`SLOW` or no step lowers the largest residual while keeping ``tol`` for
-        ``xis[0]``.
-    info : dict
-        ``refined`` (bool), ``sigma_min`` of ``A(xis[0]) - I``, ``residuals`` (the largest
-        residual over ``xis`` per iterate) and ``xi0_residual`` (at the returned point; None and
-        no residuals when nothing was refined for a ``sigma_min`` above :data:`SLOW`).
-
-    Examples
-    --------
-    Skipped: about 10 s (two maps and Jacobians per xi).
-
-    >>> x, info = common_fixed_point(orbit.closed_loop, orbit.x_star, xis, jac)  # doctest: +SKIP
-    """
-    model = cl.model
-
-    def residuals(x):
-        return [section.to_coordinates(poincare_map(cl, x, xi)) - section.to_coordinates(x)
-                for xi in xis]
-
-    eye = np.eye(section.DIM)
-    A0 = jacobian(x, xis[0])
-    sigma = float(np.linalg.svd(A0 - eye, compute_uv=False)[-1])
-    info = {"refined": False, "sigma_min": sigma, "residuals": [], "xi0_residual": None}
-    if sigma >= SLOW:  # well posed already: nothing to refine
-        return x, info
-    r = residuals(x)
-    As = [A0] + [jacobian(x, xi) for xi in xis[1:]]
-    worst = info["residuals"] = [max(float(np.abs(v).max()) for v in r)]
-    info["xi0_residual"] = float(np.abs(r[0]).max())
-    for it in range(max_iter):
-        dz, *_ = np.linalg.lstsq(np.vstack([A - eye for A in As]), -np.concatenate(r),
-                                 rcond=None)
-        x_new = section.from_coordinates(model, section.to_coordinates(x) + dz,
-                                         x[section.ELIMINATED])
-        r_new = residuals(x_new)
-        worst_new = max(float(np.abs(v).max()) for v in r_new)
-        if log:
-            log(f"common fixed point {it + 1}: largest residual over {len(xis)} xi "
-                f"{worst[-1]:.2e} -> {worst_new:.2e} (|dz| {np.abs(dz).max():.1e})")
-        if not (worst_new < worst[-1] and np.abs(r_new[0]).max() <= tol):
-            break
-        x, r = x_new, r_new
-        worst.append(worst_new)
-        info.update(refined=True, xi0_residual=float(np.abs(r[0]).max()))
-        if it + 1 < max_iter:
-            As = [jacobian(x, xi) for xi in xis]
-    return x, info
-
-
 def build_orbit(hybrid, gait, gains: GainSettings = GainSettings(), jacobian=None,
                 log=None) -> Orbit:
     """Build the invariant orbit of the closed loop from a gait (steps 1-3 of the module).
@@ -472,14 +385,21 @@ def build_orbit(hybrid, gait, gains: GainSettings = GainSettings(), jacobian=Non
     for rnd in (1, 2):
         cl = ClosedLoop(hybrid, desired, gains)
         jac = (lambda x, xi, cl=cl: jacobian(cl, x, xi)) if jacobian else None
-        x_star, hist = fixed_point(cl, x_guess, xi0(), jacobian=jac, log=log)
+        # Round 2's fit is made on the orbit from round 1's x*, so that x* is already on it
+        # (to round 1's residual): Newton steps at the integrator's floor would only move it
+        # along the map's slow direction (rho(A(xi0)) = 1.0005 on the packaged gait), which
+        # the residual cannot see. Measured: twelve such steps left x* 1.5e-6 off that orbit,
+        # P(x*, xi) - x* read 1.2e-7 at other xi and the xi* walk stalled at 2.5e-6; without
+        # them 1.6e-8, and xi*'s fixed point lies 1.8e-8 from x*.
+        x_star = None
+        if rnd == 2:
+            try:
+                x_star, hist = fixed_point(cl, x_guess, xi0(), max_iter=0, log=log)
+            except OrbitError:  # it does not close on the re-fit: Newton, as in round 1
+                pass
+        if x_star is None:
+            x_star, hist = fixed_point(cl, x_guess, xi0(), jacobian=jac, log=log)
         info[f"newton_history_{rnd}"] = hist
-        if rnd == 2 and jac is not None:  # x* along the slow directions (seeded xi, not those
-            # of the invariance checks, walkbmi.stages.orbit_stage)
-            rng = np.random.default_rng(COMMON_SEED)
-            xis = [xi0()] + [xi0() + 0.1 * rng.normal(size=xi0().size) for _ in range(2)]
-            x_star, info["common_fixed_point"] = common_fixed_point(cl, x_star, xis, jac,
-                                                                    log=log)
         _, rec = poincare_map(cl, x_star, xi0(), record=True)
         if rnd == 2:
             break
