@@ -437,7 +437,7 @@ class ClosedLoop:
         >>> f, links = orbit.closed_loop.rhs_casadi(2)
         >>> p = orbit.closed_loop.pieces[2].values_at(orbit.x_star)
         >>> (ref,) = orbit.closed_loop.rhs(2)(orbit.x_star, xi0())
-        >>> bool(np.array_equal(np.ravel(f(orbit.x_star, xi0(), p)), ref))
+        >>> bool(np.array_equal(f(orbit.x_star, xi0(), p).full().ravel(), ref))
         True
         """
         compiled = self.rhs(i).function
