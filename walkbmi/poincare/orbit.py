@@ -225,8 +225,6 @@ def fd_check(cl, x, xi, A, directions: int = 4, seed: int = 0) -> dict:
     >>> check["relative_error"] < 1e-5, check["directions"]
     (True, 1)
     """
-    import time
-
     A = np.asarray(A, dtype=float)
     if A.shape != (section.DIM, section.DIM):
         raise ValueError(f"A must be {section.DIM} x {section.DIM}, got shape {A.shape}")
@@ -248,9 +246,8 @@ def fd_check(cl, x, xi, A, directions: int = 4, seed: int = 0) -> dict:
 HALVINGS = 2
 
 
-
 def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter=6,
-                log=None):
+                log=None, keep_closed_guess: bool = False):
     """Newton on P(x, xi) = x in section coordinates.
 
     Iterates towards ``target`` until the residual stops decreasing (the map is computed to
@@ -279,6 +276,10 @@ def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter
         Most Newton steps.
     log : callable, optional
         Receives a line per iterate.
+    keep_closed_guess : bool
+        Return the guess itself, without Newton steps, when its residual is within ``tol``
+        already (Newton steps on the integrator's noise move x along the map's slow
+        directions, which the residual does not see; :func:`build_orbit`'s second round).
 
     Returns
     -------
@@ -317,6 +318,8 @@ def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter
     best = (history[0], x)
     if log:
         log(f"fixed point 0: residual {history[0]:.2e}")
+    if keep_closed_guess and history[0] <= tol:
+        max_iter = 0
     for it in range(1, max_iter + 1):
         if best[0] <= target:
             break
@@ -391,14 +394,8 @@ def build_orbit(hybrid, gait, gains: GainSettings = GainSettings(), jacobian=Non
         # the residual cannot see. Measured: twelve such steps left x* 1.5e-6 off that orbit,
         # P(x*, xi) - x* read 1.2e-7 at other xi and the xi* walk stalled at 2.5e-6; without
         # them 1.6e-8, and xi*'s fixed point lies 1.8e-8 from x*.
-        x_star = None
-        if rnd == 2:
-            try:
-                x_star, hist = fixed_point(cl, x_guess, xi0(), max_iter=0, log=log)
-            except OrbitError:  # it does not close on the re-fit: Newton, as in round 1
-                pass
-        if x_star is None:
-            x_star, hist = fixed_point(cl, x_guess, xi0(), jacobian=jac, log=log)
+        x_star, hist = fixed_point(cl, x_guess, xi0(), jacobian=jac, log=log,
+                                   keep_closed_guess=rnd == 2)
         info[f"newton_history_{rnd}"] = hist
         _, rec = poincare_map(cl, x_star, xi0(), record=True)
         if rnd == 2:
