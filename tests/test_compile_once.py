@@ -1,7 +1,7 @@
-"""The closed loop compiles once per model and structure: the fit is an input, not constants.
+"""The closed loop compiles once per model: the fit is an input, not constants.
 
-Two fits of one structure share one compiled function; each one's values still come out
-right (against the constant-folded SX expression of that fit, evaluated by CasADi's VM without
+Two fits of one structure share one compiled function, and so do fits with other numbers of
+pieces (the compiled functions take one piece); each one's values still come out right (against the constant-folded SX expression of that fit, evaluated by CasADi's VM without
 compiling); the fit still has its own fingerprint (xi files and checkpoints record it).
 """
 import casadi as ca
@@ -64,9 +64,32 @@ def test_fits_of_one_structure_share_the_compiled_functions(two_loops):
             fa, fb = getattr(a, kind)(i), getattr(b, kind)(i)
             assert fa.function is fb.function
             assert fa.name == fb.name
-            assert a.structure_hash in fa.name and a.model.hash in fa.name
+            assert a.piece_hash in fa.name and a.model.hash in fa.name
             assert a._fingerprint not in fa.name
     assert a.rhs(1).name.startswith("fcl1_")
+
+
+def test_a_fit_with_other_pieces_shares_the_compiled_functions(model, orbit):
+    """The human-like 0.8 m/s orbit's fit has other piece counts (a finer mesh, a longer step):
+    another structure, the same compiled piece functions, and its own values through them."""
+    from walkbmi.hybrid import HybridModel
+    from walkbmi.library import example_paths
+    from walkbmi.poincare.orbit import load_orbit
+
+    a = orbit.closed_loop
+    b = load_orbit(example_paths(0.8, human_like=True)["orbit"], HybridModel(model)).closed_loop
+    assert a.structure.pieces != b.structure.pieces and a.structure_hash != b.structure_hash
+    assert a.piece_hash == b.piece_hash
+    rng = np.random.default_rng(7)
+    xi = xi0() + 0.05 * rng.normal(size=xi0().shape)
+    for i in (1, 2, 3):
+        assert b.rhs(i).function is a.rhs(i).function
+        assert b.control_and_forces(i).function is a.control_and_forces(i).function
+        for piece in (0, len(b.desired.q_d[i].breaks) - 2):
+            x = b.desired.x_d(i, _mid_theta(b.desired, i, piece)) + 1e-3 * rng.normal(size=28)
+            (f,) = b.rhs(i)(x, xi)
+            ref = _reference_rhs(b, i, x, xi)
+            assert np.max(np.abs(f - ref)) <= 1e-12 * max(1.0, np.max(np.abs(ref)))
 
 
 def test_a_changed_fit_changes_the_fingerprint_not_the_generated_code(orbit, two_loops):

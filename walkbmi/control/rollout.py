@@ -164,8 +164,8 @@ class Rollout:
                 ts.append(1 / rate)
             xn = x + h * sum(bj * k for bj, k in zip(b, ks) if bj)
             dt = h * sum(bj * t for bj, t in zip(b, ts) if bj)
-            # named by the fit's structure: every fit of that structure shares the C code
-            out[i] = ca.Function(f"rk8_{i}_{m.hash}_{cl.structure_hash}", [x, xi, p, h, w],
+            # on one piece: every fit of that degree and dimension shares the C code
+            out[i] = ca.Function(f"rk8_{i}_{m.hash}_{cl.piece_hash}", [x, xi, p, h, w],
                                  [xn, dt, guard.sx(xn), gdot(xn),
                                   self.hybrid.fall_margins[i].sx(xn), mid[0], mid[1]])
         return dict(zip(out, compile_all(out.values(), compile=m._compile,

@@ -20,9 +20,9 @@ The desired evolution enters that expression as a third symbol, not as constants
 (:meth:`ClosedLoop.sx_closed_loop`) it is the fit's whole parameter vector ``p``
 (:meth:`walkbmi.control.DesiredEvolution.parameters`); the compiled functions take one piece's
 coefficients instead (:mod:`walkbmi.control.pieces`), and :class:`PieceFunction` passes the piece
-that holds ``x``'s ``theta``. The generated C then depends only on the model, the structure and
-the gains: it compiles once per model and structure, every fit (both rounds of the orbit, every
-gait) reuses it, and one function per phase serves the controller, the contact forces
+that holds ``x``'s ``theta``. The generated C then depends only on the model, the Chebyshev degree
+and the gains, not on the number of pieces (:attr:`ClosedLoop.piece_hash`): it compiles once per
+model, and every fit (both rounds of the orbit, every gait and mesh) reuses it, and one function per phase serves the controller, the contact forces
 (:meth:`ClosedLoop.control_and_outputs`, :meth:`ClosedLoop.control_and_forces`) and, compiled
 once, the closed loop that the rollout's integrator calls (:meth:`ClosedLoop.rhs`,
 :meth:`ClosedLoop.rhs_casadi`). Callers still call ``rhs(i)(x, xi)``.
@@ -97,8 +97,8 @@ class GainSettings:
     kd: float = 2.0
 
 
-# Compiled functions of (x, xi, p), by name (which holds the model hash and the structure
-# hash): shared by every ClosedLoop of the same model, structure and gains in this process.
+# Compiled functions of (x, xi, piece), by name (which holds the model hash and the piece
+# hash): shared by every ClosedLoop of the same model, degree and gains in this process.
 _SHARED: dict = {}
 
 
@@ -109,7 +109,7 @@ class PieceFunction:
     Parameters
     ----------
     function : walkbmi.compiled.CompiledFunction
-        Of ``(x, xi, p)``; shared by the closed loops of one structure.
+        Of ``(x, xi, p)``; shared by the closed loops of one degree (:attr:`ClosedLoop.piece_hash`).
     pieces : walkbmi.control.pieces.PhasePieces
         The fit's pieces of this phase.
     outputs : tuple of int, optional
@@ -187,8 +187,13 @@ class ClosedLoop:
     structure : walkbmi.control.desired.DesiredStructure
         The fit's structure.
     structure_hash : str
-        Hash of the structure and the gains: what the compiled code depends on besides the
-        model (names of compiled functions hold it and ``model.hash``).
+        Hash of the structure and the gains: what code compiled on the whole parameter vector
+        ``p_sx`` depends on besides the model.
+    piece_hash : str
+        Hash of the Chebyshev degree, ``q_d``'s dimension and the gains: all the compiled
+        closed-loop functions on one piece (:mod:`walkbmi.control.pieces`) depend on besides the
+        model, so fits with other numbers of pieces (other gaits, other meshes) share them
+        (names of compiled functions hold it and ``model.hash``).
 
     Raises
     ------
@@ -221,6 +226,9 @@ class ClosedLoop:
         self.p_sx = ca.SX.sym("p", self.structure.n_parameters)
         h = hashlib.sha256(f"{self.structure.key}|{self.gains!r}".encode())
         self.structure_hash = h.hexdigest()[:10]
+        # a piece's symbols: the degree and the dimensions, not how many pieces a phase has
+        piece = f"d{self.structure.degree}_q{self.structure.n_q}"
+        self.piece_hash = hashlib.sha256(f"{piece}|{self.gains!r}".encode()).hexdigest()[:10]
 
     def _control_sx(self, i, d):
         """Gamma_i and its parts as SX for the desired evolution ``d`` (the symbolic twin in
@@ -363,11 +371,11 @@ class ClosedLoop:
     def _compiled(self, kind, i, outs_fn, outputs=None):
         """Phase ``i``'s compiled ``kind`` (``outs_fn(j)``: phase j's outputs, on one piece),
         called on the piece of ``x``. The first call compiles the three phases together, in
-        parallel; every closed loop of the same model, structure and gains shares it."""
+        parallel; every closed loop of the same model, degree and gains shares it."""
         cache = self.__dict__.setdefault("_cfun", {})
         name = (kind, i, outputs)
         if name not in cache:
-            keys = {j: (f"{kind}{j}_{self.model.hash}_{self.structure_hash}", self.model._compile)
+            keys = {j: (f"{kind}{j}_{self.model.hash}_{self.piece_hash}", self.model._compile)
                     for j in (1, 2, 3)}
             missing = [j for j in (1, 2, 3) if keys[j] not in _SHARED]
             if missing:
@@ -400,7 +408,7 @@ class ClosedLoop:
         -------
         PieceFunction
             Called as ``rhs(x, xi)``, it returns a one-tuple ``(f_cl,i,)``; compiled once per
-            model, structure and gains (any fit of that structure shares it).
+            model, degree and gains (any fit, whatever its number of pieces, shares it).
 
         Examples
         --------
