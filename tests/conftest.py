@@ -12,6 +12,27 @@ import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
+#: Test files started before all others under ``--dist loadfile``: xdist otherwise starts the
+#: files with the most tests first, and this one (README's first command end to end, 4-6
+#: minutes, two tests) last, running alone while the other worker idles.
+LONGEST_FIRST = ("tests/test_design.py",)
+
+
+def pytest_xdist_make_scheduler(config, log):
+    """xdist's file scheduler with :data:`LONGEST_FIRST` at the head of its queue."""
+    if config.getvalue("dist") != "loadfile":
+        return None
+    from xdist.scheduler import LoadFileScheduling
+
+    class LongestFirst(LoadFileScheduling):
+        def _assign_work_unit(self, node):
+            for scope in reversed(LONGEST_FIRST):
+                if scope in self.workqueue:
+                    self.workqueue.move_to_end(scope, last=False)
+            super()._assign_work_unit(node)
+
+    return LongestFirst(config, log)
+
 
 @pytest.fixture(scope="session")
 def model():
