@@ -115,7 +115,8 @@ def test_gain_deviation_is_the_linearization_of_the_feedback_gains(orbit_pj):
 @pytest.mark.slow
 def test_step_on_the_orbit_keeps_the_decoupling_matrices_well_conditioned(orbit_pj):
     """The conditioning cones hold after the step, so sigma_min(H E) falls by at most 1-kappa,
-    and the predicted rho decreases."""
+    and the predicted rho decreases. One alternation (one SDP): every SDP of a step carries the
+    cones, and the whole alternation's five cost 25 s more."""
     from walkbmi.bmi.conditioning import decoupling_matrices, relative_gains
     from walkbmi.control.params import unpack, xi0
     from walkbmi.poincare.sensitivity import Sensitivity
@@ -124,18 +125,21 @@ def test_step_on_the_orbit_keeps_the_decoupling_matrices_well_conditioned(orbit_
     A, Abar = Sensitivity(orbit_pj).compute(xi)
     kappa = 0.3
     step = bmi_step(A, Abar, w=1000.0, eta_max=16.0, decoupling=relative_gains(orbit_pj, xi),
-                    kappa=kappa)
+                    kappa=kappa, max_alternations=1)
     assert step.rho_predicted < np.abs(np.linalg.eigvals(A)).max()
     new = xi + step.dxi
+    worst = 0.0
     for i in (1, 2, 3):
         H, Es = decoupling_matrices(orbit_pj, i, xi, every=3)
         H1, _ = decoupling_matrices(orbit_pj, i, new, every=3)
         for E in Es:
             X = (H1 - H) @ E @ np.linalg.inv(H @ E)
             assert np.linalg.norm(X) <= kappa * (1 + 1e-5)
+            worst = max(worst, np.linalg.norm(X))
             s0 = np.linalg.svd(H @ E, compute_uv=False)[-1]
             s1 = np.linalg.svd(H1 @ E, compute_uv=False)[-1]
             assert s1 >= (1 - kappa) * s0 * (1 - 1e-6)
+    assert worst >= 0.9 * kappa  # a cone binds: the step is the one the cones allow
     assert unpack(new)["H1"].shape == (8, 14)
 
 
