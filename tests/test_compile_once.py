@@ -1,7 +1,8 @@
 """The closed loop compiles once per model: the fit is an input, not constants.
 
 Two fits of one structure share one compiled function, and so do fits with other numbers of
-pieces (the compiled functions take one piece); each one's values still come out right (against the constant-folded SX expression of that fit, evaluated by CasADi's VM without
+pieces (the compiled functions take one piece); each one's values still come out right
+(against the constant-folded SX expression of that fit, evaluated by CasADi's VM without
 compiling); the fit still has its own fingerprint (xi files and checkpoints record it).
 """
 import casadi as ca

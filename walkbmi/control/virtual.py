@@ -22,7 +22,8 @@ The desired evolution enters that expression as a third symbol, not as constants
 coefficients instead (:mod:`walkbmi.control.pieces`), and :class:`PieceFunction` passes the piece
 that holds ``x``'s ``theta``. The generated C then depends only on the model, the Chebyshev degree
 and the gains, not on the number of pieces (:attr:`ClosedLoop.piece_hash`): it compiles once per
-model, and every fit (both rounds of the orbit, every gait and mesh) reuses it, and one function per phase serves the controller, the contact forces
+model, and every fit (both rounds of the orbit, every gait and mesh) reuses it; one function
+per phase serves the controller, the contact forces
 (:meth:`ClosedLoop.control_and_outputs`, :meth:`ClosedLoop.control_and_forces`) and, compiled
 once, the closed loop that the rollout's integrator calls (:meth:`ClosedLoop.rhs`,
 :meth:`ClosedLoop.rhs_casadi`). Callers still call ``rhs(i)(x, xi)``.
