@@ -59,6 +59,38 @@ def test_guard_offset_is_the_heel_strike_on_other_ground(orbit, model, starts, f
     assert (seg.t[-1] < plain.t[-1]) == (height > 0)
 
 
+@pytest.mark.parametrize("shift", [0.01, -0.01])
+def test_another_heel_lift_theta_shares_the_compiled_stepper(orbit, model, starts, shift):
+    """A gait with another heel-lift threshold (every gait has its own) steps with the same
+    compiled rk8 library, and its phase 2 still ends on its own guard, where the reference
+    simulator with that threshold ends it: the threshold is subtracted outside the C."""
+    from walkbmi.control.rollout import Rollout
+    from walkbmi.control.virtual import ClosedLoop
+    from walkbmi.hybrid import HybridModel
+
+    cl = orbit.closed_loop
+    theta = cl.hybrid.guards[2].threshold + shift
+    other = ClosedLoop(HybridModel(model, heel_lift_theta=theta), orbit.desired, cl.gains)
+    mine, theirs = Rollout(cl, h=2e-3), Rollout(other, h=2e-3)
+    for i in (1, 2, 3):
+        assert mine._rk8_steppers[i].library == theirs._rk8_steppers[i].library is not None
+    seg, status, _ = theirs._phase(2, 0, 0.0, starts[2], xi0(), 2.0)
+    plain, plain_status, _ = mine._phase(2, 0, 0.0, starts[2], xi0(), 2.0)
+    assert status == plain_status == "guard"
+    guard = other.hybrid.guards[2]
+    assert guard.threshold == theta
+    assert abs(guard.value(seg.x[-1])) <= 1e-12
+    assert abs(cl.hybrid.guards[2].value(plain.x[-1])) <= 1e-12
+    ref, ref_status, _ = other.hybrid._integrate_phase(2, 0, 0.0, starts[2],
+                                                        other.controller(xi0()), 1e-12, 1e-12,
+                                                        2.0, 10)
+    assert ref_status == "guard"
+    assert seg.t[-1] == pytest.approx(ref.t[-1], abs=1e-8)
+    assert np.abs(seg.x[-1] - ref.x[-1]).max() < 1e-7
+    # a later threshold is reached later
+    assert (seg.t[-1] > plain.t[-1]) == (shift > 0)
+
+
 def test_t_stop_lands_on_the_instant(orbit, rollout, fine, starts):
     from walkbmi.control.rollout import Rollout
 

@@ -132,10 +132,11 @@ class Rollout:
 
     @cached_property
     def _rk8_steppers(self):
-        """Per phase: ``(x, xi, p, h, w) -> (x_new, dt, g, gdot, falls, x_mid, dt_mid)``: one
+        """Per phase: ``(x, xi, p, h, w) -> (x_new, dt, s, gdot, falls, x_mid, dt_mid)``: one
         step of length ``h`` in ``s`` with ``ds/dt = w0 + w1 thetadot + w2 gdot`` (time, theta
         or the guard as the independent variable), on the piece ``p`` of the desired
-        evolution; ``x_mid`` is the state at ``s + h/2``, ``dt_mid`` its time from the start."""
+        evolution; ``s`` is the guard's surface at ``x_new`` (its threshold not subtracted),
+        ``x_mid`` the state at ``s + h/2``, ``dt_mid`` its time from the start."""
         cl, m = self.cl, self.model
         A, b = _cooper_verner()
         out, links = {}, set()
@@ -165,8 +166,10 @@ class Rollout:
             xn = x + h * sum(bj * k for bj, k in zip(b, ks) if bj)
             dt = h * sum(bj * t for bj, t in zip(b, ts) if bj)
             # on one piece: every fit of that degree and dimension shares the C code
+            # the guard's surface without its threshold (heel lift: the gait's theta), which
+            # _Phase subtracts: every gait of the model shares the C code
             out[i] = ca.Function(f"rk8_{i}_{m.hash}_{cl.piece_hash}", [x, xi, p, h, w],
-                                 [xn, dt, guard.sx(xn), gdot(xn),
+                                 [xn, dt, guard.measure_sx(xn), gdot(xn),
                                   self.hybrid.fall_margins[i].sx(xn), mid[0], mid[1]])
         return dict(zip(out, compile_all(out.values(), compile=m._compile,
                                          links=sorted(links))))  # in parallel
@@ -450,8 +453,8 @@ class _Phase:
     def _step(self, x, k, h, w):
         self.calls += 1
         xn, dt, g, gd, falls, xm, tm = self.stepper(x, self.xi, self.piece_values[k], h, w)
-        return xn, float(dt[0]), float(g[0]) - self.offset, float(gd[0]), falls, xm, \
-            float(tm[0])
+        g = float(g[0]) - self.guard.threshold - self.offset  # as guard.value(x) - offset
+        return xn, float(dt[0]), g, float(gd[0]), falls, xm, float(tm[0])
 
     def _time_step(self, x, k, h):
         xn, _, g, gd, falls, xm, _ = self._step(x, k, h, (1.0, 0.0, 0.0))

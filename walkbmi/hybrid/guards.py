@@ -175,6 +175,29 @@ class Guard(Transition):
         """
         return self._fn(x)[1].ravel()
 
+    def measure_sx(self, x) -> ca.SX:
+        """``measure`` at the SX (or MX) state ``x``: the surface without the threshold, for
+        compiled code that every threshold (every gait's heel-lift theta) shares.
+
+        Parameters
+        ----------
+        x : casadi.SX or casadi.MX (28,)
+
+        Returns
+        -------
+        casadi.SX or casadi.MX
+            The scalar ``surface(x)``.
+
+        Examples
+        --------
+        >>> import casadi as ca
+        >>> x = ca.MX.sym("x", 28)
+        >>> f = ca.Function("s", [x], [hybrid.guards[2].measure_sx(x)])
+        >>> bool(np.isclose(float(f(orbit.x_star)), hybrid.guards[2].measure(orbit.x_star)))
+        True
+        """
+        return _as_function_of(self.model, self.surface, x)
+
     def sx(self, x) -> ca.SX:
         """``value`` at the SX (or MX) state ``x`` (the same expression, for compiled code).
 
@@ -195,7 +218,7 @@ class Guard(Transition):
         >>> bool(np.isclose(float(f(orbit.x_star)), hybrid.guards[3].value(orbit.x_star)))
         True
         """
-        return _as_function_of(self.model, self.surface, x) - self.threshold
+        return self.measure_sx(x) - self.threshold
 
 
 def _point_sx(model, name: str) -> ca.SX:
