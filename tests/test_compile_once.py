@@ -237,3 +237,42 @@ def test_processes_that_start_together_compile_a_library_once(tmp_path):
     assert outs == [["True", "6.0"], ["True", "6.0"]]
     assert log.read_text().split() == ["run"]
     assert len(list((tmp_path / "cache").glob("together_*.so"))) == 1
+
+
+def test_flow_and_control_compile_in_one_batch(orbit, monkeypatch):
+    """The first flow (or control) a closed loop needs compiles the flows and the controls of
+    the three phases in one parallel batch of six, each bound to its own kind and phase; the
+    AD Jacobian stays a batch of its own. On a model evaluated by CasADi's VM (its own cache
+    keys, nothing compiled), against the packaged orbit's compiled functions."""
+    import walkbmi.control.virtual as virtual
+    from walkbmi.hybrid import HybridModel
+    from walkbmi.model import BipedModel
+
+    batches = []
+    real = virtual.compile_all
+
+    def recording(fns, **kw):
+        batches.append(sorted(fn.name().split("_")[0] for fn in fns))
+        return real(fns, **kw)
+
+    monkeypatch.setattr(virtual, "compile_all", recording)
+    ref = orbit.closed_loop
+    vm = ClosedLoop(HybridModel(BipedModel(compile=False),
+                                heel_lift_theta=ref.hybrid.guards[2].threshold),
+                    orbit.desired, ref.gains)
+    rng = np.random.default_rng(3)
+    xi = xi0() + 0.05 * rng.normal(size=xi0().shape)
+    (f,) = vm.rhs(2)(orbit.x_star, xi)
+    assert batches == [["ctl1", "ctl2", "ctl3", "fcl1", "fcl2", "fcl3"]]
+    for i in (1, 2, 3):
+        x = orbit.desired.x_d(i, _mid_theta(orbit.desired, i, 1)) + 1e-3 * rng.normal(size=28)
+        (f,), (f_ref,) = vm.rhs(i)(x, xi), ref.rhs(i)(x, xi)
+        assert not vm.rhs(i).compiled and ref.rhs(i).compiled
+        np.testing.assert_allclose(f, f_ref, rtol=1e-10, atol=1e-10)
+        for got, want in zip(vm.control_and_outputs(i)(x, xi), ref.control_and_outputs(i)(x, xi)):
+            np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
+        for got, want in zip(vm.control_and_forces(i)(x, xi), ref.control_and_forces(i)(x, xi)):
+            np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-8)
+    assert len(batches) == 1
+    vm.rhs_jacobian(1)
+    assert batches[1:] == [["fclJ1", "fclJ2", "fclJ3"]]

@@ -369,22 +369,38 @@ class ClosedLoop:
                       ca.substitute(lam, u_sym, u))
         return out
 
-    def _compiled(self, kind, i, outs_fn, outputs=None):
-        """Phase ``i``'s compiled ``kind`` (``outs_fn(j)``: phase j's outputs, on one piece),
-        called on the piece of ``x``. The first call compiles the three phases together, in
-        parallel; every closed loop of the same model, degree and gains shares it."""
+    def _piece_outputs(self, kind, j):
+        """Phase ``j``'s outputs of the compiled ``kind``, on one piece: ``"fcl"`` the flow,
+        ``"fclJ"`` the flow and its Jacobian, ``"ctl"`` ``(Gamma, L_g L_f y, y, ydot, lam)``."""
+        f, *control = self._sx_piece[j]
+        if kind == "fcl":
+            return [f]
+        if kind == "fclJ":
+            return [f, ca.jacobian(f, self.x_sx)]
+        return control
+
+    #: kinds compiled in one batch when either is first needed: every user of the closed loop
+    #: (orbit, Poincare map, rollout, BMI) calls both, and six libraries on the cores at once
+    #: leave no core idle at the end of a batch of three
+    _TOGETHER = ("fcl", "ctl")
+
+    def _compiled(self, kind, i, outputs=None):
+        """Phase ``i``'s compiled ``kind`` (:meth:`_piece_outputs`), called on the piece of
+        ``x``. The first call compiles the three phases together, in parallel (``fcl`` and
+        ``ctl`` both); every closed loop of the same model, degree and gains shares it."""
         cache = self.__dict__.setdefault("_cfun", {})
         name = (kind, i, outputs)
         if name not in cache:
-            keys = {j: (f"{kind}{j}_{self.model.hash}_{self.piece_hash}", self.model._compile)
-                    for j in (1, 2, 3)}
-            missing = [j for j in (1, 2, 3) if keys[j] not in _SHARED]
+            kinds = self._TOGETHER if kind in self._TOGETHER else (kind,)
+            keys = {(k, j): (f"{k}{j}_{self.model.hash}_{self.piece_hash}", self.model._compile)
+                    for k in kinds for j in (1, 2, 3)}
+            missing = [kj for kj, key in keys.items() if key not in _SHARED]
             if missing:
-                fns = [ca.Function(keys[j][0], [self.x_sx, self.xi_sx, self.pieces[j].symbol],
-                                   outs_fn(j)) for j in missing]
-                for j, compiled in zip(missing, compile_all(fns, compile=self.model._compile)):
-                    _SHARED[keys[j]] = compiled
-            cache[name] = PieceFunction(_SHARED[keys[i]], self.pieces[i], outputs)
+                fns = [ca.Function(keys[k, j][0], [self.x_sx, self.xi_sx, self.pieces[j].symbol],
+                                   self._piece_outputs(k, j)) for k, j in missing]
+                for kj, compiled in zip(missing, compile_all(fns, compile=self.model._compile)):
+                    _SHARED[keys[kj]] = compiled
+            cache[name] = PieceFunction(_SHARED[keys[kind, i]], self.pieces[i], outputs)
         return cache[name]
 
     @cached_property
@@ -418,7 +434,7 @@ class ClosedLoop:
         >>> f.shape, bool(np.array_equal(f[:14], orbit.x_star[14:]))   # qdot = qd
         ((28,), True)
         """
-        return self._compiled("fcl", i, lambda j: [self._sx_piece[j][0]])
+        return self._compiled("fcl", i)
 
     def rhs_casadi(self, i):
         """``f_cl,i`` as a CasADi function of ``(x, xi, p)``, ``p`` one piece (the values of
@@ -477,10 +493,7 @@ class ClosedLoop:
         >>> J.shape, bool(np.array_equal(J[:14, 14:], np.eye(14)))         # doctest: +SKIP
         ((28, 28), True)
         """
-        def outs(j):
-            f = self._sx_piece[j][0]
-            return [f, ca.jacobian(f, self.x_sx)]
-        return self._compiled("fclJ", i, outs)
+        return self._compiled("fclJ", i)
 
     def control_and_outputs(self, i):
         """Compiled ``(x, xi) -> (u, decoupling matrix, y, ydot)``.
@@ -503,7 +516,7 @@ class ClosedLoop:
         >>> u.shape, A.shape, y.shape
         ((8,), (7, 7), (7,))
         """
-        return self._compiled("ctl", i, lambda j: list(self._sx_piece[j][1:]), (0, 1, 2, 3))
+        return self._compiled("ctl", i, (0, 1, 2, 3))
 
     def control_and_forces(self, i):
         """Compiled ``(x, xi) -> (u, lam)``: ``Gamma_i`` and the contact forces under it (the
@@ -529,7 +542,7 @@ class ClosedLoop:
         >>> bool(np.allclose(lam, ref, rtol=1e-10, atol=1e-8))
         True
         """
-        return self._compiled("ctl", i, lambda j: list(self._sx_piece[j][1:]), (0, 4))
+        return self._compiled("ctl", i, (0, 4))
 
     def control(self, i, x, xi):
         """``Gamma_i(x, xi)``; raises :class:`SingularDecouplingError` if L_g L_f y is singular.
