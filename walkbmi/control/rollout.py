@@ -165,9 +165,9 @@ class Rollout:
                 ts.append(1 / rate)
             xn = x + h * sum(bj * k for bj, k in zip(b, ks) if bj)
             dt = h * sum(bj * t for bj, t in zip(b, ts) if bj)
-            # on one piece: every fit of that degree and dimension shares the C code
-            # the guard's surface without its threshold (heel lift: the gait's theta), which
-            # _Phase subtracts: every gait of the model shares the C code
+            # on one piece, and the guard's surface without its threshold (heel lift: the
+            # gait's theta, which _Phase subtracts): every fit and gait of that degree and
+            # dimension shares the C code
             out[i] = ca.Function(f"rk8_{i}_{m.hash}_{cl.piece_hash}", [x, xi, p, h, w],
                                  [xn, dt, guard.measure_sx(xn), gdot(xn),
                                   self.hybrid.fall_margins[i].sx(xn), mid[0], mid[1]])
