@@ -42,7 +42,8 @@ def test_the_continuation_runs_both_ways_from_the_anchor():
 
 
 @pytest.mark.parametrize("kwargs", [{"rho_target": 0.0}, {"basin_n": 0}, {"screen_n": -1},
-                                    {"basin_amplitude": 0.0}])
+                                    {"basin_amplitude": 0.0}, {"eps": 0.0},
+                                    {"eps": float("nan")}, {"eps": "0.05"}])
 def test_bad_settings_are_refused(kwargs):
     with pytest.raises(LibraryError):
         LibrarySettings(**kwargs)
@@ -141,6 +142,45 @@ def test_the_command_line_names_a_malformed_range(tmp_path, capsys):
 
     assert main(["library", "--speeds", "0.5:1.4", "--out", str(tmp_path)]) == 2
     assert "START:STOP:STEP" in capsys.readouterr().err
+
+
+def test_the_command_line_names_a_bad_time_constant(tmp_path, capsys):
+    from walkbmi.cli import main
+
+    assert main(["library", "--eps", "-0.05", "--out", str(tmp_path / "lib")]) == 2
+    assert "eps (the outputs' time constant)" in capsys.readouterr().err
+    assert not (tmp_path / "lib").exists()
+
+
+@pytest.mark.slow
+def test_the_time_constant_reaches_each_orbit_and_its_row(library, monkeypatch, tmp_path):
+    """--eps is each speed's orbit stage's eps (the output dynamics of its controllers), the
+    row records it, and a folder made with another eps is refused."""
+    import walkbmi.stages
+    from walkbmi.control.virtual import GainSettings
+    from walkbmi.poincare.orbit import OrbitError
+
+    out, _ = library
+    other = tmp_path / "lib"
+    folder = speed_folder(other, 0.8)
+    folder.mkdir(parents=True)
+    for name in ("gait.npz", "gait.json"):
+        shutil.copy(speed_folder(out, 0.8) / name, folder / name)
+    seen = []
+
+    def records(folder, data=None, eps=None):
+        seen.append(eps)
+        raise OrbitError("stopped by the test after the orbit stage's arguments")
+
+    monkeypatch.setattr(walkbmi.stages, "orbit_stage", records)
+    summary = library_stage(other, speeds="0.8", workers=0, progress=False,
+                            **{**SETTINGS, "eps": 0.05})
+    (row,) = summary["rows"]
+    assert seen == [0.05] and row["eps_s"] == 0.05 and summary["settings"]["eps"] == 0.05
+    assert row["status"] == "orbit failed"
+    assert library[1]["rows"][0]["eps_s"] == GainSettings().eps == 0.2  # the default
+    with pytest.raises(LibraryError, match="eps"):
+        library_stage(other, speeds="0.8", workers=0, progress=False, **SETTINGS)
 
 
 @pytest.mark.slow

@@ -69,21 +69,22 @@ def test_a_packaged_speed_reproduces_its_row(human_like, speed, model):
     assert kin["speed_mps"] == pytest.approx(speed, rel=1e-2)
 
 
-# rho recomputed for the plain library's packaged speeds; the human-like library's least stable
-# one is recomputed by notebook 09 (rho(A(xi0)), rho(A(xi*)) and its first BMI iteration), and
-# its other packaged speed is left out: each human-like orbit compiles its own closed loop
-# (about 90 s of C on 2 cores), which the suite's time cannot carry twice
+# rho recomputed for every packaged speed, on its orbit's own output gains (the row's eps_s);
+# the human-like orbits share the default orbit's compiled closed loop (ClosedLoop.piece_hash),
+# so each costs its variational setup only
 @pytest.mark.slow
-@pytest.mark.parametrize("speed", example_speeds(False))
-def test_a_packaged_speed_reproduces_its_spectral_radii(speed, model):
+@pytest.mark.parametrize("human_like, speed", [(h, v) for h in (False, True)
+                                               for v in example_speeds(h)])
+def test_a_packaged_speed_reproduces_its_spectral_radii(human_like, speed, model):
     from walkbmi.control import load_xi, xi0
     from walkbmi.hybrid import HybridModel
     from walkbmi.poincare import PoincareJacobian
     from walkbmi.poincare.orbit import load_orbit
 
-    paths = example_paths(speed, False)
+    paths = example_paths(speed, human_like)
     row = json.loads(paths["row"].read_text())
     orbit = load_orbit(paths["orbit"], HybridModel(model))
+    assert orbit.closed_loop.gains.eps == row["eps_s"]
     pj = PoincareJacobian.from_orbit(orbit)
     rho = {name: float(np.abs(np.linalg.eigvals(pj.jacobian(xi))).max())
            for name, xi in (("xi0", xi0()), ("xi_star", load_xi(paths["xi"], orbit)))}

@@ -22,11 +22,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from walkbmi.bmi.settings import BMI_DEFAULTS
+from walkbmi.control.virtual import GainSettings
 from walkbmi.io import write_json
 from walkbmi.library.speeds import LibraryError, continuation_plan, parse_speeds
 
@@ -65,12 +67,17 @@ class LibrarySettings:
         Seed of the basin's starts.
     normative : str, optional
         A normative data file (:func:`walkbmi.gait.load_normative`); default the packaged one.
+    eps : float
+        Time constant (s) of every speed's output dynamics (the orbit stage's ``eps``,
+        :class:`walkbmi.control.virtual.GainSettings`). The orbits do not depend on it, but
+        rho(A(xi0)) does, and strongly on the human-like gaits: 6.08 at the default 0.2 s and
+        0.52 at 0.05 s on the 0.7 m/s one (README, Gait library).
 
     Examples
     --------
     >>> from walkbmi.library import LibrarySettings
-    >>> LibrarySettings().rho_target, LibrarySettings().basin_amplitude
-    (0.8, 0.001)
+    >>> LibrarySettings().rho_target, LibrarySettings().basin_amplitude, LibrarySettings().eps
+    (0.8, 0.001, 0.2)
     """
 
     human_like: bool = False
@@ -82,6 +89,7 @@ class LibrarySettings:
     basin_steps: int = 50
     seed: int = 0
     normative: str | None = None
+    eps: float = GainSettings.eps
 
     def __post_init__(self):
         if not 0 < self.rho_target:
@@ -93,6 +101,9 @@ class LibrarySettings:
             raise LibraryError("screen_n and seed must be >= 0")
         if not self.basin_amplitude > 0:
             raise LibraryError(f"basin_amplitude must be > 0 rad, got {self.basin_amplitude}")
+        if not (isinstance(self.eps, (int, float)) and math.isfinite(self.eps) and self.eps > 0):
+            raise LibraryError(f"eps (the outputs' time constant) must be finite and > 0 s, "
+                               f"got {self.eps!r}")
         if self.normative is not None:
             from walkbmi.gait import load_normative
 
@@ -239,6 +250,7 @@ def design_task(out, gait_result: dict, settings: dict, data=None) -> dict:
     row = {k: None for k in ROW_KEYS}
     warm = gait_result["warm_start"]
     row.update(speed_mps=speed, status=gait_result["status"], error=gait_result["error"],
+               eps_s=settings.get("eps", GainSettings.eps),
                warm_start=Path(warm).parent.name if warm else None,
                gait_seconds=gait_result["seconds"])
     if gait_result["status"] != "ok":
@@ -246,7 +258,8 @@ def design_task(out, gait_result: dict, settings: dict, data=None) -> dict:
         write_json(folder / ROW_FILE, row)
         return row
     t0 = time.perf_counter()
-    steps = (("orbit", ORBIT_FILE, lambda: orbit_stage(folder, data=data)),
+    eps = settings.get("eps", GainSettings.eps)
+    steps = (("orbit", ORBIT_FILE, lambda: orbit_stage(folder, data=data, eps=eps)),
              ("poincare", JACOBIAN_FILE,
               lambda: poincare_stage(folder, data=data, finite_differences=False)),
              ("bmi", XI_FILE,
@@ -341,7 +354,7 @@ ROW_KEYS = ("speed_mps", "status", "error", "rho_xi0", "rho_xi_star", "stabilize
             "step_length_m", "normative_step_length_m", "period_s", "cadence_steps_per_min",
             "normative_cadence_steps_per_min", "human_targets_met", "human_targets_missed",
             "warm_start", "gait_seconds", "orbit_seconds", "poincare_seconds", "bmi_seconds",
-            "basin_seconds", "design_seconds", "seconds", "basin_file")
+            "basin_seconds", "design_seconds", "seconds", "basin_file", "eps_s")
 
 
 def _check_settings(out: Path, settings: LibrarySettings) -> None:

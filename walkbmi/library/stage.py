@@ -18,7 +18,7 @@ def library_stage(out: Path, data=None, speeds: str = "0.5:1.4:0.1", human_like:
                   basin_n: int = LibrarySettings.basin_n,
                   basin_steps: int = LibrarySettings.basin_steps,
                   seed: int = LibrarySettings.seed,
-                  normative=None,
+                  normative=None, eps: float = LibrarySettings.eps,
                   workers: int | None = None, scheduler: str | None = None,
                   progress: bool = True) -> dict:
     """Make the gait library in ``out`` (resumable) and write its rows, summary and figure.
@@ -46,6 +46,9 @@ def library_stage(out: Path, data=None, speeds: str = "0.5:1.4:0.1", human_like:
         Seed of the basin's starts.
     normative : str or Path, optional
         A normative data file (:func:`walkbmi.gait.load_normative`; default the packaged one).
+    eps : float
+        Time constant (s) of the output dynamics of every speed's controllers
+        (:class:`walkbmi.library.LibrarySettings`).
     workers : int, optional
         Worker processes of the local Dask cluster (default one per core; 0: serial here).
     scheduler : str, optional
@@ -87,7 +90,8 @@ def library_stage(out: Path, data=None, speeds: str = "0.5:1.4:0.1", human_like:
                                max_iterations=max_iterations, screen_n=screen_n,
                                basin_amplitude=basin_amplitude, basin_n=basin_n,
                                basin_steps=basin_steps, seed=seed,
-                               normative=None if normative is None else str(normative))
+                               normative=None if normative is None else str(normative),
+                               eps=eps)
     t0 = time.perf_counter()
     table, executor = run_library(out, speeds, settings, workers=workers, scheduler=scheduler,
                                   data=data, progress=progress)
@@ -147,6 +151,9 @@ LIBRARY_STAGE = Stage(
                     type=int),
              Option("--normative", "normative", "normative walking data file (JSON, "
                     "walkbmi.gait.load_normative; default: the packaged one)", type=Path),
+             Option("--eps", "eps", "time constant of every speed's output dynamics, s "
+                    "(default %(default)s; the human-like gaits are far more stable at 0.05)",
+                    type=float),
              Option("--workers", "workers", "worker processes of the local Dask cluster "
                     "(default: one per core; 0 = serial, in this process)", type=int),
              Option("--scheduler", "scheduler", "address of an existing Dask scheduler",
