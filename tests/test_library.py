@@ -144,6 +144,30 @@ def test_the_command_line_names_a_malformed_range(tmp_path, capsys):
     assert "START:STOP:STEP" in capsys.readouterr().err
 
 
+def test_the_time_constant_defaults_by_the_kind_of_gait():
+    from walkbmi.control.virtual import GainSettings
+    from walkbmi.library import HUMAN_LIKE_EPS
+
+    assert LibrarySettings().eps == GainSettings().eps == 0.2
+    assert LibrarySettings(human_like=True).eps == HUMAN_LIKE_EPS == 0.05
+    assert LibrarySettings(human_like=True, eps=0.2).eps == 0.2  # as the first human-like one
+
+
+def test_a_human_like_folder_from_before_eps_resumes_only_at_its_0_2_s(tmp_path):
+    """A settings file written before eps was a setting (human-like, made at 0.2 s): the new
+    human-like default (0.05 s) is refused, naming eps, and --eps 0.2 resumes it."""
+    import dataclasses
+
+    from walkbmi.library.build import SETTINGS_FILE, _check_settings
+
+    old = dataclasses.asdict(LibrarySettings(human_like=True))
+    del old["eps"]
+    (tmp_path / SETTINGS_FILE).write_text(json.dumps(old))
+    with pytest.raises(LibraryError, match=r"\(eps differ\)"):
+        _check_settings(tmp_path, LibrarySettings(human_like=True))
+    _check_settings(tmp_path, LibrarySettings(human_like=True, eps=0.2))
+
+
 def test_the_command_line_names_a_bad_time_constant(tmp_path, capsys):
     from walkbmi.cli import main
 

@@ -1,5 +1,6 @@
-"""The committed libraries (``figures/library/``, plain NLP, and ``figures/library/human_like/``)
-and their packaged speeds, recomputed.
+"""The committed libraries (``figures/library/``, plain NLP; ``figures/library/human_like/``,
+made at the outputs' 0.2 s; ``figures/library/human_like_eps0.05/``, at 0.05 s, the human-like
+default since) and their packaged speeds, recomputed.
 
 The rows were written by ``walkbmi library``; here the packaged gaits, orbits and designs of some
 speeds must give the same rho(A(xi0)), rho(A(xi*)) and kinematics as their rows, independently
@@ -16,13 +17,17 @@ from walkbmi.library import ROW_KEYS, example_paths, example_speeds, parse_speed
 
 ROOT = Path(__file__).resolve().parents[1]
 LIBRARIES = {False: ROOT / "figures" / "library", True: ROOT / "figures" / "library" / "human_like"}
+#: the human-like library at the outputs' 0.05 s (the same gaits; no speed of it is packaged)
+STIFF = ROOT / "figures" / "library" / "human_like_eps0.05"
 
 
-@pytest.fixture(scope="module", params=[False, True], ids=["plain", "human_like"])
+@pytest.fixture(scope="module", params=[False, True, "stiff"],
+                ids=["plain", "human_like", "human_like_eps0.05"])
 def library(request):
     """(human_like, folder, summary) of one committed library."""
-    folder = LIBRARIES[request.param]
-    return request.param, folder, json.loads((folder / "library.json").read_text())
+    folder = STIFF if request.param == "stiff" else LIBRARIES[request.param]
+    human_like = request.param is not False
+    return human_like, folder, json.loads((folder / "library.json").read_text())
 
 
 def test_the_committed_library_has_a_row_per_speed(library):
@@ -44,7 +49,9 @@ def test_the_committed_library_has_a_row_per_speed(library):
 
 
 def test_the_least_stable_gait_and_the_paper_speed_are_packaged(library):
-    human_like, _, summary = library
+    human_like, folder, summary = library
+    if folder == STIFF:
+        pytest.skip("no speed of the 0.05 s library is packaged (its gaits are the 0.2 s one's)")
     assert 0.8 in example_speeds(human_like)
     assert summary["least_stable_speed_mps"] in example_speeds(human_like)
     ok = [r for r in summary["rows"] if r["status"] == "ok"]
@@ -90,3 +97,24 @@ def test_a_packaged_speed_reproduces_its_spectral_radii(human_like, speed, model
            for name, xi in (("xi0", xi0()), ("xi_star", load_xi(paths["xi"], orbit)))}
     assert rho["xi0"] == pytest.approx(row["rho_xi0"], abs=1e-6)
     assert rho["xi_star"] == pytest.approx(row["rho_xi_star"], abs=1e-6)
+
+
+def test_the_stiffer_outputs_library_has_the_same_gaits_and_records_its_eps():
+    """The 0.05 s library walks the 0.2 s library's gaits (the orbit does not depend on eps):
+    they were made again by the same continuation, 0.7 and 0.8 m/s resumed from the packaged
+    ones, so the kinematics agree to the NLP's tolerance (steps and periods to 1e-8; at
+    1.2 m/s the re-solved gait's swing knee differs by 7e-4 deg, the other speeds' not at
+    all); each row's eps is the settings'."""
+    stiff = json.loads((STIFF / "library.json").read_text())
+    soft = json.loads((LIBRARIES[True] / "library.json").read_text())
+    assert stiff["settings"]["eps"] == 0.05 and soft["settings"]["eps"] == 0.2
+    assert {k: v for k, v in stiff["settings"].items() if k != "eps"} == \
+        {k: v for k, v in soft["settings"].items() if k != "eps"}
+    soft_rows = {r["speed_mps"]: r for r in soft["rows"]}
+    for r in stiff["rows"]:
+        assert r["eps_s"] == 0.05 and r["status"] == "ok", r["speed_mps"]
+        other = soft_rows[r["speed_mps"]]
+        for key, tol in (("peak_swing_knee_deg", 1e-3), ("trunk_roll_range_deg", 1e-3),
+                         ("trunk_pitch_deg", 1e-3), ("step_length_m", 1e-8), ("period_s", 1e-8)):
+            assert r[key] == pytest.approx(other[key], abs=tol), (r["speed_mps"], key)
+        assert r["physically_admissible"] and not r["human_targets_missed"], r["speed_mps"]

@@ -39,6 +39,13 @@ SETTINGS_FILE = "library_settings.json"
 ROW_FILE = "row.json"
 
 
+#: The human-like gaits' output time constant (s). Their longer, faster-swinging steps leave
+#: the default 0.2 s outputs unconverged at the impacts: rho(A(xi0)) 2.2-6.1 across the
+#: library at 0.2 s, 0.52-2.10 at 0.05 s, where 9 of 10 speeds end at rho <= 0.8 and every
+#: speed's basin at 1 mrad is 4-13 of 16 starts (at 0.2 s: 0 of 16 but at 1.1 m/s; README).
+HUMAN_LIKE_EPS = 0.05
+
+
 @dataclass(frozen=True)
 class LibrarySettings:
     """What each speed of a library does (the speeds themselves are the request).
@@ -67,17 +74,20 @@ class LibrarySettings:
         Seed of the basin's starts.
     normative : str, optional
         A normative data file (:func:`walkbmi.gait.load_normative`); default the packaged one.
-    eps : float
+    eps : float, optional
         Time constant (s) of every speed's output dynamics (the orbit stage's ``eps``,
-        :class:`walkbmi.control.virtual.GainSettings`). The orbits do not depend on it, but
-        rho(A(xi0)) does, and strongly on the human-like gaits: 6.08 at the default 0.2 s and
-        0.52 at 0.05 s on the 0.7 m/s one (README, Gait library).
+        :class:`walkbmi.control.virtual.GainSettings`). Default :data:`HUMAN_LIKE_EPS` for
+        human-like gaits, else ``GainSettings.eps`` (0.2 s). The orbits do not depend on it,
+        but rho(A(xi0)) does, strongly on the human-like gaits: 6.08 at 0.2 s and 0.52 at
+        0.05 s on the 0.7 m/s one (README, Gait library).
 
     Examples
     --------
     >>> from walkbmi.library import LibrarySettings
     >>> LibrarySettings().rho_target, LibrarySettings().basin_amplitude, LibrarySettings().eps
     (0.8, 0.001, 0.2)
+    >>> LibrarySettings(human_like=True).eps, LibrarySettings(human_like=True, eps=0.2).eps
+    (0.05, 0.2)
     """
 
     human_like: bool = False
@@ -89,9 +99,12 @@ class LibrarySettings:
     basin_steps: int = 50
     seed: int = 0
     normative: str | None = None
-    eps: float = GainSettings.eps
+    eps: float | None = None
 
     def __post_init__(self):
+        if self.eps is None:  # frozen: the resolved default is what the settings file records
+            object.__setattr__(self, "eps", HUMAN_LIKE_EPS if self.human_like
+                               else GainSettings.eps)
         if not 0 < self.rho_target:
             raise LibraryError(f"rho_target must be > 0, got {self.rho_target}")
         for name in ("max_iterations", "basin_n", "basin_steps"):
@@ -250,7 +263,7 @@ def design_task(out, gait_result: dict, settings: dict, data=None) -> dict:
     row = {k: None for k in ROW_KEYS}
     warm = gait_result["warm_start"]
     row.update(speed_mps=speed, status=gait_result["status"], error=gait_result["error"],
-               eps_s=settings.get("eps", GainSettings.eps),
+               eps_s=settings["eps"],
                warm_start=Path(warm).parent.name if warm else None,
                gait_seconds=gait_result["seconds"])
     if gait_result["status"] != "ok":
@@ -258,7 +271,7 @@ def design_task(out, gait_result: dict, settings: dict, data=None) -> dict:
         write_json(folder / ROW_FILE, row)
         return row
     t0 = time.perf_counter()
-    eps = settings.get("eps", GainSettings.eps)
+    eps = settings["eps"]
     steps = (("orbit", ORBIT_FILE, lambda: orbit_stage(folder, data=data, eps=eps)),
              ("poincare", JACOBIAN_FILE,
               lambda: poincare_stage(folder, data=data, finite_differences=False)),
@@ -362,7 +375,8 @@ def _check_settings(out: Path, settings: LibrarySettings) -> None:
     path = out / SETTINGS_FILE
     mine = dataclasses.asdict(settings)
     found = _read(path)
-    if found is not None:  # a setting added since the file was written has its default
+    if found is not None:  # a setting added since the file was written has the value it had
+        # then: eps, before it was a setting, was 0.2 s for either kind of gait
         found = {**dataclasses.asdict(LibrarySettings()), **found}
     if found is not None and found != mine:
         diff = sorted(k for k in set(found) | set(mine) if found.get(k) != mine.get(k))

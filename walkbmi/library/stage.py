@@ -18,7 +18,7 @@ def library_stage(out: Path, data=None, speeds: str = "0.5:1.4:0.1", human_like:
                   basin_n: int = LibrarySettings.basin_n,
                   basin_steps: int = LibrarySettings.basin_steps,
                   seed: int = LibrarySettings.seed,
-                  normative=None, eps: float = LibrarySettings.eps,
+                  normative=None, eps: float | None = None,
                   workers: int | None = None, scheduler: str | None = None,
                   progress: bool = True) -> dict:
     """Make the gait library in ``out`` (resumable) and write its rows, summary and figure.
@@ -46,9 +46,9 @@ def library_stage(out: Path, data=None, speeds: str = "0.5:1.4:0.1", human_like:
         Seed of the basin's starts.
     normative : str or Path, optional
         A normative data file (:func:`walkbmi.gait.load_normative`; default the packaged one).
-    eps : float
-        Time constant (s) of the output dynamics of every speed's controllers
-        (:class:`walkbmi.library.LibrarySettings`).
+    eps : float, optional
+        Time constant (s) of the output dynamics of every speed's controllers (default 0.05 s
+        for human-like gaits, else 0.2 s; :class:`walkbmi.library.LibrarySettings`).
     workers : int, optional
         Worker processes of the local Dask cluster (default one per core; 0: serial here).
     scheduler : str, optional
@@ -152,8 +152,8 @@ LIBRARY_STAGE = Stage(
              Option("--normative", "normative", "normative walking data file (JSON, "
                     "walkbmi.gait.load_normative; default: the packaged one)", type=Path),
              Option("--eps", "eps", "time constant of every speed's output dynamics, s "
-                    "(default %(default)s; the human-like gaits are far more stable at 0.05)",
-                    type=float),
+                    "(default: 0.05 with --human-like, whose gaits are far more stable with "
+                    "it, else 0.2)", type=float),
              Option("--workers", "workers", "worker processes of the local Dask cluster "
                     "(default: one per core; 0 = serial, in this process)", type=int),
              Option("--scheduler", "scheduler", "address of an existing Dask scheduler",
