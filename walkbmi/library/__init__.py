@@ -5,15 +5,15 @@ gait, invariant orbit, rho(A(xi0)), BMI design xi*, basin and kinematics against
 walking data (:mod:`walkbmi.gait.normative`), one row per speed.
 """
 from walkbmi.library.build import (HUMAN_LIKE_EPS, LIBRARY_FIGURE, LIBRARY_ROWS,
-                                   LIBRARY_SUMMARY, ROW_KEYS, LibrarySettings, design_task, gait_task, run_library,
-                                   speed_folder)
+                                   LIBRARY_SUMMARY, ROW_KEYS, LibrarySettings, design_task,
+                                   gait_task, run_library, speed_folder)
 from walkbmi.library.examples import example_paths, example_speeds
 from walkbmi.library.speeds import (LibraryError, continuation_chains, continuation_plan,
                                     parse_speeds)
 from walkbmi.library.stage import LIBRARY_STAGE, library_stage
 
-__all__ = ["HUMAN_LIKE_EPS", "LIBRARY_FIGURE", "LIBRARY_ROWS", "LIBRARY_SUMMARY", "LIBRARY_STAGE", "ROW_KEYS",
-           "LibraryError", "LibrarySettings", "continuation_chains", "continuation_plan",
-           "design_task",
-           "example_paths", "example_speeds", "gait_task", "library_stage", "parse_speeds",
-           "run_library", "speed_folder"]
+__all__ = ["HUMAN_LIKE_EPS", "LIBRARY_FIGURE", "LIBRARY_ROWS", "LIBRARY_SUMMARY",
+           "LIBRARY_STAGE", "ROW_KEYS", "LibraryError", "LibrarySettings",
+           "continuation_chains", "continuation_plan", "design_task", "example_paths",
+           "example_speeds", "gait_task", "library_stage", "parse_speeds", "run_library",
+           "speed_folder"]
