@@ -176,6 +176,17 @@ def test_the_command_line_names_a_bad_time_constant(tmp_path, capsys):
     assert not (tmp_path / "lib").exists()
 
 
+def _with_the_gait_of(library, other):
+    """A new library folder ``other`` whose 0.8 m/s speed has the fixture library's gait
+    (gait.npz and its gait.json: the gait stage resumes)."""
+    out, _ = library
+    folder = speed_folder(other, 0.8)
+    folder.mkdir(parents=True)
+    for name in ("gait.npz", "gait.json"):
+        shutil.copy(speed_folder(out, 0.8) / name, folder / name)
+    return other
+
+
 @pytest.mark.slow
 def test_the_time_constant_reaches_each_orbit_and_its_row(library, monkeypatch, tmp_path):
     """--eps is each speed's orbit stage's eps (the output dynamics of its controllers), the
@@ -184,12 +195,7 @@ def test_the_time_constant_reaches_each_orbit_and_its_row(library, monkeypatch, 
     from walkbmi.control.virtual import GainSettings
     from walkbmi.poincare.orbit import OrbitError
 
-    out, _ = library
-    other = tmp_path / "lib"
-    folder = speed_folder(other, 0.8)
-    folder.mkdir(parents=True)
-    for name in ("gait.npz", "gait.json"):
-        shutil.copy(speed_folder(out, 0.8) / name, folder / name)
+    other = _with_the_gait_of(library, tmp_path / "lib")
     seen = []
 
     def records(folder, data=None, eps=None):
@@ -214,12 +220,7 @@ def test_a_stage_that_fails_ends_only_its_speeds_row(library, monkeypatch, tmp_p
     import walkbmi.stages
     from walkbmi.poincare.orbit import OrbitError
 
-    out, _ = library
-    other = tmp_path / "lib"
-    folder = speed_folder(other, 0.8)
-    folder.mkdir(parents=True)
-    for name in ("gait.npz", "gait.json"):
-        shutil.copy(speed_folder(out, 0.8) / name, folder / name)
+    other = _with_the_gait_of(library, tmp_path / "lib")
 
     def fails(*args, **kwargs):
         raise OrbitError("closed-loop fixed point residual 1.24e-07 (test)")

@@ -48,10 +48,11 @@ def test_the_committed_library_has_a_row_per_speed(library):
     assert (LIBRARY / "library.png").stat().st_size > 10_000
 
 
-def test_the_least_stable_gait_and_the_paper_speed_are_packaged(library):
-    human_like, folder, summary = library
-    if folder == STIFF:
-        pytest.skip("no speed of the 0.05 s library is packaged (its gaits are the 0.2 s one's)")
+@pytest.mark.parametrize("human_like", [False, True], ids=["plain", "human_like"])
+def test_the_least_stable_gait_and_the_paper_speed_are_packaged(human_like):
+    """The libraries with packaged speeds package their 0.8 m/s and least stable gaits (none of
+    the 0.05 s library is packaged: its gaits are the 0.2 s one's)."""
+    summary = json.loads((LIBRARIES[human_like] / "library.json").read_text())
     assert 0.8 in example_speeds(human_like)
     assert summary["least_stable_speed_mps"] in example_speeds(human_like)
     ok = [r for r in summary["rows"] if r["status"] == "ok"]

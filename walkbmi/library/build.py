@@ -56,8 +56,9 @@ class LibrarySettings:
         Ask the gait NLP for the human-likeness targets
         (:func:`walkbmi.gait.human_like_options`); by default its plain options at the speed
         (integrated squared torque with the margins: a stiff-kneed, short-stepped walk). The
-        human-like gaits' open-loop flows are so unstable that their polish failed at 0.6,
-        0.7, 0.9 and 1.0 m/s (see README, Gait library).
+        human-like gaits' open-loop flows are far more unstable; their polish works on
+        shooting legs and a finer mesh (:data:`walkbmi.gait.human.HUMAN_LIKE_INTERVALS`,
+        README, Gait library).
     rho_target : float
         The BMI's target spectral radius.
     max_iterations : int
