@@ -18,8 +18,6 @@ import time
 
 
 def main() -> dict:
-    import casadi as ca
-
     from walkbmi.compiled import compile_all
     from walkbmi.hybrid import HybridModel
     from walkbmi.model import BipedModel
@@ -28,9 +26,7 @@ def main() -> dict:
     cl = load_orbit(default_orbit_path(), HybridModel(BipedModel())).closed_loop
 
     def functions(kind):
-        return [ca.Function(f"{kind}{j}_{cl.model.hash}_{cl.piece_hash}",
-                            [cl.x_sx, cl.xi_sx, cl.pieces[j].symbol], cl._piece_outputs(kind, j))
-                for j in (1, 2, 3)]
+        return [cl._piece_function(kind, j) for j in (1, 2, 3)]
 
     variants = {"now": [functions("fcl") + functions("ctl")],
                 "before": [functions("fcl"), functions("ctl")]}

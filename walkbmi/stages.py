@@ -376,12 +376,7 @@ def orbit_stage(out: Path, data=None, log=None, eps: float | None = None) -> dic
     from walkbmi.model.numeric import BipedModel
     from walkbmi.poincare.variational import PoincareJacobian
 
-    if eps is None:
-        gains = GainSettings()
-    elif isinstance(eps, (int, float)) and np.isfinite(eps) and eps > 0:
-        gains = GainSettings(eps=float(eps))
-    else:
-        raise ValueError(f"eps (the outputs' time constant) must be finite and > 0 s, got {eps!r}")
+    gains = GainSettings() if eps is None else GainSettings.with_eps(eps)
     out = check_writable(out)
     model = BipedModel(data)
     gait, _ = _load_gait_for(model, out)

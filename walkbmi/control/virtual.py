@@ -31,6 +31,7 @@ once, the closed loop that the rollout's integrator calls (:meth:`ClosedLoop.rhs
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -96,6 +97,39 @@ class GainSettings:
     eps: float = 0.2
     kp: float = 1.0
     kd: float = 2.0
+
+    @classmethod
+    def with_eps(cls, eps) -> "GainSettings":
+        """The default gains with the time constant ``eps``, checked.
+
+        Parameters
+        ----------
+        eps : float
+            Time constant (s) of the output dynamics.
+
+        Returns
+        -------
+        GainSettings
+
+        Raises
+        ------
+        ValueError
+            If ``eps`` is not a finite number > 0.
+
+        Examples
+        --------
+        >>> from walkbmi.control.virtual import GainSettings
+        >>> GainSettings.with_eps(0.05).eps
+        0.05
+        >>> GainSettings.with_eps(-1.0)
+        Traceback (most recent call last):
+        ...
+        ValueError: eps (the outputs' time constant) must be finite and > 0 s, got -1.0
+        """
+        if not (isinstance(eps, (int, float)) and math.isfinite(eps) and eps > 0):
+            raise ValueError(f"eps (the outputs' time constant) must be finite and > 0 s, "
+                             f"got {eps!r}")
+        return cls(eps=float(eps))
 
 
 # Compiled functions of (x, xi, piece), by name (which holds the model hash and the piece
@@ -369,15 +403,22 @@ class ClosedLoop:
                       ca.substitute(lam, u_sym, u))
         return out
 
-    def _piece_outputs(self, kind, j):
-        """Phase ``j``'s outputs of the compiled ``kind``, on one piece: ``"fcl"`` the flow,
-        ``"fclJ"`` the flow and its Jacobian, ``"ctl"`` ``(Gamma, L_g L_f y, y, ydot, lam)``."""
+    def _piece_function(self, kind, j):
+        """Phase ``j``'s ``kind`` as a CasADi function of ``(x, xi, piece)``, named as its
+        compiled library is: ``"fcl"`` the flow, ``"fclJ"`` the flow and its Jacobian, ``"ctl"``
+        ``(Gamma, L_g L_f y, y, ydot, lam)``."""
         f, *control = self._sx_piece[j]
         if kind == "fcl":
-            return [f]
-        if kind == "fclJ":
-            return [f, ca.jacobian(f, self.x_sx)]
-        return control
+            outs = [f]
+        elif kind == "fclJ":
+            outs = [f, ca.jacobian(f, self.x_sx)]
+        else:
+            outs = control
+        return ca.Function(self._piece_name(kind, j),
+                           [self.x_sx, self.xi_sx, self.pieces[j].symbol], outs)
+
+    def _piece_name(self, kind, j):
+        return f"{kind}{j}_{self.model.hash}_{self.piece_hash}"
 
     #: kinds compiled in one batch when either is first needed: every user of the closed loop
     #: (orbit, Poincare map, rollout, BMI) calls both, and six libraries on the cores at once
@@ -385,19 +426,18 @@ class ClosedLoop:
     _TOGETHER = ("fcl", "ctl")
 
     def _compiled(self, kind, i, outputs=None):
-        """Phase ``i``'s compiled ``kind`` (:meth:`_piece_outputs`), called on the piece of
+        """Phase ``i``'s compiled ``kind`` (:meth:`_piece_function`), called on the piece of
         ``x``. The first call compiles the three phases together, in parallel (``fcl`` and
         ``ctl`` both); every closed loop of the same model, degree and gains shares it."""
         cache = self.__dict__.setdefault("_cfun", {})
         name = (kind, i, outputs)
         if name not in cache:
             kinds = self._TOGETHER if kind in self._TOGETHER else (kind,)
-            keys = {(k, j): (f"{k}{j}_{self.model.hash}_{self.piece_hash}", self.model._compile)
+            keys = {(k, j): (self._piece_name(k, j), self.model._compile)
                     for k in kinds for j in (1, 2, 3)}
             missing = [kj for kj, key in keys.items() if key not in _SHARED]
             if missing:
-                fns = [ca.Function(keys[k, j][0], [self.x_sx, self.xi_sx, self.pieces[j].symbol],
-                                   self._piece_outputs(k, j)) for k, j in missing]
+                fns = [self._piece_function(k, j) for k, j in missing]
                 for kj, compiled in zip(missing, compile_all(fns, compile=self.model._compile)):
                     _SHARED[keys[kj]] = compiled
             cache[name] = PieceFunction(_SHARED[keys[kind, i]], self.pieces[i], outputs)

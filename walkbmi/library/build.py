@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -115,9 +114,10 @@ class LibrarySettings:
             raise LibraryError("screen_n and seed must be >= 0")
         if not self.basin_amplitude > 0:
             raise LibraryError(f"basin_amplitude must be > 0 rad, got {self.basin_amplitude}")
-        if not (isinstance(self.eps, (int, float)) and math.isfinite(self.eps) and self.eps > 0):
-            raise LibraryError(f"eps (the outputs' time constant) must be finite and > 0 s, "
-                               f"got {self.eps!r}")
+        try:
+            GainSettings.with_eps(self.eps)  # the orbit stage's own check, before any work
+        except ValueError as exc:
+            raise LibraryError(str(exc)) from None
         if self.normative is not None:
             from walkbmi.gait import load_normative
 
