@@ -100,6 +100,32 @@ def test_infeasible_speed_fails_clearly(model):
         solve_gait(model, GaitOptions(speed=3.0))
 
 
+def test_resolve_with_more_margin_reuses_the_solver_and_matches_a_fresh_build(model):
+    """The margins are parameters of the built NLP: a re-solve with more margin (what make_gait
+    does when the polish lost some) builds nothing, moves the gait, and finds exactly the gait
+    of an NLP built with those margins from the start (coarse collocation: seconds)."""
+    import dataclasses
+
+    from walkbmi.gait.nlp import GaitNLP
+
+    opts = GaitOptions(intervals=(2, 4, 2))
+    extra = {"cop_margin_m": 0.004, "impulse_cop_margin_m": 0.003}
+    nlp = GaitNLP(model, opts)
+    first = nlp.solve()
+    again = nlp.solve(extra)
+    fresh = GaitNLP(model, dataclasses.replace(opts, extra_margins=extra)).solve()
+    assert not first.stats["solver_reused"] and again.stats["solver_reused"]
+    assert again.stats["solver_construction_seconds"] == 0.0
+    assert again.options.extra_margins == extra and nlp.opts.extra_margins != extra
+    assert np.max(np.abs(again.durations - first.durations)) > 1e-3  # the margins bind
+    for i in (1, 2, 3):
+        for key in ("q", "qd", "u", "lam"):
+            np.testing.assert_allclose(again.phases[i][key], fresh.phases[i][key],
+                                       rtol=0, atol=1e-9)
+    with pytest.raises(GaitSolveError, match="unknown extra_margins"):
+        nlp.solve({"cop_margins": 0.01})
+
+
 def test_failed_run_keeps_the_good_gait_file(tmp_path, capsys):
     from walkbmi.cli import main
 

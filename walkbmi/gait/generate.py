@@ -10,7 +10,7 @@ from walkbmi.jsonable import jsonable
 
 from walkbmi.coordinates import N_Q
 from walkbmi.gait.gaitfile import FORMAT, Gait
-from walkbmi.gait.nlp import GaitOptions, solve_gait
+from walkbmi.gait.nlp import GaitNLP, GaitOptions
 from walkbmi.gait.polish import (PolishError, guard_time, leg_flows, nlp_inputs, phase_flow,
                                  polish_periodic, segment_cuts)
 from walkbmi.gait.verify import verify_gait
@@ -113,7 +113,8 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     that orbit, and its re-simulation by :func:`verify_exact` against the design margins
     (:meth:`GaitOptions.limits`). The polish moves the forces and impulses by the collocation's
     discretization error; if a margin is lost, the NLP is solved again (warm-started) with 1.5
-    times the shortfall added to it, up to :data:`MARGIN_ATTEMPTS` solves. The attempts are
+    times the shortfall added to it, up to :data:`MARGIN_ATTEMPTS` solves, with the solver
+    built for the first (:class:`walkbmi.gait.nlp.GaitNLP`: the margins are its parameters). The attempts are
     recorded in ``metadata["margin_attempts"]``; a gait that still lacks a margin is returned
     with ``verification["admissible"]`` false and its violations listed.
 
@@ -170,8 +171,13 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     # at a minute or more each time)
     start = ((guess.metadata.get("polish") or {}).get("leg_intervals")
              if isinstance(guess, Gait) else None)
+    if isinstance(guess, Gait):
+        from walkbmi.gait.guess import guess_from_gait
+
+        guess = guess_from_gait(guess)
+    nlp = GaitNLP(model, opts, guess=guess)  # built once: the re-solves change its margins
     for attempt in range(1, MARGIN_ATTEMPTS + 1):
-        gait = _solve_and_polish(model, opts, progress, log, guess,
+        gait = _solve_and_polish(model, nlp, opts, progress, log,
                                  start=attempts[-1]["leg_intervals"] if attempts else start)
         v = gait.metadata["verification"]
         if v["status"] != "completed" or v["periodicity_error"] > 1e-4:
@@ -252,18 +258,16 @@ def margin_shortfall(report: dict, limits) -> dict:
     return out
 
 
-def _solve_and_polish(model, opts, progress, log, guess=None, start=None):
-    """One NLP solve, its polish to an exact orbit and the orbit's verification; the polish
-    tries whole phases, then legs of :data:`POLISH_LEG_INTERVALS` (from ``start`` on, when
-    given: the collocation intervals per leg that worked before)."""
-    from walkbmi.gait.guess import guess_from_gait
-
+def _solve_and_polish(model, nlp, opts, progress, log, start=None):
+    """One solve of ``nlp`` with ``opts``' extra margins, its polish to an exact orbit and the
+    orbit's verification; the polish tries whole phases, then legs of
+    :data:`POLISH_LEG_INTERVALS` (from ``start`` on, when given: the collocation intervals per
+    leg that worked before)."""
     t0 = time.perf_counter()
-    if isinstance(guess, Gait):
-        guess = guess_from_gait(guess)
-    sol = solve_gait(model, opts, progress=progress, guess=guess)
+    sol = nlp.solve(opts.extra_margins, progress=progress)
     log(f"IPOPT: {sol.stats['return_status']} in {sol.stats['iter_count']} iterations, "
-        f"{sol.stats['solve_seconds']:.1f} s")
+        f"{sol.stats['solve_seconds']:.1f} s"
+        + (" (the built solver, new margins)" if sol.stats["solver_reused"] else ""))
     hybrid = HybridModel(model)
     collocation_check = verify_gait(hybrid, sol)
     starts = {i: np.concatenate([sol.phases[i]["q"][0], sol.phases[i]["qd"][0]])

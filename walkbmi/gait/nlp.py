@@ -26,7 +26,8 @@ small acceleration regularization).
 
 The polish to an exact orbit moves forces and impulses a little (the collocation's
 discretization error); :func:`walkbmi.gait.make_gait` re-solves with the margins it lost added on
-top, so that the polished gait keeps the margins asked for.
+top, so that the polished gait keeps the margins asked for. The margins are parameters of the
+built problem (:class:`GaitNLP`), so a re-solve reuses the solver.
 """
 from __future__ import annotations
 
@@ -265,8 +266,24 @@ def _point_functions(model):
     return pts, Js
 
 
+#: the NLP's margins (:class:`walkbmi.hybrid.admissibility.Limits` fields) that are parameters
+#: of the built problem: :func:`walkbmi.gait.make_gait`'s re-solves with more margin change their
+#: values, not the problem, and so reuse the solver IPOPT was built with (10-40 s each)
+NLP_MARGINS = ("normal_force_N", "friction_ratio", "cop_margin_m", "normal_impulse_Ns",
+               "impulse_friction_ratio", "impulse_cop_margin_m", "separation_mps")
+
+
+#: IPOPT's linear solver: MUMPS with the approximate minimum fill ordering (``mumps_pivot_order``
+#: 2) in place of its automatic choice (7). Measured on the warm-started human-like solves at
+#: 0.6, 0.9, 1.0 (from the neighbouring packaged gait) and 0.7 m/s: 0.59-0.76 of the time per
+#: iteration, the same solutions (durations to 1e-7); the iteration counts move either way
+#: (43-66 against 94-194, and 194 against 93 at 0.7). bench/bench_gait_ordering.py measures it.
+IPOPT_LINEAR_SOLVER = {"linear_solver": "mumps", "mumps_pivot_order": 2}
+
+
 def _phase_functions(model, domain, ID, opts: GaitOptions):
-    """Per-point residual and inequality functions of one phase (scaled variables)."""
+    """Per-point residual and inequality functions of one phase (scaled variables); the
+    inequalities' last input is the contact margins (the first three of :data:`NLP_MARGINS`)."""
     q, qd = model.q_sx, model.qd_sx
     qdd = ca.SX.sym("qdd", N_Q)
     uv = ca.SX.sym("uv", N_U)
@@ -279,12 +296,12 @@ def _phase_functions(model, domain, ID, opts: GaitOptions):
     tau = ID(q, qd, qdd)
     Bu = ca.vertcat(ca.SX.zeros(N_Q - N_U), u)
     residual = ca.vertcat((tau - Bu - J.T @ lam) / Mg, J @ qdd + dJ)
-    lim = opts.nlp_limits(model)
+    margins = ca.SX.sym("margins", 3)
     pts = {k: model.sx(f"p_st_{k}")[:2] for k in ("h", "rt", "lt")}
     # the admissibility rule, scaled: forces by m g, the friction cone by (m g)^2
     ineq = [g / (Mg**2 if name == "friction" else Mg)
-            for name, g in conditions(SUPPORT[domain.index], lam, pts, lim.normal_force_N,
-                                      lim.friction_ratio, lim.cop_margin_m)]
+            for name, g in conditions(SUPPORT[domain.index], lam, pts, margins[0],
+                                      margins[1], margins[2])]
     if domain.index == 1:
         ineq += [model.sx("p_st_rt")[2], model.sx("p_st_lt")[2]]
     elif domain.index == 3:
@@ -294,7 +311,8 @@ def _phase_functions(model, domain, ID, opts: GaitOptions):
     args = [q, qd, qdd, uv, lv]
     names = ["q", "qd", "qdd", "uv", "lv"]
     return (ca.Function(f"res{domain.index}", args, [residual], names, ["r"]),
-            ca.Function(f"ineq{domain.index}", args, [ca.vertcat(*ineq)], names, ["g"]),
+            ca.Function(f"ineq{domain.index}", args + [margins], [ca.vertcat(*ineq)],
+                        names + ["margins"], ["g"]),
             ca.Function(f"cost{domain.index}", args, [cost], names, ["c"]))
 
 
@@ -349,183 +367,258 @@ def solve_gait(model, opts: GaitOptions | None = None, progress=None, guess=None
     ...
     walkbmi.gait.nlp.GaitSolveError: infeasible request: 3.0 m/s needs a step of 0.93-3.00 m ...
     """
-    opts = opts or GaitOptions()
-    _check_request(opts)
-    t_start = time.perf_counter()
-    domains = walking_domains(model)
-    ID = inverse_dynamics_function(model.params)
-    pts, Js = _point_functions(model)
-    S = ca.DM(mirror_matrix())
-    opti = ca.Opti()
-    lo, hi, ulim = _bounds(opts)
-    Mg = model.params.mass_kg * model.params["g"]
-    V = {}
-    groups = {}  # name -> list of constraint expressions (for the failure report)
+    return GaitNLP(model, opts, guess=guess).solve(progress=progress)
 
-    def con(group, expr):
-        opti.subject_to(expr)
-        groups.setdefault(group, []).append(expr)
 
-    cost = 0
-    t_setup = time.perf_counter()
-    for i in (1, 2, 3):
-        N = opts.intervals[i - 1]
-        P = 2 * N + 1
-        k = domains[i].n_constraints
-        v = {"q": opti.variable(N_Q, P), "qd": opti.variable(N_Q, P),
-             "qdd": opti.variable(N_Q, P), "uv": opti.variable(N_U, P),
-             "lv": opti.variable(k, P), "T": opti.variable()}
-        V[i] = v
-        a, b = opts.duration_bounds[i - 1]
-        opti.subject_to(opti.bounded(a, v["T"], b))
-        h = v["T"] / N
-        for key, dkey in (("q", "qd"), ("qd", "qdd")):
-            X, Xd = v[key], v[dkey]
-            Xn, Xm, Xdn, Xdm = X[:, 0::2], X[:, 1::2], Xd[:, 0::2], Xd[:, 1::2]
-            con(f"collocation {i}", Xm == (Xn[:, :-1] + Xn[:, 1:]) / 2
-                + h / 8 * (Xdn[:, :-1] - Xdn[:, 1:]))
-            con(f"collocation {i}", Xn[:, 1:] - Xn[:, :-1]
-                == h / 6 * (Xdn[:, :-1] + 4 * Xdm + Xdn[:, 1:]))
-        res, ineq, cst = _phase_functions(model, domains[i], ID, opts)
-        args = [v["q"], v["qd"], v["qdd"], v["uv"], v["lv"]]
-        con(f"dynamics {i}", res.map(P)(*args) == 0)
-        con(f"contact/clearance {i}", ca.vec(ineq.map(P)(*args)) >= 0)
-        for j in range(N_Q):
-            if np.isfinite(lo[j]):
-                opti.subject_to(opti.bounded(lo[j], v["q"][j, :], hi[j]))
-        for j in range(N_U):
-            opti.subject_to(opti.bounded(-ulim[j], v["uv"][j, :], ulim[j]))
-        c = cst.map(P)(*args)
-        w = np.ones(P)
-        w[1::2] = 4
-        w[2:-1:2] = 2
-        cost = cost + h / 6 * ca.dot(ca.DM(w), c.T)
-    q1, q2, q3 = V[1]["q"], V[2]["q"], V[3]["q"]
-    # 1 -> 2: toes touch down (foot flat), impact stops the whole foot
-    qa = q1[:, -1]
-    con("toe strike", pts["st_rt"](qa)[2] == 0)
-    con("toe strike", pts["st_lt"](qa)[2] == 0)
-    toe_vz = (Js["st_rt"](qa)[2, :] + Js["st_lt"](qa)[2, :]) @ V[1]["qd"][:, -1] / 2
-    con("transversality", toe_vz <= -opts.transversal_speed)
-    con("continuity", q2[:, 0] == qa)
-    lam12 = opti.variable(6)
-    J2 = ca.Function("J2", [model.q_sx], [domains[2].sx_jacobian()[0]])(qa)
-    Dq = ca.Function("D", [model.q_sx], [model.sx("D")])
-    con("impact 1->2", Dq(qa) @ (V[2]["qd"][:, 0] - V[1]["qd"][:, -1]) / Mg == J2.T @ lam12)
-    con("impact 1->2", J2 @ V[2]["qd"][:, 0] == 0)
-    lim = opts.nlp_limits(model)
-    foot_a = {k: pts[f"st_{k}"](qa)[:2] for k in ("h", "rt", "lt")}
-    for name, g in conditions("foot", lam12, foot_a, lim.normal_impulse_Ns / Mg,
-                              lim.impulse_friction_ratio, lim.impulse_cop_margin_m):
-        con(f"toe-strike impulse {name}", g >= 0)
-    # 2 -> 3: identity
-    con("continuity", q3[:, 0] == q2[:, -1])
-    con("continuity", V[3]["qd"][:, 0] == V[2]["qd"][:, -1])
-    # 3 -> 1: swing heel strike, impact, relabel
-    qb = q3[:, -1]
-    con("heel strike", pts["sw_h"](qb)[2] == 0)
-    con("transversality", Js["sw_h"](qb)[2, :] @ V[3]["qd"][:, -1] <= -opts.transversal_speed)
-    qdp = opti.variable(N_Q)
-    lam31 = opti.variable(3)
-    Jb = Js["sw_h"](qb)
-    con("impact 3->1", Dq(qb) @ (qdp - V[3]["qd"][:, -1]) / Mg == Jb.T @ lam31)
-    con("impact 3->1", Jb @ qdp == 0)
-    for name, g in conditions("point", lam31, {}, lim.normal_impulse_Ns / Mg,
-                              lim.impulse_friction_ratio, lim.impulse_cop_margin_m):
-        con(f"heel-strike impulse {name}", g >= 0)
-    con("impact 3->1", Js["st_rt"](qb)[2, :] @ qdp >= lim.separation_mps)
-    con("impact 3->1", Js["st_lt"](qb)[2, :] @ qdp >= lim.separation_mps)
-    Sq = S @ qb
-    con("periodicity", q1[2:, 0] == Sq[2:])
-    con("periodicity", pts["st_h"](q1[:, 0])[:2] == 0)
-    con("periodicity", V[1]["qd"][:, 0] == S @ qdp)
-    # speed and clearance
-    T_step = V[1]["T"] + V[2]["T"] + V[3]["T"]
-    step_length = pts["sw_h"](qb)[1]
-    con("speed", step_length == opts.speed * T_step)
-    con("speed", opti.bounded(opts.step_length_bounds[0], step_length,
-                                    opts.step_length_bounds[1]))
-    mid = q2[:, q2.shape[1] // 2]
-    for p in ("h", "rt", "lt"):
-        con("clearance", pts[f"sw_{p}"](mid)[2] >= opts.clearance)
-    if opts.swing_knee_flexion > 0:  # the knee angle is negative in flexion
-        con("swing-knee flexion", mid[IDX["sw_knee"]] <= -opts.swing_knee_flexion)
-    opti.minimize(cost)
-    # initial guess
-    nodes = {i: 2 * opts.intervals[i - 1] + 1 for i in (1, 2, 3)}
-    if guess is None:
-        g = initial_guess(model, domains, nodes, opts.durations_guess, ID)
-        durations = opts.durations_guess
-    else:
-        g, durations = guess.phases, guess.durations
-    for i in (1, 2, 3):
-        gi = g[i]
-        for key, scale in (("q", 1), ("qd", 1), ("qdd", 1)):
-            opti.set_initial(V[i][key], _resample(gi[key], nodes[i]).T / scale)
-        opti.set_initial(V[i]["uv"], _resample(gi["u"], nodes[i]).T / U_SCALE)
-        opti.set_initial(V[i]["lv"], _resample(gi["lam"], nodes[i]).T / Mg)
-        opti.set_initial(V[i]["T"], durations[i - 1])
-    opti.set_initial(qdp, g[1]["qd"][0] @ np.asarray(S))
-    first_iteration = []
+class GaitNLP:
+    """The gait NLP, built once and solved for one or more sets of margins.
 
-    def callback(it):
-        if not first_iteration:  # CasADi builds the solver inside opti.solve()
-            first_iteration.append(time.perf_counter())
-        if progress is not None:
-            progress(it, float(opti.debug.value(cost)))
+    Building the problem and IPOPT's solver (the expanded graph, its exact Hessian) takes
+    10-40 s; the margins of :data:`NLP_MARGINS` are parameters of the built problem, so a
+    re-solve with more margin (what :func:`walkbmi.gait.make_gait` does when the polish lost
+    some) reuses the solver and starts from the same initial guess.
 
-    opti.callback(callback)
-    opti.solver("ipopt", {"print_time": False, "expand": True},
-                {"max_iter": opts.max_iter, "tol": opts.tol, "print_level": opts.print_level,
-                 "sb": "yes", "mu_strategy": "adaptive"})
-    setup_seconds = time.perf_counter() - t_setup
-    t_solve = t_solve_begin = time.perf_counter()
-    try:
-        with pinned_blas_threads():  # the same gait on any machine, Dask worker or not
-            sol = opti.solve()
-        ok = True
-    except RuntimeError:
-        sol, ok = opti.debug, False
-    t_solve = time.perf_counter() - t_solve
-    stats = dict(opti.stats())
-    status = stats.get("return_status", "unknown")
-    if not ok:
-        worst = _worst_group(opti.debug, groups)
-        raise GaitSolveError(f"IPOPT did not find a gait at {opts.speed} m/s: status "
-                             f"{status!r} after {stats.get('iter_count')} iterations; largest "
-                             f"violation in constraint group {worst[0]!r} ({worst[1]:.3e})")
-    phases = {}
-    t0 = 0.0
-    for i in (1, 2, 3):
-        T = float(sol.value(V[i]["T"]))
-        P = nodes[i]
-        phases[i] = {"t": t0 + np.linspace(0, T, P),
-                     "q": np.atleast_2d(sol.value(V[i]["q"])).T,
-                     "qd": np.atleast_2d(sol.value(V[i]["qd"])).T,
-                     "qdd": np.atleast_2d(sol.value(V[i]["qdd"])).T,
-                     "u": np.atleast_2d(sol.value(V[i]["uv"])).T * U_SCALE,
-                     "lam": np.atleast_2d(sol.value(V[i]["lv"])).T.reshape(P, -1) * Mg}
-        t0 += T
-    it = stats.get("iterations", {})
-    info = {"return_status": status, "iter_count": int(stats.get("iter_count", 0)),
-            "solve_seconds": time.perf_counter() - t_start,
-            "t_wall_nlp_f": _t(stats, "nlp_f"), "t_wall_nlp_g": _t(stats, "nlp_g"),
-            "t_wall_nlp_grad_f": _t(stats, "nlp_grad_f"),
-            "t_wall_nlp_jac_g": _t(stats, "nlp_jac_g"),
-            "t_wall_nlp_hess_l": _t(stats, "nlp_hess_l"),
-            "ipopt_seconds": t_solve, "setup_seconds": setup_seconds,
-            "solver_construction_seconds": (first_iteration[0] - t_solve_begin
-                                            if first_iteration else 0.0),
-            "history_obj": list(map(float, it.get("obj", []))),
-            "history_inf_pr": list(map(float, it.get("inf_pr", []))),
-            "history_inf_du": list(map(float, it.get("inf_du", []))),
-            "max_constraint_violation": _max_violation(sol, groups),
-            "min_inequality_slack": _inequality_slacks(sol, groups)}
-    return GaitSolution(phases, np.array([phases[i]["t"][-1] - phases[i]["t"][0]
-                                          for i in (1, 2, 3)]),
-                        {"1->2": np.asarray(sol.value(lam12)) * Mg,
-                         "3->1": np.asarray(sol.value(lam31)) * Mg},
-                        np.asarray(sol.value(qdp)), info, opts)
+    Parameters
+    ----------
+    model : BipedModel
+        The biped.
+    opts : GaitOptions, optional
+        NLP parameters; the defaults (0.8 m/s) when omitted.
+    guess : GaitSolution, optional
+        Warm start (e.g. a gait at a nearby speed); the built-in kinematic guess otherwise.
+
+    Raises
+    ------
+    GaitSolveError
+        If the request is infeasible by its bounds.
+
+    Examples
+    --------
+    >>> from walkbmi.gait import GaitOptions
+    >>> from walkbmi.gait.nlp import GaitNLP
+    >>> nlp = GaitNLP(model, GaitOptions())
+    >>> sol = nlp.solve()  # doctest: +SKIP
+    >>> more = nlp.solve({"cop_margin_m": 0.003})  # the same solver, 3 mm more  # doctest: +SKIP
+
+    (skipped: each solve takes 10-50 s).
+    """
+
+    def __init__(self, model, opts: GaitOptions | None = None, guess=None):
+        opts = opts or GaitOptions()
+        _check_request(opts)
+        t_setup = time.perf_counter()
+        domains = walking_domains(model)
+        ID = inverse_dynamics_function(model.params)
+        pts, Js = _point_functions(model)
+        S = ca.DM(mirror_matrix())
+        opti = ca.Opti()
+        lo, hi, ulim = _bounds(opts)
+        Mg = model.params.mass_kg * model.params["g"]
+        margins = opti.parameter(len(NLP_MARGINS))
+        V = {}
+        groups = {}  # name -> list of constraint expressions (for the failure report)
+
+        def con(group, expr):
+            opti.subject_to(expr)
+            groups.setdefault(group, []).append(expr)
+
+        cost = 0
+        for i in (1, 2, 3):
+            N = opts.intervals[i - 1]
+            P = 2 * N + 1
+            k = domains[i].n_constraints
+            v = {"q": opti.variable(N_Q, P), "qd": opti.variable(N_Q, P),
+                 "qdd": opti.variable(N_Q, P), "uv": opti.variable(N_U, P),
+                 "lv": opti.variable(k, P), "T": opti.variable()}
+            V[i] = v
+            a, b = opts.duration_bounds[i - 1]
+            opti.subject_to(opti.bounded(a, v["T"], b))
+            h = v["T"] / N
+            for key, dkey in (("q", "qd"), ("qd", "qdd")):
+                X, Xd = v[key], v[dkey]
+                Xn, Xm, Xdn, Xdm = X[:, 0::2], X[:, 1::2], Xd[:, 0::2], Xd[:, 1::2]
+                con(f"collocation {i}", Xm == (Xn[:, :-1] + Xn[:, 1:]) / 2
+                    + h / 8 * (Xdn[:, :-1] - Xdn[:, 1:]))
+                con(f"collocation {i}", Xn[:, 1:] - Xn[:, :-1]
+                    == h / 6 * (Xdn[:, :-1] + 4 * Xdm + Xdn[:, 1:]))
+            res, ineq, cst = _phase_functions(model, domains[i], ID, opts)
+            args = [v["q"], v["qd"], v["qdd"], v["uv"], v["lv"]]
+            con(f"dynamics {i}", res.map(P)(*args) == 0)
+            con(f"contact/clearance {i}",
+                ca.vec(ineq.map(P)(*args, ca.repmat(margins[:3], 1, P))) >= 0)
+            for j in range(N_Q):
+                if np.isfinite(lo[j]):
+                    opti.subject_to(opti.bounded(lo[j], v["q"][j, :], hi[j]))
+            for j in range(N_U):
+                opti.subject_to(opti.bounded(-ulim[j], v["uv"][j, :], ulim[j]))
+            c = cst.map(P)(*args)
+            w = np.ones(P)
+            w[1::2] = 4
+            w[2:-1:2] = 2
+            cost = cost + h / 6 * ca.dot(ca.DM(w), c.T)
+        q1, q2, q3 = V[1]["q"], V[2]["q"], V[3]["q"]
+        # 1 -> 2: toes touch down (foot flat), impact stops the whole foot
+        qa = q1[:, -1]
+        con("toe strike", pts["st_rt"](qa)[2] == 0)
+        con("toe strike", pts["st_lt"](qa)[2] == 0)
+        toe_vz = (Js["st_rt"](qa)[2, :] + Js["st_lt"](qa)[2, :]) @ V[1]["qd"][:, -1] / 2
+        con("transversality", toe_vz <= -opts.transversal_speed)
+        con("continuity", q2[:, 0] == qa)
+        lam12 = opti.variable(6)
+        J2 = ca.Function("J2", [model.q_sx], [domains[2].sx_jacobian()[0]])(qa)
+        Dq = ca.Function("D", [model.q_sx], [model.sx("D")])
+        con("impact 1->2", Dq(qa) @ (V[2]["qd"][:, 0] - V[1]["qd"][:, -1]) / Mg == J2.T @ lam12)
+        con("impact 1->2", J2 @ V[2]["qd"][:, 0] == 0)
+        foot_a = {k: pts[f"st_{k}"](qa)[:2] for k in ("h", "rt", "lt")}
+        for name, g in conditions("foot", lam12, foot_a, margins[3] / Mg,
+                                  margins[4], margins[5]):
+            con(f"toe-strike impulse {name}", g >= 0)
+        # 2 -> 3: identity
+        con("continuity", q3[:, 0] == q2[:, -1])
+        con("continuity", V[3]["qd"][:, 0] == V[2]["qd"][:, -1])
+        # 3 -> 1: swing heel strike, impact, relabel
+        qb = q3[:, -1]
+        con("heel strike", pts["sw_h"](qb)[2] == 0)
+        con("transversality", Js["sw_h"](qb)[2, :] @ V[3]["qd"][:, -1] <= -opts.transversal_speed)
+        qdp = opti.variable(N_Q)
+        lam31 = opti.variable(3)
+        Jb = Js["sw_h"](qb)
+        con("impact 3->1", Dq(qb) @ (qdp - V[3]["qd"][:, -1]) / Mg == Jb.T @ lam31)
+        con("impact 3->1", Jb @ qdp == 0)
+        for name, g in conditions("point", lam31, {}, margins[3] / Mg,
+                                  margins[4], margins[5]):
+            con(f"heel-strike impulse {name}", g >= 0)
+        con("impact 3->1", Js["st_rt"](qb)[2, :] @ qdp >= margins[6])
+        con("impact 3->1", Js["st_lt"](qb)[2, :] @ qdp >= margins[6])
+        Sq = S @ qb
+        con("periodicity", q1[2:, 0] == Sq[2:])
+        con("periodicity", pts["st_h"](q1[:, 0])[:2] == 0)
+        con("periodicity", V[1]["qd"][:, 0] == S @ qdp)
+        # speed and clearance
+        T_step = V[1]["T"] + V[2]["T"] + V[3]["T"]
+        step_length = pts["sw_h"](qb)[1]
+        con("speed", step_length == opts.speed * T_step)
+        con("speed", opti.bounded(opts.step_length_bounds[0], step_length,
+                                        opts.step_length_bounds[1]))
+        mid = q2[:, q2.shape[1] // 2]
+        for p in ("h", "rt", "lt"):
+            con("clearance", pts[f"sw_{p}"](mid)[2] >= opts.clearance)
+        if opts.swing_knee_flexion > 0:  # the knee angle is negative in flexion
+            con("swing-knee flexion", mid[IDX["sw_knee"]] <= -opts.swing_knee_flexion)
+        opti.minimize(cost)
+        # initial guess
+        nodes = {i: 2 * opts.intervals[i - 1] + 1 for i in (1, 2, 3)}
+        if guess is None:
+            g = initial_guess(model, domains, nodes, opts.durations_guess, ID)
+            durations = opts.durations_guess
+        else:
+            g, durations = guess.phases, guess.durations
+        for i in (1, 2, 3):
+            gi = g[i]
+            for key, scale in (("q", 1), ("qd", 1), ("qdd", 1)):
+                opti.set_initial(V[i][key], _resample(gi[key], nodes[i]).T / scale)
+            opti.set_initial(V[i]["uv"], _resample(gi["u"], nodes[i]).T / U_SCALE)
+            opti.set_initial(V[i]["lv"], _resample(gi["lam"], nodes[i]).T / Mg)
+            opti.set_initial(V[i]["T"], durations[i - 1])
+        opti.set_initial(qdp, g[1]["qd"][0] @ np.asarray(S))
+
+        def callback(it):
+            if self._first_iteration is None:  # CasADi builds the solver in the first solve
+                self._first_iteration = time.perf_counter()
+            if self._progress is not None:
+                self._progress(it, float(opti.debug.value(cost)))
+
+        opti.callback(callback)
+        opti.solver("ipopt", {"print_time": False, "expand": True},
+                    {"max_iter": opts.max_iter, "tol": opts.tol,
+                     "print_level": opts.print_level, "sb": "yes", "mu_strategy": "adaptive",
+                     **IPOPT_LINEAR_SOLVER})
+        self.model, self.opts, self.opti, self.V, self.groups = model, opts, opti, V, groups
+        self._cost, self._margins, self._nodes, self._Mg = cost, margins, nodes, Mg
+        self._impulses, self._qdp = (lam12, lam31), qdp
+        self._progress = self._first_iteration = None
+        self.setup_seconds = time.perf_counter() - t_setup
+
+    def solve(self, extra_margins: dict | None = None, progress=None) -> GaitSolution:
+        """Solve with ``extra_margins`` (default: the options'; see
+        :attr:`GaitOptions.extra_margins`) from the initial guess.
+
+        Parameters
+        ----------
+        extra_margins : dict, optional
+            Replaces the options' extra margins for this solve.
+        progress : callable, optional
+            Called with (iteration, objective) at every IPOPT iteration.
+
+        Returns
+        -------
+        GaitSolution
+            Its ``options`` are the built options with these extra margins.
+
+        Raises
+        ------
+        GaitSolveError
+            If an extra margin is unknown, or IPOPT does not converge (naming its status and
+            the most violated constraint group).
+        """
+        opts = (self.opts if extra_margins is None
+                else dataclasses.replace(self.opts, extra_margins=dict(extra_margins)))
+        lim = opts.nlp_limits(self.model)
+        opti, V, groups, Mg, nodes = self.opti, self.V, self.groups, self._Mg, self._nodes
+        lam12, lam31 = self._impulses
+        qdp = self._qdp
+        opti.set_value(self._margins, [getattr(lim, name) for name in NLP_MARGINS])
+        self._progress, built = progress, self._first_iteration is not None
+        t_start = t_solve = time.perf_counter()
+        try:
+            with pinned_blas_threads():  # the same gait on any machine, Dask worker or not
+                sol = opti.solve()
+            ok = True
+        except RuntimeError:
+            sol, ok = opti.debug, False
+        t_solve = time.perf_counter() - t_solve
+        stats = dict(opti.stats())
+        status = stats.get("return_status", "unknown")
+        if not ok:
+            worst = _worst_group(opti.debug, groups)
+            raise GaitSolveError(f"IPOPT did not find a gait at {opts.speed} m/s: status "
+                                 f"{status!r} after {stats.get('iter_count')} iterations; "
+                                 f"largest violation in constraint group {worst[0]!r} "
+                                 f"({worst[1]:.3e})")
+        phases = {}
+        t0 = 0.0
+        for i in (1, 2, 3):
+            T = float(sol.value(V[i]["T"]))
+            P = nodes[i]
+            phases[i] = {"t": t0 + np.linspace(0, T, P),
+                         "q": np.atleast_2d(sol.value(V[i]["q"])).T,
+                         "qd": np.atleast_2d(sol.value(V[i]["qd"])).T,
+                         "qdd": np.atleast_2d(sol.value(V[i]["qdd"])).T,
+                         "u": np.atleast_2d(sol.value(V[i]["uv"])).T * U_SCALE,
+                         "lam": np.atleast_2d(sol.value(V[i]["lv"])).T.reshape(P, -1) * Mg}
+            t0 += T
+        it = stats.get("iterations", {})
+        info = {"return_status": status, "iter_count": int(stats.get("iter_count", 0)),
+                "solve_seconds": (time.perf_counter() - t_start
+                                  + (0.0 if built else self.setup_seconds)),
+                "t_wall_nlp_f": _t(stats, "nlp_f"), "t_wall_nlp_g": _t(stats, "nlp_g"),
+                "t_wall_nlp_grad_f": _t(stats, "nlp_grad_f"),
+                "t_wall_nlp_jac_g": _t(stats, "nlp_jac_g"),
+                "t_wall_nlp_hess_l": _t(stats, "nlp_hess_l"),
+                "ipopt_seconds": t_solve, "setup_seconds": self.setup_seconds,
+                "solver_construction_seconds": (0.0 if built or self._first_iteration is None
+                                                else self._first_iteration - t_start),
+                "solver_reused": built,
+                "history_obj": list(map(float, it.get("obj", []))),
+                "history_inf_pr": list(map(float, it.get("inf_pr", []))),
+                "history_inf_du": list(map(float, it.get("inf_du", []))),
+                "max_constraint_violation": _max_violation(sol, groups),
+                "min_inequality_slack": _inequality_slacks(sol, groups)}
+        return GaitSolution(phases, np.array([phases[i]["t"][-1] - phases[i]["t"][0]
+                                              for i in (1, 2, 3)]),
+                            {"1->2": np.asarray(sol.value(lam12)) * Mg,
+                             "3->1": np.asarray(sol.value(lam31)) * Mg},
+                            np.asarray(sol.value(qdp)), info, opts)
 
 
 def _check_request(opts: GaitOptions) -> None:
