@@ -394,8 +394,7 @@ class GaitNLP:
 
     Examples
     --------
-    >>> from walkbmi.gait import GaitOptions
-    >>> from walkbmi.gait.nlp import GaitNLP
+    >>> from walkbmi.gait import GaitNLP, GaitOptions
     >>> nlp = GaitNLP(model, GaitOptions())
     >>> sol = nlp.solve()  # doctest: +SKIP
     >>> more = nlp.solve({"cop_margin_m": 0.003})  # the same solver, 3 mm more  # doctest: +SKIP
@@ -560,6 +559,14 @@ class GaitNLP:
         GaitSolveError
             If an extra margin is unknown, or IPOPT does not converge (naming its status and
             the most violated constraint group).
+
+        Examples
+        --------
+        >>> from walkbmi.gait import GaitNLP, GaitOptions
+        >>> GaitNLP(model, GaitOptions()).solve({"cop_margins": 0.01})
+        Traceback (most recent call last):
+        ...
+        walkbmi.gait.nlp.GaitSolveError: unknown extra_margins ['cop_margins']
         """
         opts = (self.opts if extra_margins is None
                 else dataclasses.replace(self.opts, extra_margins=dict(extra_margins)))
