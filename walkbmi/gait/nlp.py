@@ -274,10 +274,10 @@ NLP_MARGINS = ("normal_force_N", "friction_ratio", "cop_margin_m", "normal_impul
 
 
 #: IPOPT's linear solver: MUMPS with the approximate minimum fill ordering (``mumps_pivot_order``
-#: 2) in place of its automatic choice (7). Measured on the warm-started human-like solves at
-#: 0.6, 0.9, 1.0 (from the neighbouring packaged gait) and 0.7 m/s: 0.59-0.76 of the time per
-#: iteration, the same solutions (durations to 1e-7); the iteration counts move either way
-#: (43-66 against 94-194, and 194 against 93 at 0.7). bench/bench_gait_ordering.py measures it.
+#: 2) in place of its automatic choice (7). bench/bench_gait_nlp.py, on the human-like library's
+#: warm-started solves at 0.6, 0.9 and 1.0 m/s: 0.75-0.99 of the time per iteration, 53-60
+#: iterations against 88-114, 0.80 of the time in all, the same gaits (durations to 2e-7 s). The
+#: iteration counts are not always lower: in a first trial at 0.7 m/s it took 194 against 93.
 IPOPT_LINEAR_SOLVER = {"linear_solver": "mumps", "mumps_pivot_order": 2}
 
 
