@@ -100,30 +100,39 @@ def test_infeasible_speed_fails_clearly(model):
         solve_gait(model, GaitOptions(speed=3.0))
 
 
-def test_resolve_with_more_margin_reuses_the_solver_and_matches_a_fresh_build(model):
-    """The margins are parameters of the built NLP: a re-solve with more margin (what make_gait
-    does when the polish lost some) builds nothing, moves the gait, and finds exactly the gait
-    of an NLP built with those margins from the start (coarse collocation: seconds)."""
+def test_built_nlp_resolved_at_other_margins_and_speed_matches_a_fresh_build(model):
+    """The margins, the speed and the step bounds are parameters of the built NLP: re-solves
+    with more margin (make_gait's) and at the library's next speed build nothing, move the
+    gait, and find exactly the gait of an NLP built for them (coarse collocation: seconds)."""
     import dataclasses
 
-    from walkbmi.gait.nlp import GaitNLP
+    from walkbmi.gait.nlp import GaitNLP, gait_nlp
 
     opts = GaitOptions(intervals=(2, 4, 2))
     extra = {"cop_margin_m": 0.004, "impulse_cop_margin_m": 0.003}
-    nlp = GaitNLP(model, opts)
+    faster = dataclasses.replace(opts, speed=0.85)
+    nlp = gait_nlp(model, opts)
     first = nlp.solve()
     again = nlp.solve(extra)
-    fresh = GaitNLP(model, dataclasses.replace(opts, extra_margins=extra)).solve()
-    assert not first.stats["solver_reused"] and again.stats["solver_reused"]
+    assert gait_nlp(model, faster) is nlp
+    other_speed = nlp.solve()
+    assert not first.stats["solver_reused"]
+    assert again.stats["solver_reused"] and other_speed.stats["solver_reused"]
     assert again.stats["solver_construction_seconds"] == 0.0
-    assert again.options.extra_margins == extra and nlp.opts.extra_margins != extra
-    assert np.max(np.abs(again.durations - first.durations)) > 1e-3  # the margins bind
-    for i in (1, 2, 3):
-        for key in ("q", "qd", "u", "lam"):
-            np.testing.assert_allclose(again.phases[i][key], fresh.phases[i][key],
-                                       rtol=0, atol=1e-9)
+    assert again.options.extra_margins == extra and other_speed.options.speed == 0.85
+    for solved, options in ((again, dataclasses.replace(opts, extra_margins=extra)),
+                            (other_speed, faster)):
+        assert np.max(np.abs(solved.durations - first.durations)) > 1e-3  # they bind
+        fresh = GaitNLP(model, options).solve()
+        for i in (1, 2, 3):
+            for key in ("q", "qd", "u", "lam"):
+                np.testing.assert_allclose(solved.phases[i][key], fresh.phases[i][key],
+                                           rtol=0, atol=1e-9)
     with pytest.raises(GaitSolveError, match="unknown extra_margins"):
         nlp.solve({"cop_margins": 0.01})
+    with pytest.raises(ValueError, match="need another NLP"):
+        nlp.set_problem(dataclasses.replace(opts, clearance=0.05))
+    assert gait_nlp(model, dataclasses.replace(opts, clearance=0.05)) is not nlp
 
 
 def test_failed_run_keeps_the_good_gait_file(tmp_path, capsys):

@@ -10,7 +10,7 @@ from walkbmi.jsonable import jsonable
 
 from walkbmi.coordinates import N_Q
 from walkbmi.gait.gaitfile import FORMAT, Gait
-from walkbmi.gait.nlp import GaitNLP, GaitOptions
+from walkbmi.gait.nlp import GaitOptions, gait_nlp
 from walkbmi.gait.polish import (PolishError, guard_time, leg_flows, nlp_inputs, phase_flow,
                                  polish_periodic, segment_cuts)
 from walkbmi.gait.verify import verify_gait
@@ -114,9 +114,10 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     (:meth:`GaitOptions.limits`). The polish moves the forces and impulses by the collocation's
     discretization error; if a margin is lost, the NLP is solved again (warm-started) with 1.5
     times the shortfall added to it, up to :data:`MARGIN_ATTEMPTS` solves, with the solver
-    built for the first (:class:`walkbmi.gait.nlp.GaitNLP`: the margins are its parameters). The attempts are
-    recorded in ``metadata["margin_attempts"]``; a gait that still lacks a margin is returned
-    with ``verification["admissible"]`` false and its violations listed.
+    built for the first (:func:`walkbmi.gait.nlp.gait_nlp`: the margins are parameters of the
+    built NLP, and so are the speed and the step bounds). The attempts are recorded in
+    ``metadata["margin_attempts"]``; a gait that still lacks a margin is returned with
+    ``verification["admissible"]`` false and its violations listed.
 
     Parameters
     ----------
@@ -175,7 +176,9 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
         from walkbmi.gait.guess import guess_from_gait
 
         guess = guess_from_gait(guess)
-    nlp = GaitNLP(model, opts, guess=guess)  # built once: the re-solves change its margins
+    # built once (or kept from this thread's last gait of the same structure): the re-solves
+    # change its margins, the library's next speed its speed and step bounds
+    nlp = gait_nlp(model, opts, guess=guess)
     for attempt in range(1, MARGIN_ATTEMPTS + 1):
         gait = _solve_and_polish(model, nlp, opts, progress, log,
                                  start=attempts[-1]["leg_intervals"] if attempts else start)

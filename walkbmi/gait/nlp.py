@@ -32,6 +32,7 @@ built problem (:class:`GaitNLP`), so a re-solve reuses the solver.
 from __future__ import annotations
 
 import dataclasses
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -266,6 +267,10 @@ def _point_functions(model):
     return pts, Js
 
 
+#: the options a built :class:`GaitNLP` takes as parameters or initial values: a problem of
+#: the same structure at another speed (the library's continuation) reuses its solver
+PROBLEM_FIELDS = ("speed", "step_length_bounds", "extra_margins", "durations_guess")
+
 #: the NLP's margins (:class:`walkbmi.hybrid.admissibility.Limits` fields) that are parameters
 #: of the built problem: :func:`walkbmi.gait.make_gait`'s re-solves with more margin change their
 #: values, not the problem, and so reuse the solver IPOPT was built with (10-40 s each)
@@ -414,6 +419,7 @@ class GaitNLP:
         lo, hi, ulim = _bounds(opts)
         Mg = model.params.mass_kg * model.params["g"]
         margins = opti.parameter(len(NLP_MARGINS))
+        speed, step_bounds = opti.parameter(), opti.parameter(2)
         V = {}
         groups = {}  # name -> list of constraint expressions (for the failure report)
 
@@ -496,30 +502,15 @@ class GaitNLP:
         # speed and clearance
         T_step = V[1]["T"] + V[2]["T"] + V[3]["T"]
         step_length = pts["sw_h"](qb)[1]
-        con("speed", step_length == opts.speed * T_step)
-        con("speed", opti.bounded(opts.step_length_bounds[0], step_length,
-                                        opts.step_length_bounds[1]))
+        con("speed", step_length == speed * T_step)
+        con("speed", opti.bounded(step_bounds[0], step_length, step_bounds[1]))
         mid = q2[:, q2.shape[1] // 2]
         for p in ("h", "rt", "lt"):
             con("clearance", pts[f"sw_{p}"](mid)[2] >= opts.clearance)
         if opts.swing_knee_flexion > 0:  # the knee angle is negative in flexion
             con("swing-knee flexion", mid[IDX["sw_knee"]] <= -opts.swing_knee_flexion)
         opti.minimize(cost)
-        # initial guess
         nodes = {i: 2 * opts.intervals[i - 1] + 1 for i in (1, 2, 3)}
-        if guess is None:
-            g = initial_guess(model, domains, nodes, opts.durations_guess, ID)
-            durations = opts.durations_guess
-        else:
-            g, durations = guess.phases, guess.durations
-        for i in (1, 2, 3):
-            gi = g[i]
-            for key, scale in (("q", 1), ("qd", 1), ("qdd", 1)):
-                opti.set_initial(V[i][key], _resample(gi[key], nodes[i]).T / scale)
-            opti.set_initial(V[i]["uv"], _resample(gi["u"], nodes[i]).T / U_SCALE)
-            opti.set_initial(V[i]["lv"], _resample(gi["lam"], nodes[i]).T / Mg)
-            opti.set_initial(V[i]["T"], durations[i - 1])
-        opti.set_initial(qdp, g[1]["qd"][0] @ np.asarray(S))
 
         def callback(it):
             if self._first_iteration is None:  # CasADi builds the solver in the first solve
@@ -532,11 +523,94 @@ class GaitNLP:
                     {"max_iter": opts.max_iter, "tol": opts.tol,
                      "print_level": opts.print_level, "sb": "yes", "mu_strategy": "adaptive",
                      **IPOPT_LINEAR_SOLVER})
-        self.model, self.opts, self.opti, self.V, self.groups = model, opts, opti, V, groups
+        self.model, self.opti, self.V, self.groups = model, opti, V, groups
         self._cost, self._margins, self._nodes, self._Mg = cost, margins, nodes, Mg
+        self._speed, self._step_bounds = speed, step_bounds
+        self._domains, self._ID, self._S = domains, ID, S
         self._impulses, self._qdp = (lam12, lam31), qdp
+        self._structure = self.structure(opts)
         self._progress = self._first_iteration = None
+        self.set_problem(opts, guess)
         self.setup_seconds = time.perf_counter() - t_setup
+
+    @staticmethod
+    def structure(opts: GaitOptions) -> str:
+        """What of ``opts`` the built problem holds fixed: all but :data:`PROBLEM_FIELDS`.
+
+        Parameters
+        ----------
+        opts : GaitOptions
+            Gait NLP options.
+
+        Returns
+        -------
+        str
+            Equal for two options exactly when one built NLP serves both.
+
+        Examples
+        --------
+        >>> import dataclasses
+        >>> from walkbmi.gait import GaitNLP, GaitOptions
+        >>> a = GaitOptions(speed=0.8)
+        >>> GaitNLP.structure(a) == GaitNLP.structure(dataclasses.replace(a, speed=1.1))
+        True
+        >>> GaitNLP.structure(a) == GaitNLP.structure(dataclasses.replace(a, clearance=0.05))
+        False
+        """
+        fields = dataclasses.asdict(opts)
+        return repr(sorted((k, v) for k, v in fields.items() if k not in PROBLEM_FIELDS))
+
+    def set_problem(self, opts: GaitOptions, guess=None) -> None:
+        """Point the built NLP at ``opts`` (of the same :meth:`structure`) and ``guess``.
+
+        Parameters
+        ----------
+        opts : GaitOptions
+            May differ from the built options in :data:`PROBLEM_FIELDS` only.
+        guess : GaitSolution, optional
+            The initial guess (the built-in kinematic guess for ``opts`` otherwise).
+
+        Raises
+        ------
+        GaitSolveError
+            If the request is infeasible by its bounds.
+        ValueError
+            If ``opts`` differ in a field the built problem holds fixed.
+
+        Examples
+        --------
+        >>> import dataclasses
+        >>> from walkbmi.gait import GaitNLP, GaitOptions
+        >>> nlp = GaitNLP(model, GaitOptions())
+        >>> nlp.set_problem(dataclasses.replace(nlp.opts, speed=1.0))
+        >>> nlp.opts.speed
+        1.0
+        >>> nlp.set_problem(dataclasses.replace(nlp.opts, clearance=0.05))
+        Traceback (most recent call last):
+        ...
+        ValueError: these gait options need another NLP: ...
+        """
+        if self.structure(opts) != self._structure:
+            raise ValueError("these gait options need another NLP: they differ from the built "
+                             f"one in more than {', '.join(PROBLEM_FIELDS)}")
+        _check_request(opts)
+        opti, V, nodes, Mg = self.opti, self.V, self._nodes, self._Mg
+        if guess is None:
+            g = initial_guess(self.model, self._domains, nodes, opts.durations_guess, self._ID)
+            durations = opts.durations_guess
+        else:
+            g, durations = guess.phases, guess.durations
+        for i in (1, 2, 3):
+            gi = g[i]
+            for key in ("q", "qd", "qdd"):
+                opti.set_initial(V[i][key], _resample(gi[key], nodes[i]).T)
+            opti.set_initial(V[i]["uv"], _resample(gi["u"], nodes[i]).T / U_SCALE)
+            opti.set_initial(V[i]["lv"], _resample(gi["lam"], nodes[i]).T / Mg)
+            opti.set_initial(V[i]["T"], durations[i - 1])
+        opti.set_initial(self._qdp, g[1]["qd"][0] @ np.asarray(self._S))
+        opti.set_value(self._speed, opts.speed)
+        opti.set_value(self._step_bounds, list(opts.step_length_bounds))
+        self.opts = opts
 
     def solve(self, extra_margins: dict | None = None, progress=None) -> GaitSolution:
         """Solve with ``extra_margins`` (default: the options'; see
@@ -626,6 +700,55 @@ class GaitNLP:
                             {"1->2": np.asarray(sol.value(lam12)) * Mg,
                              "3->1": np.asarray(sol.value(lam31)) * Mg},
                             np.asarray(sol.value(qdp)), info, opts)
+
+
+_BUILT = threading.local()  # per thread: a built NLP and its solver are not thread-safe
+
+
+def gait_nlp(model, opts: GaitOptions, guess=None) -> GaitNLP:
+    """The gait NLP for ``opts`` and ``guess``: the last one this thread built when it has the
+    same model and :meth:`GaitNLP.structure` (the library's next speed, the margin re-solves),
+    a new one otherwise.
+
+    One is kept at a time (a built NLP holds IPOPT's solver and its expanded Hessian). A solve
+    on a kept NLP gives the gait a new one would (the same problem, the same initial guess).
+
+    Parameters
+    ----------
+    model : BipedModel
+        The biped.
+    opts : GaitOptions
+        NLP parameters.
+    guess : GaitSolution, optional
+        Warm start; the built-in kinematic guess otherwise.
+
+    Returns
+    -------
+    GaitNLP
+
+    Raises
+    ------
+    GaitSolveError
+        If the request is infeasible by its bounds.
+
+    Examples
+    --------
+    >>> from walkbmi.gait import GaitOptions
+    >>> from walkbmi.gait.nlp import gait_nlp
+    >>> a = gait_nlp(model, GaitOptions(speed=0.8))
+    >>> b = gait_nlp(model, GaitOptions(speed=0.9))
+    >>> a is b, b.opts.speed
+    (True, 0.9)
+    """
+    key = (model.hash, GaitNLP.structure(opts))
+    kept = getattr(_BUILT, "nlp", None)
+    if kept is not None and getattr(_BUILT, "key", None) == key:
+        kept.set_problem(opts, guess)
+        return kept
+    _BUILT.nlp = _BUILT.key = None  # free the old one before building
+    nlp = GaitNLP(model, opts, guess=guess)
+    _BUILT.nlp, _BUILT.key = nlp, key
+    return nlp
 
 
 def _check_request(opts: GaitOptions) -> None:
