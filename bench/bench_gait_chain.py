@@ -1,0 +1,78 @@
+"""Benchmark of the library's continuation in one worker: gaits built afresh against the kept NLP.
+
+Run with ``python bench/bench_gait_chain.py`` (about 5 minutes on 2 cores, warm compile cache).
+It makes the human-like gaits of a chain of speeds (0.9, 1.0, 1.1 m/s, each warm-started from the
+previous one, the first from the packaged 0.8 m/s gait) twice with
+:func:`walkbmi.gait.make_gait`: with the kept NLP dropped before every gait (before: every gait
+built its NLP, which its own margin re-solves reuse) and kept (now:
+:func:`walkbmi.gait.nlp.gait_nlp`, one build for the chain, whose speeds share the collocation
+intervals). It reports each gait's
+seconds, its solves, and the ratio now / before (below 1: faster), and checks that both runs
+made the same gaits (the exact orbits' start states). The last line of stdout is one JSON object
+with every number.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import platform
+import time
+
+import numpy as np
+
+CHAIN = (0.9, 1.0, 1.1)
+START = 0.8
+
+
+def _chain(model, keep: bool) -> list:
+    import walkbmi.gait.nlp as nlp_module
+    from walkbmi.gait import human_like_options, load_gait, make_gait, normative_at
+    from walkbmi.library import LibrarySettings, example_paths
+    from walkbmi.library.build import _normative
+
+    nlp_module._BUILT.nlp = nlp_module._BUILT.key = None
+    norms = _normative(dataclasses.asdict(LibrarySettings(human_like=True)))
+    previous = load_gait(example_paths(START, human_like=True)["gait"], model)
+    rows = []
+    for speed in CHAIN:
+        if not keep:
+            nlp_module._BUILT.nlp = nlp_module._BUILT.key = None
+        opts = human_like_options(speed, normative_at(speed, norms)["step_length_m"])
+        t = time.perf_counter()
+        gait = make_gait(model, opts, log=lambda _line: None, guess=previous)
+        seconds = time.perf_counter() - t
+        solver = gait.metadata["solver"]
+        rows.append({"speed_mps": speed, "seconds": seconds,
+                     "solves": len(gait.metadata["margin_attempts"]),
+                     "last_solve_reused": bool(solver.get("solver_reused")),
+                     "x_start": np.asarray(gait.x_start)})
+        previous = gait
+    return rows
+
+
+def main() -> dict:
+    from walkbmi.model import BipedModel
+
+    model = BipedModel()
+    before = _chain(model, keep=False)
+    now = _chain(model, keep=True)
+    result = {"machine": platform.processor() or platform.machine(), "gaits": []}
+    for b, n in zip(before, now):
+        diff = float(np.max(np.abs(b.pop("x_start") - n.pop("x_start"))))
+        row = {"speed_mps": b["speed_mps"], "before": b, "now": n,
+               "ratio": n["seconds"] / b["seconds"], "start_state_difference": diff}
+        result["gaits"].append(row)
+        print(f"{b['speed_mps']:.1f} m/s: before {b['seconds']:.1f} s ({b['solves']} solves), "
+              f"now {n['seconds']:.1f} s ({n['solves']} solves), ratio {row['ratio']:.2f}; "
+              f"start states differ by {diff:.1e}", flush=True)
+    total_b = sum(r["before"]["seconds"] for r in result["gaits"])
+    total_n = sum(r["now"]["seconds"] for r in result["gaits"])
+    result.update(before_seconds=total_b, now_seconds=total_n, ratio=total_n / total_b)
+    print(f"chain {', '.join(map(str, CHAIN))} m/s: before {total_b:.1f} s, now {total_n:.1f} s, "
+          f"ratio {total_n / total_b:.2f}")
+    print(json.dumps(result))
+    return result
+
+
+if __name__ == "__main__":
+    main()
