@@ -25,18 +25,18 @@ START = 0.8
 
 
 def _chain(model, keep: bool) -> list:
-    import walkbmi.gait.nlp as nlp_module
     from walkbmi.gait import human_like_options, load_gait, make_gait, normative_at
+    from walkbmi.gait.nlp import release_gait_nlp
     from walkbmi.library import LibrarySettings, example_paths
     from walkbmi.library.build import _normative
 
-    nlp_module._BUILT.nlp = nlp_module._BUILT.key = None
+    release_gait_nlp()
     norms = _normative(dataclasses.asdict(LibrarySettings(human_like=True)))
     previous = load_gait(example_paths(START, human_like=True)["gait"], model)
     rows = []
     for speed in CHAIN:
         if not keep:
-            nlp_module._BUILT.nlp = nlp_module._BUILT.key = None
+            release_gait_nlp()
         opts = human_like_options(speed, normative_at(speed, norms)["step_length_m"])
         t = time.perf_counter()
         gait = make_gait(model, opts, log=lambda _line: None, guess=previous)

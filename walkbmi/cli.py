@@ -100,6 +100,10 @@ def design(args) -> dict:
             summary[name] = stage(args.out, data=args.data, log=lambda m: bar.write(m))
         seconds[name] = time.perf_counter() - t
         compiling[name] = compile_stats()["seconds"] - c
+        if name == "gait":  # the NLP kept for a next gait is of no use to the later stages
+            from walkbmi.gait.nlp import release_gait_nlp
+
+            release_gait_nlp()
     total = time.perf_counter() - t0
     sim = summary["simulate"]
     summary.update(stages=list(DESIGN_ORDER), resumed=resumed, stage_seconds=seconds,

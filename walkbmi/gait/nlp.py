@@ -376,12 +376,14 @@ def solve_gait(model, opts: GaitOptions | None = None, progress=None, guess=None
 
 
 class GaitNLP:
-    """The gait NLP, built once and solved for one or more sets of margins.
+    """The gait NLP, built once and solved for one or more problems of its structure.
 
     Building the problem and IPOPT's solver (the expanded graph, its exact Hessian) takes
-    10-40 s; the margins of :data:`NLP_MARGINS` are parameters of the built problem, so a
-    re-solve with more margin (what :func:`walkbmi.gait.make_gait` does when the polish lost
-    some) reuses the solver and starts from the same initial guess.
+    10-40 s. The margins of :data:`NLP_MARGINS`, the speed and the step-length bounds are
+    parameters of the built problem and the initial guess is set per problem
+    (:meth:`set_problem`), so a re-solve with more margin (what :func:`walkbmi.gait.make_gait`
+    does when the polish lost some) or at another speed on the same mesh (the library's next
+    gait, :func:`gait_nlp`) reuses the solver.
 
     Parameters
     ----------
@@ -710,8 +712,9 @@ def gait_nlp(model, opts: GaitOptions, guess=None) -> GaitNLP:
     same model and :meth:`GaitNLP.structure` (the library's next speed, the margin re-solves),
     a new one otherwise.
 
-    One is kept at a time (a built NLP holds IPOPT's solver and its expanded Hessian). A solve
-    on a kept NLP gives the gait a new one would (the same problem, the same initial guess).
+    One is kept at a time: a built NLP holds IPOPT's solver and its expanded Hessian, 0.6 GB on
+    the default mesh (:func:`release_gait_nlp` frees it). A solve on a kept NLP gives the gait a
+    new one would (the same problem, the same initial guess).
 
     Parameters
     ----------
@@ -745,10 +748,25 @@ def gait_nlp(model, opts: GaitOptions, guess=None) -> GaitNLP:
     if kept is not None and getattr(_BUILT, "key", None) == key:
         kept.set_problem(opts, guess)
         return kept
-    _BUILT.nlp = _BUILT.key = None  # free the old one before building
+    release_gait_nlp()  # free the old one before building
     nlp = GaitNLP(model, opts, guess=guess)
     _BUILT.nlp, _BUILT.key = nlp, key
     return nlp
+
+
+def release_gait_nlp() -> None:
+    """Drop this thread's kept gait NLP (:func:`gait_nlp`) and the memory its solver holds.
+
+    Examples
+    --------
+    >>> from walkbmi.gait import GaitOptions
+    >>> from walkbmi.gait.nlp import gait_nlp, release_gait_nlp
+    >>> a = gait_nlp(model, GaitOptions())
+    >>> release_gait_nlp()
+    >>> gait_nlp(model, GaitOptions()) is a
+    False
+    """
+    _BUILT.nlp = _BUILT.key = None
 
 
 def _check_request(opts: GaitOptions) -> None:
