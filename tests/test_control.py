@@ -67,8 +67,9 @@ def test_orbit_lies_on_the_section(orbit, model):
 
 def test_the_fd_check_finds_one_wrong_entry(orbit, jac):
     """walkbmi.poincare.fd_check along two random directions (the poincare stage's check):
-    A(xi0) passes at its plain central-difference accuracy, and one entry of A changed by 1 %
-    of A's largest entry (two random entries, one at a time) raises the error a hundredfold."""
+    A(xi0) passes at its Richardson-extrapolated central-difference accuracy, and one entry of A
+    changed by 1 % of A's largest entry (two random entries, one at a time) raises the error a
+    hundredfold."""
     from walkbmi.poincare import fd_check
 
     A = jac.jacobian(xi0())

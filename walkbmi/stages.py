@@ -425,11 +425,11 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
     xi_file : str or Path, optional
         A xi file (:func:`walkbmi.control.load_xi`); default xi0.
     finite_differences : bool
-        Check A against central finite differences of the map and report the relative error
-        (:func:`walkbmi.poincare.fd_check`).
+        Check A against Richardson-extrapolated central finite differences of the map and
+        report the relative error (:func:`walkbmi.poincare.fd_check`).
     fd_directions : int
-        Random directions of that check (two map evaluations each, about 1 s); 0: the whole
-        matrix, all 21 coordinates (42 evaluations, about 30 s).
+        Random directions of that check (four map evaluations each, about 2 s); 0: the whole
+        matrix, all 21 coordinates (84 evaluations, about 60 s).
 
     Returns
     -------

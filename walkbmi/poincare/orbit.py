@@ -183,12 +183,24 @@ def fd_section_jacobian(cl, x, xi, h=1e-4, rtol=1e-12, directions=None):
     return np.array(cols).T
 
 
+#: step of :func:`fd_check`'s Richardson-extrapolated central differences
+FD_CHECK_STEP = 1e-3
+
+
 def fd_check(cl, x, xi, A, directions: int = 4, seed: int = 0) -> dict:
-    """Check a Jacobian of P against central finite differences along random directions.
+    """Check a Jacobian of P against finite differences along random directions.
 
     ``A v`` against the finite difference along ``v`` for ``directions`` random unit vectors
-    (seeded): an error in any entry of ``A`` shows in almost every direction, at two
-    evaluations of the map per direction instead of 42 for the whole matrix.
+    (seeded): an error in any entry of ``A`` shows in almost every direction, at four
+    evaluations of the map per direction instead of 84 for the whole matrix.
+
+    The reference is Richardson-extrapolated, ``(4 D(h) - D(2h)) / 3`` with ``D`` the central
+    difference and ``h`` = :data:`FD_CHECK_STEP`: the ``h^2`` term goes, so ``h`` can be large
+    next to the map's integration noise. The plain central difference at ``h = 1e-4`` is at
+    that noise: on a design's fresh 0.8 m/s orbit one map at rtol 1e-12 moved by 7e-8 when
+    integrated at 1e-13, and its direction disagreed with ``A`` by 8.5e-5 where ``h`` = 0.9e-4
+    and 1.1e-4 gave 3e-6 and 4e-6. The extrapolated difference at 1e-3 agreed to 1.8e-6-2.5e-6
+    on that orbit and on the one before it (two seeds each).
 
     Parameters
     ----------
@@ -236,7 +248,9 @@ def fd_check(cl, x, xi, A, directions: int = 4, seed: int = 0) -> dict:
     else:
         V = np.random.default_rng(seed).normal(size=(section.DIM, int(directions)))
         V /= np.linalg.norm(V, axis=0)
-    fd = fd_section_jacobian(cl, x, xi, directions=V)
+    h = FD_CHECK_STEP
+    fd = (4 * fd_section_jacobian(cl, x, xi, h=h, directions=V)
+          - fd_section_jacobian(cl, x, xi, h=2 * h, directions=V)) / 3
     return {"relative_error": float(np.linalg.norm(A @ V - fd) / np.linalg.norm(fd)),
             "directions": int(V.shape[1]), "seed": int(seed),
             "seconds": time.perf_counter() - t0}
