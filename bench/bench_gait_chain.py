@@ -13,7 +13,6 @@ with every number.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import platform
 import time
@@ -27,17 +26,15 @@ START = 0.8
 def _chain(model, keep: bool) -> list:
     from walkbmi.gait import human_like_options, load_gait, make_gait, normative_at
     from walkbmi.gait.nlp import release_gait_nlp
-    from walkbmi.library import LibrarySettings, example_paths
-    from walkbmi.library.build import _normative
+    from walkbmi.library import example_paths
 
     release_gait_nlp()
-    norms = _normative(dataclasses.asdict(LibrarySettings(human_like=True)))
     previous = load_gait(example_paths(START, human_like=True)["gait"], model)
     rows = []
     for speed in CHAIN:
         if not keep:
             release_gait_nlp()
-        opts = human_like_options(speed, normative_at(speed, norms)["step_length_m"])
+        opts = human_like_options(speed, normative_at(speed)["step_length_m"])
         t = time.perf_counter()
         gait = make_gait(model, opts, log=lambda _line: None, guess=previous)
         seconds = time.perf_counter() - t

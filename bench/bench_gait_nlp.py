@@ -34,11 +34,9 @@ BEFORE = {"linear_solver": "mumps", "mumps_pivot_order": 7}
 
 def _case(model, speed, start):
     from walkbmi.gait import guess_from_gait, human_like_options, load_gait, normative_at
-    from walkbmi.library import LibrarySettings, example_paths
-    from walkbmi.library.build import _normative
+    from walkbmi.library import example_paths
 
-    norm = normative_at(speed, _normative(dataclasses.asdict(LibrarySettings(human_like=True))))
-    opts = human_like_options(speed, norm["step_length_m"])
+    opts = human_like_options(speed, normative_at(speed)["step_length_m"])
     guess = guess_from_gait(load_gait(example_paths(start, human_like=True)["gait"], model))
     return opts, guess
 

@@ -97,27 +97,16 @@ def test_jacobian_matches_finite_differences(orbit, jac):
     9x larger at 3e-4) and the map's integration noise (about 1e-8 at rtol 1e-12) divided by
     2h adds as much; (4 D(h) - D(2h)) / 3 removes the h^2 term, so h can be 1e-3, where the
     noise is 10x smaller. Four directions cost 16 maps, against 42 for the matrix."""
-    from walkbmi.poincare.map import poincare_map
+    from walkbmi.poincare.orbit import richardson_section_jacobian
 
     rng = np.random.default_rng(2)
     xi = xi0() + 0.1 * rng.normal(size=N_XI)
     A = jac.jacobian(xi)
     assert A.shape == (21, 21)
-    z, ankle = section.to_coordinates(orbit.x_star), orbit.x_star[section.ELIMINATED]
-    cl = orbit.closed_loop
-
-    def P(zz):
-        x = section.from_coordinates(cl.model, zz, ankle)
-        return section.to_coordinates(poincare_map(cl, x, xi, rtol=1e-12))
-
-    def central(v, h):
-        return (P(z + h * v) - P(z - h * v)) / (2 * h)
-
-    h = 1e-3
-    for _ in range(4):
-        v = rng.normal(size=section.DIM)
-        v /= np.linalg.norm(v)
-        d = (4 * central(v, h) - central(v, 2 * h)) / 3
+    V = rng.normal(size=(4, section.DIM)).T  # four directions, drawn one after the other
+    V /= np.linalg.norm(V, axis=0)
+    D = richardson_section_jacobian(orbit.closed_loop, orbit.x_star, xi, h=1e-3, directions=V)
+    for v, d in zip(V.T, D.T):
         assert np.linalg.norm(A @ v - d) / np.linalg.norm(A @ v) <= 1e-5
 
 

@@ -170,11 +170,11 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     # the polish starts with the shooting legs that worked for the warm start's gait, and a
     # re-solve with those that worked the first time (whole phases fail for a human-like gait,
     # at a minute or more each time)
-    start = ((guess.metadata.get("polish") or {}).get("leg_intervals")
-             if isinstance(guess, Gait) else None)
+    start = None
     if isinstance(guess, Gait):
         from walkbmi.gait.guess import guess_from_gait
 
+        start = (guess.metadata.get("polish") or {}).get("leg_intervals")
         guess = guess_from_gait(guess)
     # built once (or kept from this thread's last gait of the same structure): the re-solves
     # change its margins, the library's next speed its speed and step bounds

@@ -11,7 +11,8 @@ from walkbmi.poincare.contact import ContactLinearization, ContactRows
 from walkbmi.poincare.map import closed_loop_flow, poincare_map
 from walkbmi.poincare.orbit import (Orbit, OrbitError, build_orbit, default_orbit_path,
                                     fd_check, fd_section_jacobian, fixed_point,
-                                    invariance_error, load_orbit, save_orbit)
+                                    invariance_error, load_orbit, richardson_section_jacobian,
+                                    save_orbit)
 from walkbmi.poincare.section import (SectionError, check_on_section, from_coordinates,
                                       tangent_basis, to_coordinates)
 from walkbmi.poincare.sensitivity import Sensitivity, gain_derivatives
@@ -21,4 +22,4 @@ __all__ = ["ContactLinearization", "ContactRows", "Linearization", "Orbit", "Orb
            "PoincareJacobian", "SectionError", "Sensitivity", "build_orbit", "check_on_section", "closed_loop_factors",
            "closed_loop_flow", "default_orbit_path", "fd_check", "fd_section_jacobian", "fixed_point",
            "from_coordinates", "gain_derivatives", "invariance_error", "load_orbit",
-           "poincare_map", "save_orbit", "tangent_basis", "to_coordinates"]
+           "poincare_map", "richardson_section_jacobian", "save_orbit", "tangent_basis", "to_coordinates"]

@@ -187,6 +187,42 @@ def fd_section_jacobian(cl, x, xi, h=1e-4, rtol=1e-12, directions=None):
 FD_CHECK_STEP = 1e-3
 
 
+def richardson_section_jacobian(cl, x, xi, h=FD_CHECK_STEP, rtol=1e-12, directions=None):
+    """``(4 D(h) - D(2h)) / 3`` of the central differences ``D`` of
+    :func:`fd_section_jacobian`: the ``h^2`` term removed, so ``h`` can be large next to the
+    map's integration noise (twice the map evaluations).
+
+    Parameters
+    ----------
+    cl : walkbmi.control.virtual.ClosedLoop
+        The closed loop.
+    x : ndarray, shape (28,)
+        A state on the section.
+    xi : ndarray, shape (275,)
+        Controller parameters.
+    h : float
+        The smaller of the two steps.
+    rtol : float
+        Tolerance of the map's integration.
+    directions : ndarray, shape (21, k), optional
+        Directions in section coordinates (default: the 21 coordinates).
+
+    Returns
+    -------
+    ndarray, shape (21, k)
+
+    Examples
+    --------
+    >>> from walkbmi.control import xi0
+    >>> from walkbmi.poincare import richardson_section_jacobian
+    >>> v = np.ones((21, 1)) / np.sqrt(21)
+    >>> richardson_section_jacobian(orbit.closed_loop, orbit.x_star, xi0(), directions=v).shape
+    (21, 1)
+    """
+    return (4 * fd_section_jacobian(cl, x, xi, h=h, rtol=rtol, directions=directions)
+            - fd_section_jacobian(cl, x, xi, h=2 * h, rtol=rtol, directions=directions)) / 3
+
+
 def fd_check(cl, x, xi, A, directions: int = 4, seed: int = 0) -> dict:
     """Check a Jacobian of P against finite differences along random directions.
 
@@ -194,9 +230,9 @@ def fd_check(cl, x, xi, A, directions: int = 4, seed: int = 0) -> dict:
     (seeded): an error in any entry of ``A`` shows in almost every direction, at four
     evaluations of the map per direction instead of 84 for the whole matrix.
 
-    The reference is Richardson-extrapolated, ``(4 D(h) - D(2h)) / 3`` with ``D`` the central
-    difference and ``h`` = :data:`FD_CHECK_STEP`: the ``h^2`` term goes, so ``h`` can be large
-    next to the map's integration noise. The plain central difference at ``h = 1e-4`` is at
+    The reference is Richardson-extrapolated (:func:`richardson_section_jacobian` at
+    ``h`` = :data:`FD_CHECK_STEP`): the ``h^2`` term goes, so ``h`` can be large next to the
+    map's integration noise. The plain central difference at ``h = 1e-4`` is at
     that noise: on a design's fresh 0.8 m/s orbit one map at rtol 1e-12 moved by 7e-8 when
     integrated at 1e-13, and its direction disagreed with ``A`` by 8.5e-5 where ``h`` = 0.9e-4
     and 1.1e-4 gave 3e-6 and 4e-6. The extrapolated difference at 1e-3 agreed to 1.8e-6-2.5e-6
@@ -248,9 +284,7 @@ def fd_check(cl, x, xi, A, directions: int = 4, seed: int = 0) -> dict:
     else:
         V = np.random.default_rng(seed).normal(size=(section.DIM, int(directions)))
         V /= np.linalg.norm(V, axis=0)
-    h = FD_CHECK_STEP
-    fd = (4 * fd_section_jacobian(cl, x, xi, h=h, directions=V)
-          - fd_section_jacobian(cl, x, xi, h=2 * h, directions=V)) / 3
+    fd = richardson_section_jacobian(cl, x, xi, directions=V)
     return {"relative_error": float(np.linalg.norm(A @ V - fd) / np.linalg.norm(fd)),
             "directions": int(V.shape[1]), "seed": int(seed),
             "seconds": time.perf_counter() - t0}
