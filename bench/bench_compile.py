@@ -1,13 +1,15 @@
 """Benchmark of the first compile of a closed loop: the functions one phase needed before (four
-copies of the closed loop's C at plain -O1) against what it compiles now (one closed loop and one
-controller on a Chebyshev piece, the rk8 stepper linked to the first; walkbmi.compiled.FLAGS).
+copies of the closed loop's C at plain -O1) against what it compiles now (one function of the
+closed loop and its controller on a Chebyshev piece, the rk8 stepper linked to it;
+walkbmi.compiled.FLAGS).
 
 Run with ``python bench/bench_compile.py [--phases 1,2,3]`` (about 2 minutes per phase on 2 cores;
 it compiles into a temporary cache, one function at a time, so the seconds are each function's
 own). Before: ``fcl`` (the closed loop over the whole desired evolution, piece chosen by
 ``if_else``), ``ctl`` (controller and outputs), ``forces`` (controller and contact forces) and
-``rk8`` (the stepper, with the closed loop's C inside it). Now: ``fcl`` and ``ctl`` (with the
-contact forces) on one piece, and ``rk8`` calling ``fcl``'s library. It also times a call of the
+``rk8`` (the stepper, with the closed loop's C inside it). Now: ``fcl`` (the closed loop, the
+controller and the contact forces in one function) on one piece, and ``rk8`` calling its
+library. It also times a call of the
 closed loop and of one rk8 step both ways and reports how far their results differ. The last line
 of stdout is one JSON object with every number.
 """
@@ -83,15 +85,17 @@ def bench_phase(i):
     for kind, fn in before.items():
         libs[("before", kind)], out["before_s"][kind] = _timed_compile(fn, flags=("-O1",))
     # now: the piece functions, then the stepper linked to the closed loop's library
-    piece = cl.rhs(i).fn, cl.control_and_outputs(i).fn
-    for kind, fn in zip(("fcl", "ctl"), piece):
-        libs[("now", kind)], out["now_s"][kind] = _timed_compile(fn)
-    fcl_now = CompiledFunction(piece[0], library=libs[("now", "fcl")])
+    piece = cl.rhs(i).fn  # the flow, the controller and the forces: one function
+    libs[("now", "fcl")], out["now_s"]["fcl"] = _timed_compile(piece)
+    fcl_now = CompiledFunction(piece, library=libs[("now", "fcl")])
     captured.clear()
     rollout_module.compile_all = capture
     try:
-        external = ca.external(piece[0].name(), str(libs[("now", "fcl")]))
-        cl.rhs_casadi = lambda j: (external if j == i else cl.rhs(j).fn, ())
+        external = ca.external(piece.name(), str(libs[("now", "fcl")]))
+        args = [ca.MX.sym(f"a{k}", external.sparsity_in(k)) for k in range(external.n_in())]
+        flow = ca.Function("flow", args, [external(*args)[0]])  # as ClosedLoop.rhs_casadi
+        uncompiled = cl.rhs_casadi  # the model is not compiled: the other phases' SX flow
+        cl.rhs_casadi = lambda j: (flow, ()) if j == i else uncompiled(j)
         Rollout(cl)._rk8_steppers
     finally:
         rollout_module.compile_all = real
@@ -137,7 +141,7 @@ def main():
         for kind in ("fcl", "ctl", "forces", "rk8"):
             now = r["now_s"].get(kind)
             print(f"{r['phase']:>5} {kind:>8} {r['before_s'][kind]:9.1f} "
-                  f"{'(in ctl)' if now is None else f'{now:7.1f}'}")
+                  f"{'(in fcl)' if now is None else f'{now:7.1f}'}")
         print(f"{r['phase']:>5} {'total':>8} {r['before_total_s']:9.1f} {r['now_total_s']:7.1f}"
               f"   now/before {r['compile_ratio_now_to_before']:.2f}")
         print(f"      calls: closed loop {r['fcl_call_us']['before']:.1f} -> "

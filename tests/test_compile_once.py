@@ -240,10 +240,11 @@ def test_processes_that_start_together_compile_a_library_once(tmp_path):
 
 
 def test_flow_and_control_compile_in_one_batch(orbit, monkeypatch):
-    """The first flow (or control) a closed loop needs compiles the flows and the controls of
-    the three phases in one parallel batch of six, each bound to its own kind and phase; the
-    AD Jacobian stays a batch of its own. On a model evaluated by CasADi's VM (its own cache
-    keys, nothing compiled), against the packaged orbit's compiled functions."""
+    """The first flow (or control) a closed loop needs compiles the three phases' functions in
+    one parallel batch of three; each serves its phase's flow, controller and contact forces
+    (one library), bound to its own phase; the AD Jacobian stays a batch of its own. On a model
+    evaluated by CasADi's VM (its own cache keys, nothing compiled), against the packaged
+    orbit's compiled functions."""
     import walkbmi.control.virtual as virtual
     from walkbmi.hybrid import HybridModel
     from walkbmi.model import BipedModel
@@ -263,8 +264,10 @@ def test_flow_and_control_compile_in_one_batch(orbit, monkeypatch):
     rng = np.random.default_rng(3)
     xi = xi0() + 0.05 * rng.normal(size=xi0().shape)
     (f,) = vm.rhs(2)(orbit.x_star, xi)
-    assert batches == [["ctl1", "ctl2", "ctl3", "fcl1", "fcl2", "fcl3"]]
+    assert batches == [["fcl1", "fcl2", "fcl3"]]
     for i in (1, 2, 3):
+        assert (ref.rhs(i).function is ref.control_and_outputs(i).function
+                is ref.control_and_forces(i).function)
         x = orbit.desired.x_d(i, _mid_theta(orbit.desired, i, 1)) + 1e-3 * rng.normal(size=28)
         (f,), (f_ref,) = vm.rhs(i)(x, xi), ref.rhs(i)(x, xi)
         assert not vm.rhs(i).compiled and ref.rhs(i).compiled

@@ -65,13 +65,28 @@ def test_orbit_lies_on_the_section(orbit, model):
     np.testing.assert_allclose(x, orbit.x_star, atol=1e-10)
 
 
-def test_the_fd_check_finds_one_wrong_entry(orbit, jac):
+def test_the_fd_check_finds_one_wrong_entry(orbit, jac, monkeypatch):
     """walkbmi.poincare.fd_check along two random directions (the poincare stage's check):
     A(xi0) passes at its Richardson-extrapolated central-difference accuracy, and one entry of A
     changed by 1 % of A's largest entry (two random entries, one at a time) raises the error a
-    hundredfold."""
+    hundredfold.
+
+    The three checks share their directions (one seed), so their finite differences are the
+    same maps: they are simulated once (a memo of ``richardson_section_jacobian``, which
+    fd_check calls) and each check compares its own A with them."""
+    import walkbmi.poincare.orbit as orbit_module
     from walkbmi.poincare import fd_check
 
+    simulated = {}
+    richardson = orbit_module.richardson_section_jacobian
+
+    def once(cl, x, xi, directions):
+        key = (id(cl), np.asarray(x).tobytes(), np.asarray(xi).tobytes(), directions.tobytes())
+        if key not in simulated:
+            simulated[key] = richardson(cl, x, xi, directions=directions)
+        return simulated[key].copy()
+
+    monkeypatch.setattr(orbit_module, "richardson_section_jacobian", once)
     A = jac.jacobian(xi0())
     good = fd_check(orbit.closed_loop, orbit.x_star, xi0(), A, directions=2, seed=3)
     assert good["relative_error"] < 1e-5 and good["directions"] == 2
@@ -81,6 +96,7 @@ def test_the_fd_check_finds_one_wrong_entry(orbit, jac):
         bad[tuple(rng.integers(0, 21, size=2))] += 0.01 * np.abs(A).max()
         wrong = fd_check(orbit.closed_loop, orbit.x_star, xi0(), bad, directions=2, seed=3)
         assert wrong["relative_error"] > 100 * good["relative_error"]
+    assert len(simulated) == 1
     with pytest.raises(ValueError, match="directions"):
         fd_check(orbit.closed_loop, orbit.x_star, xi0(), A, directions=-1)
 

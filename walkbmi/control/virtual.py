@@ -22,11 +22,12 @@ The desired evolution enters that expression as a third symbol, not as constants
 coefficients instead (:mod:`walkbmi.control.pieces`), and :class:`PieceFunction` passes the piece
 that holds ``x``'s ``theta``. The generated C then depends only on the model, the Chebyshev degree
 and the gains, not on the number of pieces (:attr:`ClosedLoop.piece_hash`): it compiles once per
-model, and every fit (both rounds of the orbit, every gait and mesh) reuses it; one function
-per phase serves the controller, the contact forces
-(:meth:`ClosedLoop.control_and_outputs`, :meth:`ClosedLoop.control_and_forces`) and, compiled
-once, the closed loop that the rollout's integrator calls (:meth:`ClosedLoop.rhs`,
-:meth:`ClosedLoop.rhs_casadi`). Callers still call ``rhs(i)(x, xi)``.
+model, and every fit (both rounds of the orbit, every gait and mesh) reuses it. One compiled
+function per phase serves the closed loop that the integrators call (:meth:`ClosedLoop.rhs`,
+:meth:`ClosedLoop.rhs_casadi`), the controller and the contact forces
+(:meth:`ClosedLoop.control_and_outputs`, :meth:`ClosedLoop.control_and_forces`): the flow
+computes all of them on its way, so one library holds them at the cost of one. Callers still
+call ``rhs(i)(x, xi)``.
 """
 from __future__ import annotations
 
@@ -135,6 +136,11 @@ class GainSettings:
 # Compiled functions of (x, xi, piece), by name (which holds the model hash and the piece
 # hash): shared by every ClosedLoop of the same model, degree and gains in this process.
 _SHARED: dict = {}
+
+
+#: What each caller of a phase's one compiled function takes of its outputs
+#: ``(f_cl, Gamma, L_g L_f y, y, ydot, lam)`` (:meth:`ClosedLoop._piece_function`)
+FLOW_OUTPUTS = {"f_cl": (0,), "control_and_outputs": (1, 2, 3, 4), "control_and_forces": (1, 5)}
 
 
 class PieceFunction:
@@ -405,36 +411,32 @@ class ClosedLoop:
 
     def _piece_function(self, kind, j):
         """Phase ``j``'s ``kind`` as a CasADi function of ``(x, xi, piece)``, named as its
-        compiled library is: ``"fcl"`` the flow, ``"fclJ"`` the flow and its Jacobian, ``"ctl"``
-        ``(Gamma, L_g L_f y, y, ydot, lam)``."""
-        f, *control = self._sx_piece[j]
-        if kind == "fcl":
-            outs = [f]
-        elif kind == "fclJ":
-            outs = [f, ca.jacobian(f, self.x_sx)]
-        else:
-            outs = control
+        compiled library is: ``"fcl"`` the flow and what it computes on its way,
+        ``(f_cl, Gamma, L_g L_f y, y, ydot, lam)`` (:data:`FLOW_OUTPUTS`), ``"fclJ"`` the flow
+        and its Jacobian.
+
+        Common subexpressions are merged (CasADi's ``cse``): the same operations on the same
+        values, so the same results to the last bit, in about 0.85x the instructions (phase 2:
+        35152 for the six outputs, against 41299 for the flow alone and 41524 for the other
+        five, which were two libraries before)."""
+        f = self._sx_piece[j][0]
+        outs = list(self._sx_piece[j]) if kind == "fcl" else [f, ca.jacobian(f, self.x_sx)]
         return ca.Function(self._piece_name(kind, j),
-                           [self.x_sx, self.xi_sx, self.pieces[j].symbol], outs)
+                           [self.x_sx, self.xi_sx, self.pieces[j].symbol], outs, {"cse": True})
 
     def _piece_name(self, kind, j):
         return f"{kind}{j}_{self.model.hash}_{self.piece_hash}"
 
-    #: kinds compiled in one batch when either is first needed: every user of the closed loop
-    #: (orbit, Poincare map, rollout, BMI) calls both, and six libraries on the cores at once
-    #: leave no core idle at the end of a batch of three
-    _TOGETHER = ("fcl", "ctl")
-
     def _compiled(self, kind, i, outputs=None):
         """Phase ``i``'s compiled ``kind`` (:meth:`_piece_function`), called on the piece of
-        ``x``. The first call compiles the three phases together, in parallel (``fcl`` and
-        ``ctl`` both); every closed loop of the same model, degree and gains shares it."""
+        ``x``, returning ``outputs`` (indices; default all). The first call compiles the three
+        phases together, in parallel; every closed loop of the same model, degree and gains
+        shares it."""
         cache = self.__dict__.setdefault("_cfun", {})
         name = (kind, i, outputs)
         if name not in cache:
-            kinds = self._TOGETHER if kind in self._TOGETHER else (kind,)
-            keys = {(k, j): (self._piece_name(k, j), self.model._compile)
-                    for k in kinds for j in (1, 2, 3)}
+            keys = {(kind, j): (self._piece_name(kind, j), self.model._compile)
+                    for j in (1, 2, 3)}
             missing = [kj for kj, key in keys.items() if key not in _SHARED]
             if missing:
                 fns = [self._piece_function(k, j) for k, j in missing]
@@ -474,7 +476,7 @@ class ClosedLoop:
         >>> f.shape, bool(np.array_equal(f[:14], orbit.x_star[14:]))   # qdot = qd
         ((28,), True)
         """
-        return self._compiled("fcl", i)
+        return self._compiled("fcl", i, FLOW_OUTPUTS["f_cl"])
 
     def rhs_casadi(self, i):
         """``f_cl,i`` as a CasADi function of ``(x, xi, p)``, ``p`` one piece (the values of
@@ -506,9 +508,12 @@ class ClosedLoop:
         True
         """
         compiled = self.rhs(i).function
+        whole, links = compiled.fn, ()
         if compiled.compiled:
-            return ca.external(compiled.name, str(compiled.library)), (compiled.library,)
-        return compiled.fn, ()
+            whole, links = ca.external(compiled.name, str(compiled.library)), (compiled.library,)
+        args = [ca.MX.sym(whole.name_in(k), whole.sparsity_in(k)) for k in range(whole.n_in())]
+        # the flow alone: C calling it asks the library for its first output only
+        return ca.Function(f"{compiled.name}_flow", args, [whole(*args)[0]]), links
 
     def rhs_jacobian(self, i):
         """Compiled ``(x, xi) -> (f_cl,i, d f_cl,i / dx)``.
@@ -556,7 +561,7 @@ class ClosedLoop:
         >>> u.shape, A.shape, y.shape
         ((8,), (7, 7), (7,))
         """
-        return self._compiled("ctl", i, (0, 1, 2, 3))
+        return self._compiled("fcl", i, FLOW_OUTPUTS["control_and_outputs"])
 
     def control_and_forces(self, i):
         """Compiled ``(x, xi) -> (u, lam)``: ``Gamma_i`` and the contact forces under it (the
@@ -582,7 +587,7 @@ class ClosedLoop:
         >>> bool(np.allclose(lam, ref, rtol=1e-10, atol=1e-8))
         True
         """
-        return self._compiled("ctl", i, (0, 4))
+        return self._compiled("fcl", i, FLOW_OUTPUTS["control_and_forces"])
 
     def control(self, i, x, xi):
         """``Gamma_i(x, xi)``; raises :class:`SingularDecouplingError` if L_g L_f y is singular.
