@@ -7,8 +7,17 @@ mutate these objects (copy arrays such as ``orbit.x_star`` before editing them).
 """
 import os
 
-import numpy as np
-import pytest
+#: One BLAS thread per process, set before numpy loads (and inherited by the notebooks' kernels
+#: and the CLI's subprocesses): ``-n auto`` runs one worker per core, and OpenBLAS's threads on
+#: top of them, one per core in every process, oversubscribed the cores. Measured on 2 cores
+#: from an empty cache: 520 s for the suite with them, 359 s without (the design test 261 s ->
+#: 185 s). `walkbmi` itself keeps the default: alone, a two-iteration BMI ran 0.87x as long with
+#: two threads as with one (alternating runs).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402 (after the thread settings)
+import pytest  # noqa: E402
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 

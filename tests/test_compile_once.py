@@ -256,8 +256,9 @@ def test_flow_and_control_compile_in_one_batch(orbit, monkeypatch):
         batches.append(sorted(fn.name().split("_")[0] for fn in fns))
         return real(fns, **kw)
 
-    monkeypatch.setattr(virtual, "compile_all", recording)
     ref = orbit.closed_loop
+    ref.rhs(1)  # the reference's own batch, before the recording starts
+    monkeypatch.setattr(virtual, "compile_all", recording)
     vm = ClosedLoop(HybridModel(BipedModel(compile=False),
                                 heel_lift_theta=ref.hybrid.guards[2].threshold),
                     orbit.desired, ref.gains)
