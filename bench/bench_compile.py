@@ -33,7 +33,8 @@ def _timed_compile(fn, links=(), flags=None):
     return lib, time.perf_counter() - t0
 
 
-def _best(call, n=300, repeats=5):
+def best_call_seconds(call, n=300, repeats=5):
+    """The best mean seconds of ``call`` over ``repeats`` runs of ``n`` calls."""
     best = np.inf
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -117,10 +118,11 @@ def bench_phase(i):
     x = orbit.x_star
     p = pieces.values_at(x)
     w = np.array([1.0, 0.0, 0.0])
-    out["fcl_call_us"] = {"before": 1e6 * _best(lambda: f_before(x, xi, cl.p_value)),
-                          "now": 1e6 * _best(lambda: fcl_now(x, xi, p))}
-    out["rk8_step_us"] = {"before": 1e6 * _best(lambda: s_before(x, xi, p, 0.01, w)),
-                          "now": 1e6 * _best(lambda: s_now(x, xi, p, 0.01, w))}
+    out["fcl_call_us"] = {"before": 1e6 * best_call_seconds(
+                              lambda: f_before(x, xi, cl.p_value)),
+                          "now": 1e6 * best_call_seconds(lambda: fcl_now(x, xi, p))}
+    out["rk8_step_us"] = {"before": 1e6 * best_call_seconds(lambda: s_before(x, xi, p, 0.01, w)),
+                          "now": 1e6 * best_call_seconds(lambda: s_now(x, xi, p, 0.01, w))}
     a, b = f_before(x, xi, cl.p_value)[0], fcl_now(x, xi, p)[0]
     out["fcl_max_relative_difference"] = float(np.abs(a - b).max() / np.abs(a).max())
     a, b = s_before(x, xi, p, 0.01, w)[0], s_now(x, xi, p, 0.01, w)[0]

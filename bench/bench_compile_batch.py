@@ -19,16 +19,7 @@ import tempfile
 import time
 
 import numpy as np
-
-
-def _best(call, n=300, repeats=5):
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            call()
-        best = min(best, (time.perf_counter() - t0) / n)
-    return best
+from bench_compile import best_call_seconds  # one timer (bench/ is on the script's path)
 
 
 def main() -> dict:
@@ -65,8 +56,9 @@ def main() -> dict:
     x, xi = orbit.x_star, xi0() + 0.05 * rng.normal(size=xi0().size)
     p = cl.pieces[2].values_at(x)
     now, (flow, control) = compiled["now"][1], compiled["before"][2:4]
-    call_us = {"now": 1e6 * _best(lambda: now(x, xi, p)),
-               "before": 1e6 * (_best(lambda: flow(x, xi, p)) + _best(lambda: control(x, xi, p)))}
+    call_us = {"now": 1e6 * best_call_seconds(lambda: now(x, xi, p)),
+               "before": 1e6 * (best_call_seconds(lambda: flow(x, xi, p))
+                                + best_call_seconds(lambda: control(x, xi, p)))}
     difference = max(float(np.abs(a - b).max())
                      for a, b in zip(now(x, xi, p), flow(x, xi, p) + control(x, xi, p)))
     out = {"seconds": seconds, "ratio_now_to_before": seconds["now"] / seconds["before"],
