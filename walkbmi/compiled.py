@@ -323,18 +323,21 @@ class CompiledFunction:
             return flat.copy()
         return flat.reshape((c, r)).T.copy()  # CasADi is column-major
 
-    def __call__(self, *inputs):
+    def __call__(self, *inputs, outputs=None):
         """Evaluate on numpy arrays.
 
         Parameters
         ----------
         *inputs : array_like
             One array per input of the function, of the input's size (any shape).
+        outputs : sequence of int, optional
+            The outputs to return, in this order (default: all). The others are computed but
+            not copied out: on a function of six outputs called for one, that is 2 us a call.
 
         Returns
         -------
         tuple of ndarray
-            One fresh array per output, 1-D for column vectors.
+            One fresh array per output asked for, 1-D for column vectors.
 
         Raises
         ------
@@ -347,10 +350,11 @@ class CompiledFunction:
         """
         if len(inputs) != len(self._in_shapes):
             raise TypeError(f"{self.name} takes {len(self._in_shapes)} inputs, got {len(inputs)}")
+        which = range(len(self._out_shapes)) if outputs is None else outputs
         if not self.compiled:
             outs = self.fn.call([np.asarray(x, dtype=float) for x in inputs])
-            return tuple(np.array(o.full()).squeeze(axis=1) if o.size2() == 1
-                         else np.array(o.full()) for o in outs)
+            return tuple(np.array(outs[i].full()).squeeze(axis=1) if outs[i].size2() == 1
+                         else np.array(outs[i].full()) for i in which)
         for buf, x, (r, c) in zip(self._in, inputs, self._in_shapes):
             x = np.asarray(x, dtype=float)
             if x.size != buf.size:
@@ -358,4 +362,4 @@ class CompiledFunction:
             buf[:] = x.ravel(order="F")
         if self._c(*self._args) != 0:
             raise RuntimeError(f"{self.name}: evaluation failed")
-        return tuple(self._shape_out(i, b) for i, b in enumerate(self._out))
+        return tuple(self._shape_out(i, self._out[i]) for i in which)

@@ -201,8 +201,7 @@ class PieceFunction:
         tuple of ndarray
             The selected outputs of :attr:`function`.
         """
-        out = self.function(x, xi, self.pieces.values_at(x))
-        return out if self.outputs is None else tuple(out[k] for k in self.outputs)
+        return self.function(x, xi, self.pieces.values_at(x), outputs=self.outputs)
 
 
 class ClosedLoop:
