@@ -247,7 +247,7 @@ def test_warm_start_polishes_first_on_the_legs_that_worked_for_it(gait, model, m
     legged.metadata["polish"]["leg_intervals"] = 2
     starts, shortfalls = [], iter([{"cop_margin_m": 1e-3}, {}])
 
-    def fake(model, opts, progress, log, guess=None, start=None):
+    def fake(model, opts, progress, log, guess=None, start=None, only_start=False):
         starts.append(start)
         made = Gait(gait.phases, gait.inputs, gait.x_start, copy.deepcopy(gait.metadata))
         made.metadata["polish"]["leg_intervals"] = 1 if len(starts) == 1 else start
@@ -261,3 +261,108 @@ def test_warm_start_polishes_first_on_the_legs_that_worked_for_it(gait, model, m
     shortfalls = iter([{}])
     generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=gait)
     assert starts == [None]  # the packaged gait was polished on whole phases
+
+
+def test_margin_reserve_comes_from_the_warm_start_and_grows_by_at_least_the_floor(
+        gait, model, monkeypatch):
+    """make_gait's margin asks: the first solve asks at least the warm start's last extra
+    margins (for each margin, the larger of the options' and the neighbour's); a re-solve adds
+    1.5 times a shortfall, and at least MARGIN_STEP_FLOOR of that margin."""
+    import copy
+
+    import walkbmi.gait.generate as generate
+    from walkbmi.gait import Gait
+
+    neighbour = Gait(gait.phases, gait.inputs, gait.x_start, copy.deepcopy(gait.metadata))
+    assert neighbour.metadata["options"]["intervals"] == list(GaitOptions().intervals)
+    neighbour.metadata["margin_attempts"] = [
+        {"extra_margins": {"cop_margin_m": 0.001}, "shortfall": {"cop_margin_m": 0.004}},
+        {"extra_margins": {"cop_margin_m": 0.007, "separation_mps": 2e-5}, "shortfall": {}}]
+    asked, shortfalls = [], iter([{"separation_mps": 1e-5, "cop_margin_m": 0.002}, {}])
+
+    def fake(model, nlp, opts, progress, log, start=None, only_start=False):
+        asked.append(dict(opts.extra_margins))
+        made = Gait(gait.phases, gait.inputs, gait.x_start, copy.deepcopy(gait.metadata))
+        made.metadata["polish"]["leg_intervals"] = None
+        return made
+
+    monkeypatch.setattr(generate, "_solve_and_polish", fake)
+    monkeypatch.setattr(generate, "gait_nlp", lambda model, opts, guess=None: None)
+    monkeypatch.setattr(generate, "margin_shortfall", lambda report, limits: next(shortfalls))
+    made = generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=neighbour)
+    floor = generate.MARGIN_STEP_FLOOR
+    assert asked[0] == {"cop_margin_m": 0.007, "impulse_cop_margin_m": 0.001,
+                        "separation_mps": 2e-5}
+    assert asked[1] == pytest.approx({"cop_margin_m": 0.007 + 1.5 * 0.002,
+                                      "impulse_cop_margin_m": 0.001,
+                                      "separation_mps": 2e-5 + floor["separation_mps"]})
+    assert [a["extra_margins"] for a in made.metadata["margin_attempts"]] == asked
+    # a neighbour on another mesh lends nothing
+    asked.clear()
+    shortfalls = iter([{}])
+    generate.make_gait(model, GaitOptions(intervals=(9, 10, 6)), log=lambda line: None,
+                       guess=neighbour)
+    assert asked == [GaitOptions().extra_margins]
+    # every margin a shortfall can name has a floor
+    assert set(floor) >= {"normal_force_N", "friction_ratio", "cop_margin_m",
+                          "impulse_friction_ratio", "impulse_cop_margin_m", "separation_mps"}
+
+
+def test_a_polish_that_fails_falls_back_to_the_own_margins_or_the_previous_gait(
+        gait, model, monkeypatch):
+    """make_gait on a failed polish: with the warm start's lent reserve, the same solve again
+    with the options' own margins; on a margin re-solve, the previous solve's gait is kept
+    (its shortfall recorded); with the own margins on the first solve, the error stands."""
+    import copy
+
+    import walkbmi.gait.generate as generate
+    from walkbmi.gait import Gait
+    from walkbmi.gait.polish import PolishError
+
+    neighbour = Gait(gait.phases, gait.inputs, gait.x_start, copy.deepcopy(gait.metadata))
+    neighbour.metadata["margin_attempts"] = [
+        {"extra_margins": {"cop_margin_m": 0.009}, "shortfall": {}}]
+    asked, outcomes = [], []
+
+    def fake(model, nlp, opts, progress, log, start=None, only_start=False):
+        asked.append(dict(opts.extra_margins))
+        if outcomes.pop(0) == "fail":
+            raise PolishError("phase 1: toe strike not reached")
+        made = Gait(gait.phases, gait.inputs, gait.x_start, copy.deepcopy(gait.metadata))
+        made.metadata["polish"]["leg_intervals"] = None
+        made.metadata["tag"] = len(asked)
+        return made
+
+    monkeypatch.setattr(generate, "_solve_and_polish", fake)
+    monkeypatch.setattr(generate, "gait_nlp", lambda model, opts, guess=None: None)
+    shortfalls = iter([{"separation_mps": 1e-5}, {}])
+    monkeypatch.setattr(generate, "margin_shortfall", lambda report, limits: next(shortfalls))
+    own = GaitOptions().extra_margins
+    outcomes[:] = ["fail", "ok", "ok"]
+    made = generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=neighbour)
+    assert asked[0]["cop_margin_m"] == 0.009 and asked[1] == own
+    assert made.metadata["tag"] == 3
+    assert [a["shortfall"] for a in made.metadata["margin_attempts"]] == [
+        None, {"separation_mps": 1e-5}, {}]
+    assert "toe strike" in made.metadata["margin_attempts"][0]["polish_error"]
+
+    asked.clear()
+    shortfalls = iter([{"separation_mps": 1e-5}])
+    outcomes[:] = ["ok", "fail"]
+    starts = []
+
+    def recording(*args, start=None, only_start=False):
+        starts.append(only_start)
+        return fake(*args, start=start)
+
+    monkeypatch.setattr(generate, "_solve_and_polish", recording)
+    made = generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=gait)
+    assert made.metadata["tag"] == 1 and len(asked) == 2
+    assert made.metadata["margin_attempts"][-1]["shortfall"] is None
+    assert starts == [False, True]  # the re-solve polished only as the first solve was
+    monkeypatch.setattr(generate, "_solve_and_polish", fake)
+
+    asked.clear()
+    outcomes[:] = ["fail"]
+    with pytest.raises(PolishError, match="toe strike"):
+        generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=gait)

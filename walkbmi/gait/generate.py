@@ -113,11 +113,18 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     that orbit, and its re-simulation by :func:`verify_exact` against the design margins
     (:meth:`GaitOptions.limits`). The polish moves the forces and impulses by the collocation's
     discretization error; if a margin is lost, the NLP is solved again (warm-started) with 1.5
-    times the shortfall added to it, up to :data:`MARGIN_ATTEMPTS` solves, with the solver
-    built for the first (:func:`walkbmi.gait.nlp.gait_nlp`: the margins are parameters of the
-    built NLP, and so are the speed and the step bounds). The attempts are recorded in
-    ``metadata["margin_attempts"]``; a gait that still lacks a margin is returned with
-    ``verification["admissible"]`` false and its violations listed.
+    times the shortfall added to it, and at least :data:`MARGIN_STEP_FLOOR`, up to
+    :data:`MARGIN_ATTEMPTS` solves, with the solver built for the first
+    (:func:`walkbmi.gait.nlp.gait_nlp`: the margins are parameters of the built NLP, and so are
+    the speed and the step bounds). A :class:`Gait` warm start on the same collocation mesh
+    also lends its reserve (:func:`inherited_margins`): the first solve asks, for each margin,
+    at least the extra the warm start's last polished solve asked for, since a neighbouring
+    speed's polish loses about as much. If the polish fails on a first solve with a lent
+    reserve, the NLP is solved again with the options' own margins; a margin re-solve is
+    polished only as the first solve was, and if that fails the previous solve's gait is
+    kept. The attempts are recorded in ``metadata["margin_attempts"]`` (a failed polish with
+    its ``polish_error`` and no ``shortfall``); a gait that still lacks a margin is returned
+    with ``verification["admissible"]`` false and its violations listed.
 
     Parameters
     ----------
@@ -133,7 +140,8 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
         Warm start, e.g. the gait of a nearby speed (:func:`walkbmi.gait.guess.guess_from_gait`
         makes a :class:`Gait` one); the built-in kinematic guess otherwise. Every solve,
         the margin re-solves included, starts from it; a :class:`Gait`'s polish on shooting
-        legs (``metadata["polish"]["leg_intervals"]``) is tried first.
+        legs (``metadata["polish"]["leg_intervals"]``) is tried first, and its margin reserve
+        is the first solve's (above).
 
     Returns
     -------
@@ -171,17 +179,38 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     # re-solve with those that worked the first time (whole phases fail for a human-like gait,
     # at a minute or more each time)
     start = None
+    own = opts
     if isinstance(guess, Gait):
         from walkbmi.gait.guess import guess_from_gait
 
         start = (guess.metadata.get("polish") or {}).get("leg_intervals")
+        opts = dataclasses.replace(opts, extra_margins=inherited_margins(opts, guess))
         guess = guess_from_gait(guess)
     # built once (or kept from this thread's last gait of the same structure): the re-solves
     # change its margins, the library's next speed its speed and step bounds
     nlp = gait_nlp(model, opts, guess=guess)
+    gait = None
     for attempt in range(1, MARGIN_ATTEMPTS + 1):
-        gait = _solve_and_polish(model, nlp, opts, progress, log,
-                                 start=attempts[-1]["leg_intervals"] if attempts else start)
+        try:  # a re-solve is polished only as the first solve was (legs of one interval
+            # took many minutes on a re-solve at 0.5 m/s, and then failed)
+            made = _solve_and_polish(model, nlp, opts, progress, log,
+                                     start=gait.metadata["polish"]["leg_intervals"]
+                                     if gait is not None else start,
+                                     only_start=gait is not None)
+        except PolishError as exc:
+            attempts.append({"extra_margins": dict(opts.extra_margins), "shortfall": None,
+                             "polish_error": str(exc)})
+            if gait is not None:  # a re-solve's polish failed: keep the gait that polished
+                log(f"{exc}: keeping the previous solve's gait")
+                break
+            if opts.extra_margins == own.extra_margins:
+                raise
+            # the reserve lent by the warm start asked more than this speed's polish can keep
+            # (the human-like 1.4 m/s gait from 1.3 m/s: its toe strike was not reached)
+            log(f"{exc}: again without the warm start's margin reserve")
+            opts = own
+            made = _solve_and_polish(model, nlp, opts, progress, log, start=start)
+        gait = made
         v = gait.metadata["verification"]
         if v["status"] != "completed" or v["periodicity_error"] > 1e-4:
             raise GaitVerificationError(
@@ -194,11 +223,12 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
             break
         log(f"the polish lost margins {lost}: re-solving with them added (attempt "
             f"{attempt + 1})")
-        # add what was lost with a 50 % reserve; from the same initial guess (a warm start
-        # from this solution converged to a gait whose polish stalled at 7e-3)
+        # add what was lost with a 50 % reserve, and at least the floor; from the same initial
+        # guess (a warm start from this solution converged to a gait whose polish stalled at
+        # 7e-3)
         extra = dict(opts.extra_margins)
         for name, short in lost.items():
-            extra[name] = extra.get(name, 0.0) + 1.5 * short
+            extra[name] = extra.get(name, 0.0) + max(1.5 * short, MARGIN_STEP_FLOOR[name])
         opts = dataclasses.replace(opts, extra_margins=extra)
     gait.metadata["margin_attempts"] = attempts
     gait.metadata["total_seconds"] = time.perf_counter() - t0
@@ -207,6 +237,63 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
 
 #: re-solves of the NLP with the margins the polish lost added (see :func:`make_gait`)
 MARGIN_ATTEMPTS = 3
+
+#: the least a margin re-solve adds to a margin the polish lost (on top of 1.5 times the
+#: shortfall; about 3 % of the design margin): in the human-like library 1.5 times a shortfall
+#: of 1e-4 of a margin was lost again, and three solves ended 0.06 mm/s short of a released
+#: toe's separation speed, or 0.01 mm of the toe-strike impulse's CoP margin
+MARGIN_STEP_FLOOR = {"normal_force_N": 3.0, "friction_ratio": 0.015, "cop_margin_m": 0.0005,
+                     "normal_impulse_Ns": 0.1, "impulse_friction_ratio": 0.015,
+                     "impulse_cop_margin_m": 0.0005, "separation_mps": 0.0006}
+
+
+def inherited_margins(opts: GaitOptions, guess: Gait) -> dict:
+    """``opts.extra_margins`` raised to the extra margins of ``guess``'s last solve.
+
+    A warm start from a neighbouring speed's gait on the same collocation mesh lends the
+    reserve its polish needed, so the first solve does not lose what the neighbour's first
+    solve lost (see :func:`make_gait`). A gait on another mesh lends nothing: the polish's loss
+    is the collocation's discretization error (the human-like 0.5 m/s gait, lent the 0.6 m/s
+    one's reserve, lost 32 mm of the toe-strike impulse's CoP margin).
+
+    Parameters
+    ----------
+    opts : GaitOptions
+        The options of the gait to make.
+    guess : Gait
+        The warm start; its ``metadata["margin_attempts"]`` (if any) records what each of its
+        solves asked; the last one whose polish converged lends its margins.
+
+    Returns
+    -------
+    dict
+        Margin name -> extra margin, the larger of the two for each name.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> from walkbmi.gait import GaitOptions
+    >>> from walkbmi.gait.generate import inherited_margins
+    >>> neighbour = SimpleNamespace(metadata={"options": {"intervals": [8, 10, 6]},
+    ...                                       "margin_attempts": [
+    ...     {"extra_margins": {"cop_margin_m": 0.001}, "shortfall": {"separation_mps": 1e-5}},
+    ...     {"extra_margins": {"cop_margin_m": 0.001, "separation_mps": 0.0006},
+    ...      "shortfall": {}}]})
+    >>> inherited_margins(GaitOptions(), neighbour)
+    {'cop_margin_m': 0.001, 'impulse_cop_margin_m': 0.001, 'separation_mps': 0.0006}
+    >>> inherited_margins(GaitOptions(intervals=(10, 16, 12)), neighbour)  # another mesh
+    {'cop_margin_m': 0.001, 'impulse_cop_margin_m': 0.001}
+    """
+    extra = dict(opts.extra_margins)
+    if list((guess.metadata or {}).get("options", {}).get("intervals", ())) != \
+            list(opts.intervals):
+        return extra  # another mesh: its polish loses other amounts
+    polished = [a for a in (guess.metadata or {}).get("margin_attempts") or []
+                if a.get("shortfall") is not None]  # the solves whose polish converged
+    if polished:
+        for name, value in polished[-1]["extra_margins"].items():
+            extra[name] = max(extra.get(name, 0.0), float(value))
+    return extra
 
 #: collocation intervals per shooting leg when the polish on whole phases fails, tried in turn
 #: (:func:`walkbmi.gait.polish.segment_cuts`): measured on the human-like 0.7 m/s gait, legs of
@@ -261,11 +348,11 @@ def margin_shortfall(report: dict, limits) -> dict:
     return out
 
 
-def _solve_and_polish(model, nlp, opts, progress, log, start=None):
+def _solve_and_polish(model, nlp, opts, progress, log, start=None, only_start=False):
     """One solve of ``nlp`` with ``opts``' extra margins, its polish to an exact orbit and the
     orbit's verification; the polish tries whole phases, then legs of
     :data:`POLISH_LEG_INTERVALS` (from ``start`` on, when given: the collocation intervals per
-    leg that worked before)."""
+    leg that worked before; only ``start`` with ``only_start``)."""
     t0 = time.perf_counter()
     sol = nlp.solve(opts.extra_margins, progress=progress)
     log(f"IPOPT: {sol.stats['return_status']} in {sol.stats['iter_count']} iterations, "
@@ -281,7 +368,9 @@ def _solve_and_polish(model, nlp, opts, progress, log, start=None):
     # whole phases first; shorter shooting legs when that fails, or when one step from the
     # polished start amplifies the residual past the verification's 1e-4 (an unstable flow)
     variants = (None, *POLISH_LEG_INTERVALS)
-    for k in variants[variants.index(start):] if start in variants else variants:
+    if start in variants:
+        variants = (start,) if only_start else variants[variants.index(start):]
+    for k in variants:
         if failure is not None:
             log(f"{failure}; again with a leg every {k} collocation intervals")
         t1 = time.perf_counter()
