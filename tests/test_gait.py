@@ -311,8 +311,9 @@ def test_margin_reserve_comes_from_the_warm_start_and_grows_by_at_least_the_floo
 def test_a_polish_that_fails_falls_back_to_the_own_margins_or_the_previous_gait(
         gait, model, monkeypatch):
     """make_gait on a failed polish: with the warm start's lent reserve, the same solve again
-    with the options' own margins; on a margin re-solve, the previous solve's gait is kept
-    (its shortfall recorded); with the own margins on the first solve, the error stands."""
+    with the options' own margins; on a margin re-solve (polish or IPOPT), the previous solve's
+    gait is kept (the failure recorded); with the own margins on the first solve, the error
+    stands."""
     import copy
 
     import walkbmi.gait.generate as generate
@@ -326,8 +327,11 @@ def test_a_polish_that_fails_falls_back_to_the_own_margins_or_the_previous_gait(
 
     def fake(model, nlp, opts, progress, log, start=None, only_start=False):
         asked.append(dict(opts.extra_margins))
-        if outcomes.pop(0) == "fail":
+        outcome = outcomes.pop(0)
+        if outcome == "fail":
             raise PolishError("phase 1: toe strike not reached")
+        if outcome == "ipopt":
+            raise GaitSolveError("IPOPT did not find a gait")
         made = Gait(gait.phases, gait.inputs, gait.x_start, copy.deepcopy(gait.metadata))
         made.metadata["polish"]["leg_intervals"] = None
         made.metadata["tag"] = len(asked)
@@ -344,7 +348,7 @@ def test_a_polish_that_fails_falls_back_to_the_own_margins_or_the_previous_gait(
     assert made.metadata["tag"] == 3
     assert [a["shortfall"] for a in made.metadata["margin_attempts"]] == [
         None, {"separation_mps": 1e-5}, {}]
-    assert "toe strike" in made.metadata["margin_attempts"][0]["polish_error"]
+    assert "toe strike" in made.metadata["margin_attempts"][0]["error"]
 
     asked.clear()
     shortfalls = iter([{"separation_mps": 1e-5}])
@@ -366,3 +370,18 @@ def test_a_polish_that_fails_falls_back_to_the_own_margins_or_the_previous_gait(
     outcomes[:] = ["fail"]
     with pytest.raises(PolishError, match="toe strike"):
         generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=gait)
+    # IPOPT failing on a re-solve keeps the previous gait too
+    asked.clear()
+    shortfalls = iter([{"separation_mps": 1e-5}])
+    outcomes[:] = ["ok", "ipopt"]
+    made = generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=gait)
+    assert made.metadata["tag"] == 1
+    assert made.metadata["margin_attempts"][-1]["error"].startswith("GaitSolveError")
+    # three solves that each lack a margin: the one that lacks least, relative to the margin
+    asked.clear()
+    shortfalls = iter([{"cop_margin_m": 0.002}, {"friction_ratio": 0.25},
+                       {"cop_margin_m": 0.001}])
+    outcomes[:] = ["ok", "ok", "ok"]
+    made = generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=gait)
+    assert made.metadata["tag"] == 3 and made.metadata["margin_attempt_kept"] == 2
+    assert len(made.metadata["margin_attempts"]) == 3

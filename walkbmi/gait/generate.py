@@ -10,7 +10,7 @@ from walkbmi.jsonable import jsonable
 
 from walkbmi.coordinates import N_Q
 from walkbmi.gait.gaitfile import FORMAT, Gait
-from walkbmi.gait.nlp import GaitOptions, gait_nlp
+from walkbmi.gait.nlp import GaitOptions, GaitSolveError, gait_nlp
 from walkbmi.gait.polish import (PolishError, guard_time, leg_flows, nlp_inputs, phase_flow,
                                  polish_periodic, segment_cuts)
 from walkbmi.gait.verify import verify_gait
@@ -119,12 +119,15 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     the speed and the step bounds). A :class:`Gait` warm start on the same collocation mesh
     also lends its reserve (:func:`inherited_margins`): the first solve asks, for each margin,
     at least the extra the warm start's last polished solve asked for, since a neighbouring
-    speed's polish loses about as much. If the polish fails on a first solve with a lent
-    reserve, the NLP is solved again with the options' own margins; a margin re-solve is
-    polished only as the first solve was, and if that fails the previous solve's gait is
-    kept. The attempts are recorded in ``metadata["margin_attempts"]`` (a failed polish with
-    its ``polish_error`` and no ``shortfall``); a gait that still lacks a margin is returned
-    with ``verification["admissible"]`` false and its violations listed.
+    speed's polish loses about as much. If IPOPT or the polish fails on a first solve with a
+    lent reserve, the NLP is solved again with the options' own margins; a margin re-solve is
+    polished only as the first solve was, and if IPOPT, that polish or the re-simulation fails,
+    the attempts end there. Of the solves that polished, the one with the smallest
+    :func:`relative_shortfall` is returned. The attempts are recorded in
+    ``metadata["margin_attempts"]`` (a failed one with its ``error`` and no ``shortfall``;
+    ``metadata["margin_attempt_kept"]`` is the index of the one returned); a gait that still
+    lacks a margin is returned with ``verification["admissible"]`` false and its violations
+    listed.
 
     Parameters
     ----------
@@ -189,7 +192,7 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     # built once (or kept from this thread's last gait of the same structure): the re-solves
     # change its margins, the library's next speed its speed and step bounds
     nlp = gait_nlp(model, opts, guess=guess)
-    gait = None
+    gait = best = None  # the last polished gait; (largest relative shortfall, gait, index)
     for attempt in range(1, MARGIN_ATTEMPTS + 1):
         try:  # a re-solve is polished only as the first solve was (legs of one interval
             # took many minutes on a re-solve at 0.5 m/s, and then failed)
@@ -197,28 +200,37 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
                                      start=gait.metadata["polish"]["leg_intervals"]
                                      if gait is not None else start,
                                      only_start=gait is not None)
-        except PolishError as exc:
+        except (PolishError, GaitSolveError) as exc:
             attempts.append({"extra_margins": dict(opts.extra_margins), "shortfall": None,
-                             "polish_error": str(exc)})
-            if gait is not None:  # a re-solve's polish failed: keep the gait that polished
-                log(f"{exc}: keeping the previous solve's gait")
+                             "error": f"{type(exc).__name__}: {exc}"})
+            if gait is not None:  # a re-solve failed (IPOPT or the polish): keep the best
+                log(f"{exc}: keeping the best gait so far")
                 break
             if opts.extra_margins == own.extra_margins:
                 raise
-            # the reserve lent by the warm start asked more than this speed's polish can keep
-            # (the human-like 1.4 m/s gait from 1.3 m/s: its toe strike was not reached)
+            # the reserve lent by the warm start asked more than this speed can keep (the
+            # human-like 1.4 m/s gait from 1.3 m/s: the polish did not reach its toe strike)
             log(f"{exc}: again without the warm start's margin reserve")
             opts = own
             made = _solve_and_polish(model, nlp, opts, progress, log, start=start)
-        gait = made
-        v = gait.metadata["verification"]
+        v = made.metadata["verification"]
         if v["status"] != "completed" or v["periodicity_error"] > 1e-4:
-            raise GaitVerificationError(
+            error = GaitVerificationError(
                 f"re-simulated step: status {v['status']!r} ({v['reason']}), periodicity "
                 f"error {v['periodicity_error']:.2e} (limit 1e-4)")
+            if best is None:
+                raise error
+            attempts.append({"extra_margins": dict(opts.extra_margins), "shortfall": None,
+                             "error": f"GaitVerificationError: {error}"})
+            log(f"{error}: keeping the best gait so far")
+            break
+        gait = made
         lost = margin_shortfall(v, limits)
         attempts.append({"extra_margins": dict(opts.extra_margins), "shortfall": lost,
                          "leg_intervals": gait.metadata["polish"]["leg_intervals"]})
+        worst = relative_shortfall(lost, limits)
+        if best is None or worst < best[0]:
+            best = (worst, gait, len(attempts) - 1)
         if not lost:
             break
         log(f"the polish lost margins {lost}: re-solving with them added (attempt "
@@ -230,7 +242,9 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
         for name, short in lost.items():
             extra[name] = extra.get(name, 0.0) + max(1.5 * short, MARGIN_STEP_FLOOR[name])
         opts = dataclasses.replace(opts, extra_margins=extra)
+    _, gait, kept = best
     gait.metadata["margin_attempts"] = attempts
+    gait.metadata["margin_attempt_kept"] = kept
     gait.metadata["total_seconds"] = time.perf_counter() - t0
     return gait
 
@@ -245,6 +259,35 @@ MARGIN_ATTEMPTS = 3
 MARGIN_STEP_FLOOR = {"normal_force_N": 3.0, "friction_ratio": 0.015, "cop_margin_m": 0.0005,
                      "normal_impulse_Ns": 0.1, "impulse_friction_ratio": 0.015,
                      "impulse_cop_margin_m": 0.0005, "separation_mps": 0.0006}
+
+
+def relative_shortfall(lost: dict, limits) -> float:
+    """The largest shortfall of :func:`margin_shortfall`'s ``lost`` as a fraction of its
+    margin (0: every margin kept); :func:`make_gait` keeps the solve where it is smallest.
+
+    Parameters
+    ----------
+    lost : dict
+        Margin name -> shortfall.
+    limits : walkbmi.hybrid.admissibility.Limits
+        The margins asked for.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> from walkbmi.gait.generate import relative_shortfall
+    >>> from walkbmi.hybrid.admissibility import Limits
+    >>> lim = Limits(cop_margin_m=0.015, friction_ratio=0.5)
+    >>> relative_shortfall({"cop_margin_m": 0.003, "friction_ratio": 0.05}, lim)
+    0.2
+    >>> relative_shortfall({}, lim)
+    0.0
+    """
+    return max((short / max(abs(getattr(limits, name)), 1e-12) for name, short in lost.items()),
+               default=0.0)
 
 
 def inherited_margins(opts: GaitOptions, guess: Gait) -> dict:
