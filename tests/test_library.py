@@ -231,38 +231,3 @@ def test_a_stage_that_fails_ends_only_its_speeds_row(library, monkeypatch, tmp_p
     assert row["status"] == "orbit failed" and "OrbitError" in row["error"]
     assert row["admissible"] is True and row["peak_swing_knee_deg"] > 0  # the gait's figures
     assert summary["made"] == 0 and (other / "library.parquet").exists()
-
-
-def test_a_gait_the_neighbour_cannot_lead_to_is_tried_from_the_built_in_guess(
-        tmp_path, monkeypatch):
-    """gait_task: IPOPT failing from the neighbour's gait gets one more try from the built-in
-    guess (the summary says why); failing both, the row names both errors."""
-    from dataclasses import asdict
-
-    import walkbmi.stages
-    from walkbmi.gait import default_gait_path
-    from walkbmi.gait.nlp import GaitSolveError
-    from walkbmi.library import gait_task
-
-    guesses = []
-
-    def stage(folder, data=None, progress=True, options=None, guess=None):
-        guesses.append(guess)
-        if guess is not None or fail_cold:
-            raise GaitSolveError(f"IPOPT did not find a gait ({'warm' if guess else 'cold'})")
-        return {"speed_mps": options.speed}
-
-    monkeypatch.setattr(walkbmi.stages, "gait_stage", stage)
-    previous = {"next_guess": str(default_gait_path())}
-    settings = asdict(LibrarySettings(human_like=False))
-    fail_cold = False
-    result = gait_task(tmp_path, 0.9, settings, previous=previous)
-    assert [g is None for g in guesses] == [False, True]
-    assert result["status"] == "ok" and result["warm_start"] is None
-    assert "(warm)" in result["gait"]["warm_start_error"]
-    guesses.clear()
-    fail_cold = True
-    result = gait_task(tmp_path, 1.0, settings, previous=previous)
-    assert len(guesses) == 2 and result["status"] == "gait failed"
-    assert "(cold)" in result["error"] and "from the neighbour" in result["error"]
-    assert "(warm)" in result["error"] and result["next_guess"] == previous["next_guess"]

@@ -155,10 +155,6 @@ def _read(path: Path):
 def gait_task(out, speed: float, settings: dict, previous=None, data=None) -> dict:
     """Make (or find) the gait of one speed, warm-started from ``previous``'s gait.
 
-    If IPOPT does not find the gait from the neighbour's (a
-    :class:`walkbmi.gait.nlp.GaitSolveError`), it tries once more from the built-in guess; the
-    summary's ``warm_start_error`` says why.
-
     Parameters
     ----------
     out : str or Path
@@ -192,7 +188,6 @@ def gait_task(out, speed: float, settings: dict, previous=None, data=None) -> di
     ('gait failed', 'GaitSolveError: infeasible request: 3.0 ')
     """
     from walkbmi.gait import GaitOptions, human_like_options, load_gait, normative_at
-    from walkbmi.gait.nlp import GaitSolveError
     from walkbmi.stages import GAIT_FILE, gait_stage
     from walkbmi.registry import summary_file
 
@@ -213,29 +208,14 @@ def gait_task(out, speed: float, settings: dict, previous=None, data=None) -> di
     else:
         options = GaitOptions(speed=speed)
     guess = load_gait(guess_path) if guess_path else None
-    warm_start_error = None
     try:
-        try:
-            summary = gait_stage(folder, data=data, progress=False, options=options,
-                                 guess=guess)
-        except GaitSolveError as exc:
-            if guess is None:
-                raise
-            # the neighbour's gait can lead IPOPT astray (measured: the human-like 0.5 m/s
-            # gait from a 0.6 m/s one, 1000 iterations; from the built-in guess, 61)
-            warm_start_error = f"{type(exc).__name__}: {exc}"
-            guess_path = None
-            summary = gait_stage(folder, data=data, progress=False, options=options)
+        summary = gait_stage(folder, data=data, progress=False, options=options, guess=guess)
     except pipeline_errors() as exc:
-        error = f"{type(exc).__name__}: {exc}"
-        if warm_start_error:
-            error = f"{error} (from the built-in guess; from the neighbour: {warm_start_error})"
-        neighbour = previous.get("next_guess") if previous else None
-        return {"speed_mps": speed, "status": "gait failed", "error": error, "gait": None,
-                "warm_start": neighbour, "next_guess": neighbour,
+        return {"speed_mps": speed, "status": "gait failed",
+                "error": f"{type(exc).__name__}: {exc}", "gait": None,
+                "warm_start": guess_path, "next_guess": guess_path,
                 "seconds": time.perf_counter() - t0}
     summary["warm_start"] = guess_path
-    summary["warm_start_error"] = warm_start_error
     write_json(folder / summary_file("gait"), summary)
     return {"speed_mps": speed, "status": "ok", "error": None, "gait": summary,
             "warm_start": guess_path, "next_guess": str(folder / GAIT_FILE),
