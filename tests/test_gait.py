@@ -335,6 +335,8 @@ def test_a_polish_that_fails_falls_back_to_the_own_margins_or_the_previous_gait(
         made = Gait(gait.phases, gait.inputs, gait.x_start, copy.deepcopy(gait.metadata))
         made.metadata["polish"]["leg_intervals"] = None
         made.metadata["tag"] = len(asked)
+        if outcome == "diverges":
+            made.metadata["verification"].update(status="failed", reason="fell")
         return made
 
     monkeypatch.setattr(generate, "_solve_and_polish", fake)
@@ -385,3 +387,13 @@ def test_a_polish_that_fails_falls_back_to_the_own_margins_or_the_previous_gait(
     made = generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=gait)
     assert made.metadata["tag"] == 3 and made.metadata["margin_attempt_kept"] == 2
     assert len(made.metadata["margin_attempts"]) == 3
+    # a re-simulation that fails: on a re-solve the best gait stays, on the first it is an error
+    asked.clear()
+    shortfalls = iter([{"cop_margin_m": 0.002}])
+    outcomes[:] = ["ok", "diverges"]
+    made = generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=gait)
+    assert made.metadata["tag"] == 1
+    assert "GaitVerificationError" in made.metadata["margin_attempts"][-1]["error"]
+    outcomes[:] = ["diverges"]
+    with pytest.raises(generate.GaitVerificationError, match="fell"):
+        generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=gait)

@@ -215,14 +215,13 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
             made = _solve_and_polish(model, nlp, opts, progress, log, start=start)
         v = made.metadata["verification"]
         if v["status"] != "completed" or v["periodicity_error"] > 1e-4:
-            error = GaitVerificationError(
-                f"re-simulated step: status {v['status']!r} ({v['reason']}), periodicity "
-                f"error {v['periodicity_error']:.2e} (limit 1e-4)")
+            why = (f"re-simulated step: status {v['status']!r} ({v['reason']}), periodicity "
+                   f"error {v['periodicity_error']:.2e} (limit 1e-4)")
             if best is None:
-                raise error
+                raise GaitVerificationError(why)
             attempts.append({"extra_margins": dict(opts.extra_margins), "shortfall": None,
-                             "error": f"GaitVerificationError: {error}"})
-            log(f"{error}: keeping the best gait so far")
+                             "error": f"GaitVerificationError: {why}"})
+            log(f"{why}: keeping the best gait so far")
             break
         gait = made
         lost = margin_shortfall(v, limits)
