@@ -290,13 +290,14 @@ def relative_shortfall(lost: dict, limits) -> float:
 
 
 def inherited_margins(opts: GaitOptions, guess: Gait) -> dict:
-    """``opts.extra_margins`` raised to the extra margins of ``guess``'s last solve.
+    """``opts.extra_margins`` raised to the extra margins of ``guess``'s last polished solve.
 
     A warm start from a neighbouring speed's gait on the same collocation mesh lends the
     reserve its polish needed, so the first solve does not lose what the neighbour's first
-    solve lost (see :func:`make_gait`). A gait on another mesh lends nothing: the polish's loss
-    is the collocation's discretization error (the human-like 0.5 m/s gait, lent the 0.6 m/s
-    one's reserve, lost 32 mm of the toe-strike impulse's CoP margin).
+    solve lost (see :func:`make_gait`). A gait on another mesh lends nothing: the polish moves
+    the collocation's state by its discretization error, which the mesh sets (the human-like
+    0.5 m/s gait, lent the 0.6 m/s one's reserve, lost 32 mm of the toe-strike impulse's CoP
+    margin).
 
     Parameters
     ----------
