@@ -135,6 +135,31 @@ def test_built_nlp_resolved_at_other_margins_and_speed_matches_a_fresh_build(mod
     assert gait_nlp(model, dataclasses.replace(opts, clearance=0.05)) is not nlp
 
 
+def test_toe_strike_impulse_floor_binds_in_the_nlp(model):
+    """``toe_strike_impulse`` bounds the toe strike's normal impulse from below (computed here
+    from the solution's impulse by the admissibility module's own rule), and it costs torque
+    when it binds (coarse collocation: seconds)."""
+    import dataclasses
+
+    from walkbmi.gait.nlp import GaitNLP
+    from walkbmi.hybrid.admissibility import stance_points_xy, wrench_terms
+
+    def toe_strike_impulse(sol):
+        pts = stance_points_xy(model, sol.phases[1]["q"][-1])
+        return float(wrench_terms("foot", sol.impulses["1->2"], pts)[0])
+
+    opts = GaitOptions(intervals=(2, 4, 2))
+    free = GaitNLP(model, opts).solve()
+    floor = toe_strike_impulse(free) + 2.0
+    bound = GaitNLP(model, dataclasses.replace(opts, toe_strike_impulse=floor)).solve()
+    assert bound.stats["return_status"] == "Solve_Succeeded"
+    Mg = model.params.mass_kg * model.params["g"]  # the NLP's impulses are scaled by it
+    assert toe_strike_impulse(bound) == pytest.approx(floor, abs=10 * opts.tol * Mg)
+    assert bound.stats["history_obj"][-1] > free.stats["history_obj"][-1]
+    with pytest.raises(GaitSolveError, match="toe_strike_impulse must be finite and >= 0"):
+        GaitNLP(model, dataclasses.replace(opts, toe_strike_impulse=-1.0))
+
+
 def test_failed_run_keeps_the_good_gait_file(tmp_path, capsys):
     from walkbmi.cli import main
 

@@ -143,6 +143,12 @@ class HumanTargets:
 #: moved the toe-strike impulse's CoP by 3.5 mm, and the re-solves with those margins added
 #: lost more (6.3 mm of CoP); with (10, 16, 12) the second solve kept every margin
 HUMAN_LIKE_INTERVALS = (10, 16, 12)
+#: the toe strike's least normal impulse (N s) in the human-like NLP
+#: (:attr:`GaitOptions.toe_strike_impulse`): without it the margin re-solves shrank the impulse
+#: (to 0.010 N s at 1.1 m/s) and its CoP moved by millimetres in the polish. Measured at 0.7 m/s
+#: from the 0.8 m/s gait: 3 N s ended 1.9 mm short of the impulse's CoP margin after 3 solves,
+#: 4 N s kept every margin in 3 (the toes land at 2.1 m/s, 1.1 m/s without the floor)
+HUMAN_LIKE_TOE_STRIKE_IMPULSE_NS = 4.0
 #: the step time (s) :data:`HUMAN_LIKE_INTERVALS` were measured on (0.607 m at 0.9 m/s: 0.6749 s)
 HUMAN_LIKE_STEP_TIME_S = 0.675
 
@@ -157,7 +163,9 @@ def human_like_options(speed: float, normative_step_m: float,
     the step length's band around the normative value, each :attr:`HumanTargets.nlp_reserve_deg`
     (or ``nlp_reserve_fraction``) inside the target. The phase durations of the initial guess
     scale with the step time, and so do the collocation intervals (:data:`HUMAN_LIKE_INTERVALS`,
-    finer than the plain gait's) for steps longer than :data:`HUMAN_LIKE_STEP_TIME_S`.
+    finer than the plain gait's) for steps longer than :data:`HUMAN_LIKE_STEP_TIME_S`. The toe
+    strike's normal impulse is at least :data:`HUMAN_LIKE_TOE_STRIKE_IMPULSE_NS` (unless
+    ``base`` sets its own), so that the polish keeps its CoP margin.
 
     Parameters
     ----------
@@ -185,8 +193,8 @@ def human_like_options(speed: float, normative_step_m: float,
     >>> opts = human_like_options(0.8, 0.6)
     >>> [round(b, 3) for b in opts.step_length_bounds]
     [0.522, 0.678]
-    >>> round(float(np.rad2deg(opts.swing_knee_flexion)), 1)
-    40.2
+    >>> round(float(np.rad2deg(opts.swing_knee_flexion)), 1), opts.toe_strike_impulse
+    (40.2, 4.0)
     """
     for name, value in (("speed", speed), ("normative_step_m", normative_step_m)):
         if not (np.isfinite(value) and value > 0):
@@ -204,5 +212,6 @@ def human_like_options(speed: float, normative_step_m: float,
     return dataclasses.replace(
         base, speed=float(speed), joint_limits=limits, intervals=intervals,
         swing_knee_flexion=float(np.deg2rad(targets.swing_knee_min_deg) + r),
+        toe_strike_impulse=base.toe_strike_impulse or HUMAN_LIKE_TOE_STRIKE_IMPULSE_NS,
         step_length_bounds=((1 - band) * normative_step_m, (1 + band) * normative_step_m),
         durations_guess=tuple(float(s) for s in shares * T))

@@ -42,7 +42,7 @@ import numpy as np
 from walkbmi.coordinates import IDX, N_Q, N_U
 from walkbmi.gait.blas import pinned_blas_threads
 from walkbmi.gait.guess import initial_guess
-from walkbmi.hybrid.admissibility import SUPPORT, Limits, conditions
+from walkbmi.hybrid.admissibility import SUPPORT, Limits, conditions, wrench_terms
 from walkbmi.hybrid.domains import walking_domains
 from walkbmi.hybrid.impacts import mirror_matrix
 from walkbmi.model.rnea import inverse_dynamics_function
@@ -101,6 +101,13 @@ class GaitOptions:
         The guards are crossed at least this fast (m/s).
     toe_lift_speed : float
         The old stance toes leave the ground at least this fast after heel strike (m/s).
+    toe_strike_impulse : float
+        Least normal impulse of the toe strike in the NLP (N s; 0: only the design margin on
+        every impulse, ``Limits.normal_impulse_Ns``). Not a margin of the ground: it keeps the
+        impulse's CoP well conditioned. The polish moves the impulse's moment by about as much
+        whatever the impulse, so the CoP moves by that over the normal impulse; asked more CoP
+        margin, the NLP otherwise shrinks the impulse towards 0 and the exact orbit loses the
+        margin again (see :func:`walkbmi.gait.make_gait`).
     extra_margins : dict
         Added on top of the margins in the NLP only (``normal_force_N``, ``friction_ratio``
         (subtracted), ``cop_margin_m``, ``impulse_friction_ratio`` (subtracted),
@@ -143,6 +150,7 @@ class GaitOptions:
     swing_knee_flexion: float = 0.0
     transversal_speed: float = 0.01  # m/s: guards are crossed at least this fast
     toe_lift_speed: float = 0.02  # m/s: old stance toes leave the ground after heel strike
+    toe_strike_impulse: float = 0.0  # N s: conditions the toe-strike impulse's CoP
     # the polish to an exact orbit costs the CoP margins 0.2-0.4 mm at 0.8 m/s (see make_gait)
     extra_margins: dict = field(default_factory=lambda: {"cop_margin_m": 0.001,
                                                          "impulse_cop_margin_m": 0.001})
@@ -480,6 +488,9 @@ class GaitNLP:
         for name, g in conditions("foot", lam12, foot_a, margins[3] / Mg,
                                   margins[4], margins[5]):
             con(f"toe-strike impulse {name}", g >= 0)
+        if opts.toe_strike_impulse > 0:
+            con("toe-strike impulse floor",
+                wrench_terms("foot", lam12, foot_a)[0] >= opts.toe_strike_impulse / Mg)
         # 2 -> 3: identity
         con("continuity", q3[:, 0] == q2[:, -1])
         con("continuity", V[3]["qd"][:, 0] == V[2]["qd"][:, -1])
@@ -777,7 +788,7 @@ def _check_request(opts: GaitOptions) -> None:
         raise GaitSolveError(f"friction_ratio must be in (0, mu = {opts.mu}], got "
                              f"{opts.friction_ratio}")
     for name in ("normal_force_fraction", "cop_margin", "clearance", "toe_lift_speed",
-                 "swing_knee_flexion"):
+                 "swing_knee_flexion", "toe_strike_impulse"):
         value = getattr(opts, name)
         if not (np.isfinite(value) and value >= 0):
             raise GaitSolveError(f"{name} must be finite and >= 0, got {value}")
