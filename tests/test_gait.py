@@ -362,6 +362,8 @@ def test_a_polish_that_fails_falls_back_to_the_own_margins_or_the_previous_gait(
         made.metadata["tag"] = len(asked)
         if outcome == "diverges":
             made.metadata["verification"].update(status="failed", reason="fell")
+        if outcome == "breaks":  # past the ground's own limits (friction beyond mu, say)
+            made.metadata["verification"].update(physically_admissible=False)
         return made
 
     monkeypatch.setattr(generate, "_solve_and_polish", fake)
@@ -412,6 +414,14 @@ def test_a_polish_that_fails_falls_back_to_the_own_margins_or_the_previous_gait(
     made = generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=gait)
     assert made.metadata["tag"] == 3 and made.metadata["margin_attempt_kept"] == 2
     assert len(made.metadata["margin_attempts"]) == 3
+    # a solve past the ground's own limits ranks after one within them, even when it lacks
+    # less of its margins (the human-like 0.5 m/s gait: 0.25 of its friction ratio's margin,
+    # relatively, against 0.54 of the impulse's CoP margin)
+    asked.clear()
+    shortfalls = iter([{"impulse_cop_margin_m": 0.008}, {"friction_ratio": 0.1}])
+    outcomes[:] = ["ok", "breaks", "ipopt"]
+    made = generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=gait)
+    assert made.metadata["tag"] == 1 and made.metadata["margin_attempt_kept"] == 0
     # a re-simulation that fails: on a re-solve the best gait stays, on the first it is an error
     asked.clear()
     shortfalls = iter([{"cop_margin_m": 0.002}])

@@ -123,7 +123,8 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     lent reserve, the NLP is solved again with the options' own margins; a margin re-solve is
     polished only as the first solve was, and if IPOPT, that polish or the re-simulation fails,
     the attempts end there. Of the solves that polished, the one with the smallest
-    :func:`relative_shortfall` is returned. The attempts are recorded in
+    :func:`relative_shortfall` is returned, among those that keep the ground's own limits
+    (``verification["physically_admissible"]``) if any do. The attempts are recorded in
     ``metadata["margin_attempts"]`` (a failed one with its ``error`` and no ``shortfall``;
     ``metadata["margin_attempt_kept"]`` is the index of the one returned); a gait that still
     lacks a margin is returned with ``verification["admissible"]`` false and its violations
@@ -192,7 +193,8 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     # built once (or kept from this thread's last gait of the same structure): the re-solves
     # change its margins, the library's next speed its speed and step bounds
     nlp = gait_nlp(model, opts, guess=guess)
-    gait = best = None  # the last polished gait; (largest relative shortfall, gait, index)
+    gait = best = None  # the last polished gait; ((breaks the ground's limits, largest
+    # relative shortfall), gait, index)
     for attempt in range(1, MARGIN_ATTEMPTS + 1):
         try:  # a re-solve is polished only as the first solve was (legs of one interval
             # took many minutes on a re-solve at 0.5 m/s, and then failed)
@@ -227,7 +229,10 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
         lost = margin_shortfall(v, limits)
         attempts.append({"extra_margins": dict(opts.extra_margins), "shortfall": lost,
                          "leg_intervals": gait.metadata["polish"]["leg_intervals"]})
-        worst = relative_shortfall(lost, limits)
+        # a solve that keeps the ground's own limits ranks before any that breaks them (the
+        # human-like 0.5 m/s gait's re-solve lacked less of its margins than its first solve
+        # did, relatively, but pushed a friction ratio to 0.748 against mu = 0.6)
+        worst = (not v["physically_admissible"], relative_shortfall(lost, limits))
         if best is None or worst < best[0]:
             best = (worst, gait, len(attempts) - 1)
         if not lost:
