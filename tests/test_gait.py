@@ -378,6 +378,7 @@ def test_a_polish_that_fails_falls_back_to_the_own_margins_or_the_previous_gait(
     assert [a["shortfall"] for a in made.metadata["margin_attempts"]] == [
         None, {"separation_mps": 1e-5}, {}]
     assert "toe strike" in made.metadata["margin_attempts"][0]["error"]
+    assert all(a["seconds"] >= 0 for a in made.metadata["margin_attempts"])
 
     asked.clear()
     shortfalls = iter([{"separation_mps": 1e-5}])

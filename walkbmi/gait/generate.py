@@ -125,7 +125,8 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     the attempts end there. Of the solves that polished, the one with the smallest
     :func:`relative_shortfall` is returned, among those that keep the ground's own limits
     (``verification["physically_admissible"]``) if any do. The attempts are recorded in
-    ``metadata["margin_attempts"]`` (a failed one with its ``error`` and no ``shortfall``;
+    ``metadata["margin_attempts"]`` (each with its ``seconds``; a failed one with its ``error``
+    and no ``shortfall``;
     ``metadata["margin_attempt_kept"]`` is the index of the one returned); a gait that still
     lacks a margin is returned with ``verification["admissible"]`` false and its violations
     listed.
@@ -196,6 +197,12 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     gait = best = None  # the last polished gait; ((breaks the ground's limits, largest
     # relative shortfall), gait, index)
     for attempt in range(1, MARGIN_ATTEMPTS + 1):
+        t_attempt = time.perf_counter()
+
+        def record(**entry):  # what this solve asked, what it lacks, and what it cost
+            attempts.append({"extra_margins": dict(opts.extra_margins), **entry,
+                             "seconds": time.perf_counter() - t_attempt})
+
         try:  # a re-solve is polished only as the first solve was (legs of one interval
             # took many minutes on a re-solve at 0.5 m/s, and then failed)
             made = _solve_and_polish(model, nlp, opts, progress, log,
@@ -203,8 +210,7 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
                                      if gait is not None else start,
                                      only_start=gait is not None)
         except (PolishError, GaitSolveError) as exc:
-            attempts.append({"extra_margins": dict(opts.extra_margins), "shortfall": None,
-                             "error": f"{type(exc).__name__}: {exc}"})
+            record(shortfall=None, error=f"{type(exc).__name__}: {exc}")
             if gait is not None:  # a re-solve failed (IPOPT or the polish): keep the best
                 log(f"{exc}: keeping the best gait so far")
                 break
@@ -221,14 +227,12 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
                    f"error {v['periodicity_error']:.2e} (limit 1e-4)")
             if best is None:
                 raise GaitVerificationError(why)
-            attempts.append({"extra_margins": dict(opts.extra_margins), "shortfall": None,
-                             "error": f"GaitVerificationError: {why}"})
+            record(shortfall=None, error=f"GaitVerificationError: {why}")
             log(f"{why}: keeping the best gait so far")
             break
         gait = made
         lost = margin_shortfall(v, limits)
-        attempts.append({"extra_margins": dict(opts.extra_margins), "shortfall": lost,
-                         "leg_intervals": gait.metadata["polish"]["leg_intervals"]})
+        record(shortfall=lost, leg_intervals=gait.metadata["polish"]["leg_intervals"])
         # a solve that keeps the ground's own limits ranks before any that breaks them (the
         # human-like 0.5 m/s gait's re-solve lacked less of its margins than its first solve
         # did, relatively, but pushed a friction ratio to 0.748 against mu = 0.6)
