@@ -105,6 +105,11 @@ def test_a_rerun_on_dask_resumes_every_stage_and_gives_the_same_row(library):
     for key in ("rho_xi0", "rho_xi_star", "basin_success", "basin_success_xi0",
                 "step_length_m", "peak_swing_knee_deg"):
         assert a[key] == b[key], key
+    # a resumed stage keeps the seconds it took, and the design's time counts them
+    for key in ("gait_seconds", "orbit_seconds", "poincare_seconds", "bmi_seconds",
+                "basin_seconds", "seconds"):
+        assert a[key] == b[key], key
+    assert b["design_seconds"] >= a["orbit_seconds"] + a["bmi_seconds"] + a["basin_seconds"]
 
 
 @pytest.mark.slow

@@ -291,6 +291,7 @@ def design_task(out, gait_result: dict, settings: dict, data=None) -> dict:
     done = {}
     stage = "orbit"
     before = _read(folder / ROW_FILE) or {}  # a resumed stage keeps the seconds it took
+    resumed = 0.0  # those seconds, so that design_seconds counts them too
     try:
         for stage, marker, run in steps:
             t = time.perf_counter()
@@ -299,6 +300,7 @@ def design_task(out, gait_result: dict, settings: dict, data=None) -> dict:
                 done[stage] = found
                 row[f"{stage}_seconds"] = before.get(f"{stage}_seconds",
                                                      found.get(_SECONDS[stage]))
+                resumed += row[f"{stage}_seconds"] or 0.0
             else:
                 done[stage] = run()
                 row[f"{stage}_seconds"] = time.perf_counter() - t
@@ -310,6 +312,8 @@ def design_task(out, gait_result: dict, settings: dict, data=None) -> dict:
                                  progress=False, workers=0)
         row["basin_seconds"] = (time.perf_counter() - t if basin["computed_samples"]
                                 else before.get("basin_seconds"))
+        if not basin["computed_samples"]:
+            resumed += row["basin_seconds"] or 0.0
     except pipeline_errors() as exc:  # this speed stops here; the library goes on
         row.update(status=f"{stage} failed", error=f"{type(exc).__name__}: {exc}",
                    rho_xi0=(done.get("poincare") or {}).get("spectral_radius"))
@@ -327,7 +331,7 @@ def design_task(out, gait_result: dict, settings: dict, data=None) -> dict:
         basin_file=f"{folder.name}/{robustness_files('basin')[1]}")
     row["seconds"] = sum(row[f"{n}_seconds"] or 0.0
                          for n in ("gait", "orbit", "poincare", "bmi", "basin"))
-    row["design_seconds"] = time.perf_counter() - t0
+    row["design_seconds"] = time.perf_counter() - t0 + resumed
     write_json(folder / ROW_FILE, row)
     return row
 
