@@ -160,6 +160,21 @@ def test_toe_strike_impulse_floor_binds_in_the_nlp(model):
         GaitNLP(model, dataclasses.replace(opts, toe_strike_impulse=-1.0))
 
 
+def test_a_solve_stops_at_its_own_iteration_limit_and_the_built_solver_goes_on(model):
+    """``GaitNLP.solve(max_iter=...)`` (make_gait's re-solves) ends IPOPT there, naming the
+    limit, and the same built NLP then solves to the same gait as before."""
+    from walkbmi.gait.nlp import GaitNLP
+
+    nlp = GaitNLP(model, GaitOptions(intervals=(2, 4, 2)))
+    with pytest.raises(GaitSolveError, match="per-solve limit of 3 iterations.* after 3 it"):
+        nlp.solve(max_iter=3)
+    capped_first = nlp.solve()
+    assert capped_first.stats["solver_reused"]
+    fresh = GaitNLP(model, GaitOptions(intervals=(2, 4, 2))).solve()
+    np.testing.assert_allclose(capped_first.durations, fresh.durations, rtol=0, atol=1e-9)
+    assert capped_first.stats["iter_count"] == fresh.stats["iter_count"] > 3
+
+
 def test_failed_run_keeps_the_good_gait_file(tmp_path, capsys):
     from walkbmi.cli import main
 
@@ -272,7 +287,8 @@ def test_warm_start_polishes_first_on_the_legs_that_worked_for_it(gait, model, m
     legged.metadata["polish"]["leg_intervals"] = 2
     starts, shortfalls = [], iter([{"cop_margin_m": 1e-3}, {}])
 
-    def fake(model, opts, progress, log, guess=None, start=None, only_start=False):
+    def fake(model, opts, progress, log, guess=None, start=None, only_start=False,
+             max_iter=None):
         starts.append(start)
         made = Gait(gait.phases, gait.inputs, gait.x_start, copy.deepcopy(gait.metadata))
         made.metadata["polish"]["leg_intervals"] = 1 if len(starts) == 1 else start
@@ -305,7 +321,7 @@ def test_margin_reserve_comes_from_the_warm_start_and_grows_by_at_least_the_floo
         {"extra_margins": {"cop_margin_m": 0.007, "separation_mps": 2e-5}, "shortfall": {}}]
     asked, shortfalls = [], iter([{"separation_mps": 1e-5, "cop_margin_m": 0.002}, {}])
 
-    def fake(model, nlp, opts, progress, log, start=None, only_start=False):
+    def fake(model, nlp, opts, progress, log, start=None, only_start=False, max_iter=None):
         asked.append(dict(opts.extra_margins))
         made = Gait(gait.phases, gait.inputs, gait.x_start, copy.deepcopy(gait.metadata))
         made.metadata["polish"]["leg_intervals"] = None
@@ -350,7 +366,7 @@ def test_a_polish_that_fails_falls_back_to_the_own_margins_or_the_previous_gait(
         {"extra_margins": {"cop_margin_m": 0.009}, "shortfall": {}}]
     asked, outcomes = [], []
 
-    def fake(model, nlp, opts, progress, log, start=None, only_start=False):
+    def fake(model, nlp, opts, progress, log, start=None, only_start=False, max_iter=None):
         asked.append(dict(opts.extra_margins))
         outcome = outcomes.pop(0)
         if outcome == "fail":
@@ -383,10 +399,11 @@ def test_a_polish_that_fails_falls_back_to_the_own_margins_or_the_previous_gait(
     asked.clear()
     shortfalls = iter([{"separation_mps": 1e-5}])
     outcomes[:] = ["ok", "fail"]
-    starts = []
+    starts, caps = [], []
 
-    def recording(*args, start=None, only_start=False):
+    def recording(*args, start=None, only_start=False, max_iter=None):
         starts.append(only_start)
+        caps.append(max_iter)
         return fake(*args, start=start)
 
     monkeypatch.setattr(generate, "_solve_and_polish", recording)
@@ -394,6 +411,7 @@ def test_a_polish_that_fails_falls_back_to_the_own_margins_or_the_previous_gait(
     assert made.metadata["tag"] == 1 and len(asked) == 2
     assert made.metadata["margin_attempts"][-1]["shortfall"] is None
     assert starts == [False, True]  # the re-solve polished only as the first solve was
+    assert caps == [None, generate.MARGIN_RESOLVE_MAX_ITER]  # only a re-solve is capped
     monkeypatch.setattr(generate, "_solve_and_polish", fake)
 
     asked.clear()

@@ -121,9 +121,10 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     at least the extra the warm start's last polished solve asked for, since a neighbouring
     speed's polish loses about as much. If IPOPT or the polish fails on a first solve with a
     lent reserve, the NLP is solved again with the options' own margins; a margin re-solve is
-    polished only as the first solve was, and if IPOPT, that polish or the re-simulation fails,
-    the attempts end there. Of the solves that polished, the one with the smallest
-    :func:`relative_shortfall` is returned, among those that keep the ground's own limits
+    polished only as the first solve was, and may take :data:`MARGIN_RESOLVE_MAX_ITER` IPOPT
+    iterations; if IPOPT, that polish or the re-simulation fails, the attempts end there. Of
+    the solves that polished, the one with the smallest :func:`relative_shortfall` is
+    returned, among those that keep the ground's own limits
     (``verification["physically_admissible"]``) if any do. The attempts are recorded in
     ``metadata["margin_attempts"]`` (each with its ``seconds``; a failed one with its ``error``
     and no ``shortfall``;
@@ -208,7 +209,9 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
             made = _solve_and_polish(model, nlp, opts, progress, log,
                                      start=gait.metadata["polish"]["leg_intervals"]
                                      if gait is not None else start,
-                                     only_start=gait is not None)
+                                     only_start=gait is not None,
+                                     max_iter=MARGIN_RESOLVE_MAX_ITER if gait is not None
+                                     else None)
         except (PolishError, GaitSolveError) as exc:
             record(shortfall=None, error=f"{type(exc).__name__}: {exc}")
             if gait is not None:  # a re-solve failed (IPOPT or the polish): keep the best
@@ -259,6 +262,14 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
 
 #: re-solves of the NLP with the margins the polish lost added (see :func:`make_gait`)
 MARGIN_ATTEMPTS = 3
+
+#: IPOPT iterations a margin re-solve may take (the first solve has the options' ``max_iter``):
+#: a re-solve starts from the first solve's initial guess with a few millimetres more margin.
+#: In the human-like library the re-solves that converged took 49-276 iterations; the one that
+#: did not (0.5 m/s, asked a friction ratio of 0.128) ran out 1000 in 318 s, the longest task
+#: of the library. A capped re-solve that fails keeps the best gait so far, as any failed
+#: re-solve does.
+MARGIN_RESOLVE_MAX_ITER = 400
 
 #: the least a margin re-solve adds to a margin the polish lost (on top of 1.5 times the
 #: shortfall; about 3 % of the design margin): in the human-like library 1.5 times a shortfall
@@ -400,13 +411,14 @@ def margin_shortfall(report: dict, limits) -> dict:
     return out
 
 
-def _solve_and_polish(model, nlp, opts, progress, log, start=None, only_start=False):
+def _solve_and_polish(model, nlp, opts, progress, log, start=None, only_start=False,
+                      max_iter=None):
     """One solve of ``nlp`` with ``opts``' extra margins, its polish to an exact orbit and the
     orbit's verification; the polish tries whole phases, then legs of
     :data:`POLISH_LEG_INTERVALS` (from ``start`` on, when given: the collocation intervals per
     leg that worked before; only ``start`` with ``only_start``)."""
     t0 = time.perf_counter()
-    sol = nlp.solve(opts.extra_margins, progress=progress)
+    sol = nlp.solve(opts.extra_margins, progress=progress, max_iter=max_iter)
     log(f"IPOPT: {sol.stats['return_status']} in {sol.stats['iter_count']} iterations, "
         f"{sol.stats['solve_seconds']:.1f} s"
         + (" (the built solver, new margins)" if sol.stats["solver_reused"] else ""))

@@ -530,6 +530,11 @@ class GaitNLP:
                 self._first_iteration = time.perf_counter()
             if self._progress is not None:
                 self._progress(it, float(opti.debug.value(cost)))
+            if self._max_iter is not None and it >= self._max_iter:
+                # IPOPT's own max_iter is fixed when its solver is built; an exception in the
+                # callback stops it ("User_Requested_Stop"; CasADi prints a warning) and keeps the
+                # built solver
+                raise _IterationCap(it)
 
         opti.callback(callback)
         opti.solver("ipopt", {"print_time": False, "expand": True},
@@ -542,7 +547,7 @@ class GaitNLP:
         self._domains, self._ID, self._S = domains, ID, S
         self._impulses, self._qdp = (lam12, lam31), qdp
         self._structure = self.structure(opts)
-        self._progress = self._first_iteration = None
+        self._progress = self._first_iteration = self._max_iter = None
         self.set_problem(opts, guess)
         self.setup_seconds = time.perf_counter() - t_setup
 
@@ -625,7 +630,8 @@ class GaitNLP:
         opti.set_value(self._step_bounds, list(opts.step_length_bounds))
         self.opts = opts
 
-    def solve(self, extra_margins: dict | None = None, progress=None) -> GaitSolution:
+    def solve(self, extra_margins: dict | None = None, progress=None,
+              max_iter: int | None = None) -> GaitSolution:
         """Solve with ``extra_margins`` (default: the options'; see
         :attr:`GaitOptions.extra_margins`) from the initial guess.
 
@@ -635,6 +641,10 @@ class GaitNLP:
             Replaces the options' extra margins for this solve.
         progress : callable, optional
             Called with (iteration, objective) at every IPOPT iteration.
+        max_iter : int, optional
+            Stop this solve after so many IPOPT iterations (below the options' ``max_iter``,
+            which the built solver holds); :func:`walkbmi.gait.make_gait`'s margin re-solves
+            use it.
 
         Returns
         -------
@@ -663,6 +673,7 @@ class GaitNLP:
         qdp = self._qdp
         opti.set_value(self._margins, [getattr(lim, name) for name in NLP_MARGINS])
         self._progress, built = progress, self._first_iteration is not None
+        self._max_iter = max_iter
         t_start = t_solve = time.perf_counter()
         try:
             with pinned_blas_threads():  # the same gait on any machine, Dask worker or not
@@ -675,6 +686,8 @@ class GaitNLP:
         status = stats.get("return_status", "unknown")
         if not ok:
             worst = _worst_group(opti.debug, groups)
+            if max_iter is not None and status == "User_Requested_Stop":
+                status = f"stopped by the per-solve limit of {max_iter} iterations"
             raise GaitSolveError(f"IPOPT did not find a gait at {opts.speed} m/s: status "
                                  f"{status!r} after {stats.get('iter_count')} iterations; "
                                  f"largest violation in constraint group {worst[0]!r} "
@@ -713,6 +726,11 @@ class GaitNLP:
                             {"1->2": np.asarray(sol.value(lam12)) * Mg,
                              "3->1": np.asarray(sol.value(lam31)) * Mg},
                             np.asarray(sol.value(qdp)), info, opts)
+
+
+class _IterationCap(Exception):
+    """Raised in IPOPT's iteration callback to end a solve at :meth:`GaitNLP.solve`'s
+    ``max_iter``."""
 
 
 _BUILT = threading.local()  # per thread: a built NLP and its solver are not thread-safe
