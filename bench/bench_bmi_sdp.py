@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import platform
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -80,8 +81,10 @@ def main() -> dict:
     from walkbmi.library import example_paths
     from walkbmi.poincare.orbit import default_orbit_path
 
+    library = Path(__file__).resolve().parents[1] / "figures" / "library" / "human_like"
+    hard = json.loads((library / "library.json").read_text())["least_stable_speed_mps"]
     cases = {"default_0.8": default_orbit_path(),
-             "human_like_0.7": example_paths(0.7, human_like=True)["orbit"]}
+             f"human_like_{hard}": example_paths(hard, human_like=True)["orbit"]}
     result = {"machine": platform.processor() or platform.machine()}
     for name, path in cases.items():
         t = time.perf_counter()

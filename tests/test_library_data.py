@@ -101,11 +101,10 @@ def test_a_packaged_speed_reproduces_its_spectral_radii(human_like, speed, model
 
 
 def test_the_stiffer_outputs_library_has_the_same_gaits_and_records_its_eps():
-    """The 0.05 s library walks the 0.2 s library's gaits (the orbit does not depend on eps):
-    they were made again by the same continuation, 0.7 and 0.8 m/s resumed from the packaged
-    ones, so the kinematics agree to the NLP's tolerance (steps and periods to 1e-8; at
-    1.2 m/s the re-solved gait's swing knee differs by 7e-4 deg, the other speeds' not at
-    all); each row's eps is the settings'."""
+    """The 0.2 s library walks the 0.05 s library's gaits (the orbit does not depend on eps):
+    it resumed the gaits of an earlier run of the same continuation from nothing, so the
+    kinematics agree to the NLP's tolerance (steps and periods to 1e-8); each row's eps is the
+    settings'."""
     stiff = json.loads((STIFF / "library.json").read_text())
     soft = json.loads((LIBRARIES[True] / "library.json").read_text())
     assert stiff["settings"]["eps"] == 0.05 and soft["settings"]["eps"] == 0.2
