@@ -147,7 +147,7 @@ HUMAN_LIKE_INTERVALS = (10, 16, 12)
 #: (:attr:`GaitOptions.toe_strike_impulse`): without it the margin re-solves shrank the impulse
 #: (to 0.010 N s at 1.1 m/s) and its CoP moved by millimetres in the polish. Measured at 0.7 m/s
 #: from the 0.8 m/s gait: 3 N s ended 1.9 mm short of the impulse's CoP margin after 3 solves,
-#: 4 N s kept every margin in 3 (the toes land at 2.1 m/s, 1.1 m/s without the floor)
+#: 4 N s kept every margin in 3 (its toes then land at 2.1 m/s, 1.6 m/s without the floor)
 HUMAN_LIKE_TOE_STRIKE_IMPULSE_NS = 4.0
 #: the step time (s) :data:`HUMAN_LIKE_INTERVALS` were measured on (0.607 m at 0.9 m/s: 0.6749 s)
 HUMAN_LIKE_STEP_TIME_S = 0.675
