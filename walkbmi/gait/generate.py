@@ -276,8 +276,8 @@ MARGIN_RESOLVE_MAX_ITER = 400
 #: of 1e-4 of a margin was lost again, and three solves ended 0.06 mm/s short of a released
 #: toe's separation speed, or 0.01 mm of the toe-strike impulse's CoP margin
 MARGIN_STEP_FLOOR = {"normal_force_N": 3.0, "friction_ratio": 0.015, "cop_margin_m": 0.0005,
-                     "normal_impulse_Ns": 0.1, "impulse_friction_ratio": 0.015,
-                     "impulse_cop_margin_m": 0.0005, "separation_mps": 0.0006}
+                     "impulse_friction_ratio": 0.015, "impulse_cop_margin_m": 0.0005,
+                     "separation_mps": 0.0006}
 
 
 def relative_shortfall(lost: dict, limits) -> float:
