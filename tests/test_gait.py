@@ -221,7 +221,8 @@ def test_leg_jacobians_are_the_finite_difference_ones(gait, model):
 @pytest.fixture(scope="module")
 def leg_polish(gait, model):
     """The packaged gait's exact orbit found again from perturbed starts of nine shooting
-    legs (three per phase), as the polish does for a gait too unstable for whole phases."""
+    legs (three per phase), as the polish does for a gait too unstable for whole phases; by
+    the chord method (True, the default) and by Newton's (False)."""
     from walkbmi.gait.polish import polish_periodic, segment_cuts
     from walkbmi.hybrid import HybridModel
 
@@ -230,13 +231,28 @@ def leg_polish(gait, model):
     perturbed = {i: [(t, x + 1e-5 * rng.standard_normal(x.size)) for t, x in cuts[i]]
                  for i in (1, 2, 3)}
     hybrid = HybridModel(model, heel_lift_theta=gait.heel_lift_theta)
-    return polish_periodic(hybrid, {i: c[0][1] for i, c in perturbed.items()},
-                           gait.input_functions(), gait.durations[1],
-                           durations=gait.durations, cuts=perturbed)
+    return {chord: polish_periodic(hybrid, {i: c[0][1] for i, c in perturbed.items()},
+                                   gait.input_functions(), gait.durations[1],
+                                   durations=gait.durations, cuts=perturbed, chord=chord)
+            for chord in (True, False)}
+
+
+@pytest.mark.slow
+def test_chord_polish_finds_newtons_orbit_with_fewer_jacobians(leg_polish):
+    """The kept (chord) Jacobian against one formed every step (Newton's method), from the
+    same perturbed starts: the same orbit, within the polish's own accuracy."""
+    chord, newton = leg_polish[True], leg_polish[False]
+    assert chord["residual"] < 1e-7 and newton["residual"] < 1e-7
+    assert newton["jacobians"] == newton["iterations"] >= 2
+    assert chord["jacobians"] < newton["jacobians"]
+    for i in (1, 2, 3):
+        for (t, a), (s, b) in zip(chord["leg_starts"][i], newton["leg_starts"][i]):
+            assert t == s and np.abs(a - b).max() < 1e-6
 
 
 @pytest.mark.slow
 def test_polish_on_shorter_legs_finds_the_same_orbit(leg_polish, gait):
+    leg_polish = leg_polish[True]
     assert leg_polish["legs"] == 9 and leg_polish["residual"] < 1e-7
     assert np.abs(leg_polish["starts"][1] - gait.x_start).max() < 1e-6
     for i in (1, 2, 3):  # every leg's start lies on the gait's own samples
@@ -257,6 +273,7 @@ def test_leg_by_leg_verification_agrees_with_the_one_step_one(leg_polish, gait, 
     from walkbmi.gait import Gait, verify_exact
     from walkbmi.gait.generate import verify_legs
 
+    leg_polish = leg_polish[True]
     meta = copy.deepcopy(gait.metadata)
     meta["polish"]["leg_starts"] = {str(i): [[t, *x] for t, x in leg_polish["leg_starts"][i]]
                                     for i in (1, 2, 3)}

@@ -480,6 +480,7 @@ def _exact_gait(model, hybrid, opts, sol, pol, inputs, polish_seconds, collocati
             "solver": {k: v for k, v in sol.stats.items()},
             "collocation_durations_s": sol.durations.tolist(),
             "polish": {"residual": pol["residual"], "iterations": pol["iterations"],
+                       "jacobians": pol["jacobians"],
                        "history": pol["history"], "seconds": polish_seconds,
                        "legs": pol["legs"],
                        "leg_starts": None if legs is None else {

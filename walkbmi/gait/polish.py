@@ -35,6 +35,12 @@ from walkbmi.hybrid.simulator import flow_to_guard
 #: 2.0e-8 at 8 s an iteration)
 FLOOR_RATIO = 0.1
 
+#: a step with the kept (chord) Jacobian that lowered the residual by less than
+#: :data:`FLOOR_RATIO`, or not at all, ends the polish when the residual is below this; above
+#: it, the exact Jacobian takes the next step. The floors measured: 1e-8 to 1.6e-7 on the plain
+#: and human-like gaits
+CHORD_ACCEPT = 1e-7
+
 
 class PolishError(RuntimeError):
     """Newton's method on the periodicity conditions did not converge."""
@@ -209,7 +215,7 @@ def segment_cuts(solution, intervals_per_leg: int) -> dict:
 
 
 def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=20,
-                    progress=None, durations=None, cuts=None):
+                    progress=None, durations=None, cuts=None, chord=True):
     """Newton on the multiple-shooting periodicity conditions.
 
     By default each phase is one shooting leg. A long open-loop phase amplifies the
@@ -218,18 +224,25 @@ def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=
     rad/s away, whatever the number of intervals); ``cuts`` splits the phases into shorter legs
     (:func:`segment_cuts`), with the continuity of the state between legs as further conditions.
 
-    Each iteration is a Newton step with the exact Jacobian: per leg the variational equation
-    along its flow, with the saltation projection and the impact's Jacobian where it ends on a
-    guard (:meth:`_Leg.jacobian`). Central differences agree with it to 1e-5 of its largest
-    entry; the forward differences used before (29 integrations of every leg at rtol 1e-11,
-    step 1e-7) were 6-7 times slower and off by 3-6 % (``bench/bench_polish.py``). A step that does not lower the
-    residual, or whose leg misses its guard, is halved (twice); when no halving lowers it, or
-    an accepted residual (below ``tol``) fell by less than :data:`FLOOR_RATIO`, the iteration
-    has reached the integrator's floor and stops. A leg gets :func:`guard_time` to reach its
-    guard. The attainable residual is set by
-    the integrator (rtol 1e-11) and the instability of the open-loop gait, about 1e-8 for the
-    default gait: iterations go on towards ``target`` until they stall, and the result is
-    accepted if it is below ``tol``.
+    The Jacobian is exact: per leg the variational equation along its flow, with the saltation
+    projection and the impact's Jacobian where it ends on a guard (:meth:`_Leg.jacobian`).
+    Central differences agree with it to 1e-5 of its largest entry; the forward differences
+    used before (29 integrations of every leg at rtol 1e-11, step 1e-7) were 6-7 times slower
+    and off by 3-6 % (``bench/bench_polish.py``). With ``chord`` (the default) it is kept
+    from step to step (the chord method) while each step lowers the residual at least tenfold
+    (:data:`FLOOR_RATIO`), and formed again at the current iterate when one does not: a
+    Jacobian costs about five residuals, and from starts 1e-5 off the plain and the human-like
+    0.8 m/s orbits one Jacobian served the whole polish where Newton's method (``chord=False``)
+    formed three, in 0.39-0.61 of its time, the polished starts within 1.4e-7 of Newton's
+    (``bench/bench_polish.py``). A step that does not lower the residual, or whose leg misses
+    its guard, is halved (twice). When no halving lowers it, or an accepted residual (below
+    ``tol``) fell by less than :data:`FLOOR_RATIO`, the iteration has reached the integrator's
+    floor and stops, if the Jacobian was exact or the residual is below
+    :data:`CHORD_ACCEPT`; otherwise the exact Jacobian takes the next step. A leg gets
+    :func:`guard_time` to reach its guard. The attainable residual is set by the integrator
+    (rtol 1e-11) and the instability of the open-loop gait, about 1e-8 for the default gait:
+    iterations go on towards ``target`` until they stall, and the result is accepted if it is
+    below ``tol``.
 
     Parameters
     ----------
@@ -245,13 +258,15 @@ def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=
     cuts : dict, optional
         Phase -> list of ``(phase time, 28-state)`` where its legs start, the phase's start
         first (:func:`segment_cuts`); default one leg per phase, from ``starts``.
+    chord : bool
+        Keep the Jacobian while the residual falls fast (above); False forms it every step.
 
     Returns
     -------
     dict
         ``starts`` (polished, per phase), ``residual`` (max abs), ``iterations``, ``history``,
-        ``legs`` (how many shooting legs), ``leg_starts`` (phase -> list of ``(phase time,
-        polished state)``).
+        ``jacobians`` (how many were formed), ``legs`` (how many shooting legs),
+        ``leg_starts`` (phase -> list of ``(phase time, polished state)``).
     """
     if cuts is None:
         cuts = {i: [(0.0, starts[i])] for i in (1, 2, 3)}
@@ -277,10 +292,14 @@ def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=
     r = residual(z)
     history = [float(np.max(np.abs(r)))]
     best = (history[-1], z.copy())
-    it = 0
+    it = jacobians = 0
+    J = None
     while best[0] > target and it < max_iter:
         it += 1
-        dz = np.linalg.lstsq(jacobian(z), -r, rcond=None)[0]
+        fresh = J is None
+        if fresh:
+            J, jacobians = jacobian(z), jacobians + 1
+        dz = np.linalg.lstsq(J, -r, rcond=None)[0]
         for halving in range(3):  # the full step, then halves
             if halving:
                 dz = dz / 2
@@ -290,7 +309,11 @@ def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=
                 r_new = None
             if r_new is not None and np.max(np.abs(r_new)) < best[0]:
                 break
-        else:  # no step lowers the residual: the integrator's floor (the Jacobian is exact)
+        else:  # no step lowers the residual
+            if not fresh and best[0] > CHORD_ACCEPT:  # a stale kept Jacobian: the exact one
+                J = None
+                continue
+            # with the exact Jacobian, or a kept one near it: the integrator's floor
             history.append(float("inf") if r_new is None else float(np.max(np.abs(r_new))))
             break
         z, r = z + dz, r_new
@@ -298,8 +321,12 @@ def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=
         best = (history[-1], z.copy())
         if progress is not None:
             progress(it, history[-1])
-        if history[-1] < tol and history[-1] > FLOOR_RATIO * history[-2]:
-            break  # accepted, and no longer converging quadratically: at the floor
+        if history[-1] > FLOOR_RATIO * history[-2]:  # no longer converging fast
+            if history[-1] < tol and (fresh or not chord or history[-1] <= CHORD_ACCEPT):
+                break  # accepted, at the floor
+            J = None  # a stale Jacobian: the next step takes the exact one
+        elif not chord:
+            J = None
     if best[0] > tol:
         raise PolishError(f"periodicity residual {best[0]:.2e} after {it} Newton "
                           f"iterations (tolerance {tol:.0e}); history {history}")
@@ -310,7 +337,7 @@ def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=
         k += len(cuts[i])
     return {"starts": {i: z[f * n:(f + 1) * n] for i, f in zip((1, 2, 3), first)},
             "residual": best[0], "iterations": it, "history": history, "legs": L,
-            "leg_starts": legs}
+            "leg_starts": legs, "jacobians": jacobians}
 
 
 def nlp_inputs(solution) -> dict:
