@@ -23,12 +23,15 @@ CHAIN = (0.9, 1.0, 1.1)
 START = 0.8
 
 
-def _chain(model, keep: bool) -> list:
+def _chain(model, keep: bool, reuse: bool = False) -> list:
+    """The chain's gaits, the NLP kept from one to the next (``keep``) or built for each;
+    ``reuse`` starts with the NLP a previous chain left (else it is built)."""
     from walkbmi.gait import human_like_options, load_gait, make_gait, normative_at
     from walkbmi.gait.nlp import release_gait_nlp
     from walkbmi.library import example_paths
 
-    release_gait_nlp()
+    if not reuse:
+        release_gait_nlp()
     previous = load_gait(example_paths(START, human_like=True)["gait"], model)
     rows = []
     for speed in CHAIN:
@@ -41,6 +44,8 @@ def _chain(model, keep: bool) -> list:
         solver = gait.metadata["solver"]
         rows.append({"speed_mps": speed, "seconds": seconds,
                      "solves": len(gait.metadata["margin_attempts"]),
+                     "polish_seconds": gait.metadata["polish"]["seconds"],
+                     "jacobians": gait.metadata["polish"]["jacobians"],
                      "last_solve_reused": bool(solver.get("solver_reused")),
                      "x_start": np.asarray(gait.x_start)})
         previous = gait
