@@ -244,6 +244,10 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
             best = (worst, gait, len(attempts) - 1)
         if not lost:
             break
+        if attempt == MARGIN_ATTEMPTS:
+            log(f"the polish lost margins {lost}; that was the last of {MARGIN_ATTEMPTS} "
+                "solves (MARGIN_ATTEMPTS)")
+            break
         log(f"the polish lost margins {lost}: re-solving with them added (attempt "
             f"{attempt + 1})")
         # add what was lost with a 50 % reserve, and at least the floor; from the same initial
