@@ -40,6 +40,7 @@ def test_design_summary(design_run):
         assert key in g
     assert g["status"] == "Solve_Succeeded" and g["max_constraint_violation"] <= 1e-6
     assert g["resim_periodicity_error"] <= 1e-4 and g["max_friction_ratio"] <= 0.5
+    assert 1 <= g["polish_jacobians"] <= 3 and g["polish_residual"] <= 1e-6
     # the margins hold at every collocation point (the NLP's own inequalities) ...
     from walkbmi.gait.gaitfile import load_gait
 

@@ -190,7 +190,8 @@ def gait_summary(gait, path) -> dict:
         ``admissible`` (every margin of ``margins`` kept in the re-simulation),
         ``physically_admissible`` (the ground's own limits kept), ``verification_method``
         (``"one step"`` or ``"legs"``, :func:`walkbmi.gait.verify_exact`), ``polish_legs``,
-        ``margin_attempts`` (NLP solves it took to keep them through the polish).
+        ``polish_jacobians`` (formed by the polish; None for a gait made before they were
+        counted), ``margin_attempts`` (NLP solves it took to keep them through the polish).
 
     Examples
     --------
@@ -219,6 +220,8 @@ def gait_summary(gait, path) -> dict:
             "collocation_periodicity_error": md["collocation_resimulation"]["periodicity_error"],
             "polish_residual": md["polish"]["residual"],
             "polish_seconds": md["polish"]["seconds"],
+            # gaits polished before the chord method have no count
+            "polish_jacobians": md["polish"].get("jacobians"),
             "resim_periodicity_error": v["periodicity_error"],
             "min_normal_force_N": v["min_normal_force_N"],
             "max_friction_ratio": v["max_friction_ratio"],
