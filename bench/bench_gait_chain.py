@@ -52,28 +52,35 @@ def _chain(model, keep: bool, reuse: bool = False) -> list:
     return rows
 
 
-def main() -> dict:
-    from walkbmi.model import BipedModel
-
-    model = BipedModel()
-    before = _chain(model, keep=False)
-    now = _chain(model, keep=True)
+def compare(before: list, now: list, labels=("before", "now"),
+            detail=lambda row: f"{row['solves']} solves") -> dict:
+    """Each gait's seconds before and now, their ratio and the start states' difference,
+    printed a line a gait, and the chain's totals; the last line printed is the JSON result."""
     result = {"machine": platform.processor() or platform.machine(), "gaits": []}
     for b, n in zip(before, now):
         diff = float(np.max(np.abs(b.pop("x_start") - n.pop("x_start"))))
         row = {"speed_mps": b["speed_mps"], "before": b, "now": n,
                "ratio": n["seconds"] / b["seconds"], "start_state_difference": diff}
         result["gaits"].append(row)
-        print(f"{b['speed_mps']:.1f} m/s: before {b['seconds']:.1f} s ({b['solves']} solves), "
-              f"now {n['seconds']:.1f} s ({n['solves']} solves), ratio {row['ratio']:.2f}; "
+        print(f"{b['speed_mps']:.1f} m/s: {labels[0]} {b['seconds']:.1f} s ({detail(b)}), "
+              f"{labels[1]} {n['seconds']:.1f} s ({detail(n)}), ratio {row['ratio']:.2f}; "
               f"start states differ by {diff:.1e}", flush=True)
     total_b = sum(r["before"]["seconds"] for r in result["gaits"])
     total_n = sum(r["now"]["seconds"] for r in result["gaits"])
     result.update(before_seconds=total_b, now_seconds=total_n, ratio=total_n / total_b)
-    print(f"chain {', '.join(map(str, CHAIN))} m/s: before {total_b:.1f} s, now {total_n:.1f} s, "
-          f"ratio {total_n / total_b:.2f}")
+    print(f"chain {', '.join(map(str, CHAIN))} m/s: {labels[0]} {total_b:.1f} s, {labels[1]} "
+          f"{total_n:.1f} s, ratio {total_n / total_b:.2f}")
     print(json.dumps(result))
     return result
+
+
+def main() -> dict:
+    from walkbmi.model import BipedModel
+
+    model = BipedModel()
+    before = _chain(model, keep=False)
+    now = _chain(model, keep=True)
+    return compare(before, now)
 
 
 if __name__ == "__main__":

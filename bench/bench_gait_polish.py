@@ -18,13 +18,9 @@ number.
 from __future__ import annotations
 
 import functools
-import json
-import platform
 from contextlib import contextmanager
 
-import numpy as np
-
-from bench_gait_chain import CHAIN, _chain
+from bench_gait_chain import _chain, compare
 
 
 @contextmanager
@@ -49,24 +45,9 @@ def main() -> dict:
     for chord in (False, True):
         with polish_with(chord):
             runs[chord] = _chain(model, keep=True, reuse=True)
-    result = {"machine": platform.processor() or platform.machine(), "gaits": []}
-    for b, n in zip(runs[False], runs[True]):
-        diff = float(np.max(np.abs(b.pop("x_start") - n.pop("x_start"))))
-        row = {"speed_mps": b["speed_mps"], "before": b, "now": n,
-               "ratio": n["seconds"] / b["seconds"], "start_state_difference": diff}
-        result["gaits"].append(row)
-        print(f"{b['speed_mps']:.1f} m/s: Newton {b['seconds']:.1f} s (polish "
-              f"{b['polish_seconds']:.1f} s, {b['jacobians']} Jacobians, {b['solves']} solves), "
-              f"chord {n['seconds']:.1f} s (polish {n['polish_seconds']:.1f} s, "
-              f"{n['jacobians']} Jacobians, {n['solves']} solves), ratio {row['ratio']:.2f}; "
-              f"start states differ by {diff:.1e}", flush=True)
-    total_b = sum(r["before"]["seconds"] for r in result["gaits"])
-    total_n = sum(r["now"]["seconds"] for r in result["gaits"])
-    result.update(before_seconds=total_b, now_seconds=total_n, ratio=total_n / total_b)
-    print(f"chain {', '.join(map(str, CHAIN))} m/s: Newton {total_b:.1f} s, chord {total_n:.1f} s, "
-          f"ratio {total_n / total_b:.2f}")
-    print(json.dumps(result))
-    return result
+    return compare(runs[False], runs[True], labels=("Newton", "chord"),
+                   detail=lambda r: (f"polish {r['polish_seconds']:.1f} s, {r['jacobians']} "
+                                     f"Jacobians, {r['solves']} solves"))
 
 
 if __name__ == "__main__":
