@@ -264,7 +264,8 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     return gait
 
 
-#: re-solves of the NLP with the margins the polish lost added (see :func:`make_gait`)
+#: the most NLP solves of one gait: the first and the re-solves with the margins the polish
+#: lost added (see :func:`make_gait`)
 MARGIN_ATTEMPTS = 3
 
 #: IPOPT iterations a margin re-solve may take (the first solve has the options' ``max_iter``):
