@@ -201,10 +201,19 @@ def test_fixed_point_halves_a_newton_step_that_overshoots(orbit, monkeypatch):
         return section.from_coordinates(cl.model, z, x[section.ELIMINATED])
 
     monkeypatch.setattr(orbit_module, "poincare_map", linear_map)
-    wrong = lambda x, xi: np.eye(section.DIM) - 0.5 / 3 * np.eye(section.DIM)  # noqa: E731
+    formed = []
+
+    def wrong(x, xi):
+        formed.append(x)
+        return np.eye(section.DIM) - 0.5 / 3 * np.eye(section.DIM)
+
     start = section.from_coordinates(orbit.closed_loop.model, z_star + 2e-6,
                                      orbit.x_star[section.ELIMINATED])
     x, history = orbit_module.fixed_point(orbit.closed_loop, start, xi0(), jacobian=wrong)
     assert history[0] == pytest.approx(1e-6, rel=1e-6) and history[1] > 1.9e-6  # overshoot
     assert history[-1] < 1e-7 and len(history) == 1 + 2 * 6  # each step: full, then halved
     assert np.abs(section.to_coordinates(x) - z_star).max() < 1e-7
+    # each halved step halves the residual (slowly): the Jacobian is formed again while the
+    # residual is above tol (1e-6, 5e-7, 2.5e-7, 1.25e-7), and kept below it (6.25e-8, ...):
+    # four of the six steps' Jacobians
+    assert len(formed) == 4

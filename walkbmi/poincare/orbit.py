@@ -21,6 +21,7 @@ from walkbmi.control.params import ANKLE_INPUT, xi0
 from walkbmi.control.phasing import THETA_INDEX
 from walkbmi.control.virtual import ClosedLoop, GainSettings
 from walkbmi.coordinates import N_Q
+from walkbmi.gait.polish import FLOOR_RATIO
 from walkbmi.io import write_npz
 from walkbmi.poincare import section
 from walkbmi.poincare.map import poincare_map
@@ -295,7 +296,7 @@ HALVINGS = 2
 
 
 def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter=6,
-                log=None, keep_closed_guess: bool = False):
+                log=None, keep_closed_guess: bool = False, chord: bool = True):
     """Newton on P(x, xi) = x in section coordinates.
 
     Iterates towards ``target`` until the residual stops decreasing (the map is computed to
@@ -304,6 +305,12 @@ def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter
     before the iteration stops: on the human-like gaits, whose orbits are far less stable (rho
     up to 6), full steps from 2-3e-7 raised the residual and the iteration stopped above
     ``tol``.
+
+    The Jacobian (about 1.1 s on the design orbit, seven maps' worth) is kept from step to step
+    (the chord method, as in :func:`walkbmi.gait.polish.polish_periodic`), and formed again at
+    the current iterate only while the residual is above ``tol`` and a step lowered it by less
+    than :data:`walkbmi.gait.polish.FLOOR_RATIO`, or no halving lowered it. Below ``tol`` the
+    steps move x by the integrator's noise (1e-8), and the Jacobian there by as little.
 
     Parameters
     ----------
@@ -328,6 +335,8 @@ def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter
         Return the guess itself, without Newton steps, when its residual is within ``tol``
         already (Newton steps on the integrator's noise move x along the map's slow
         directions, which the residual does not see; :func:`build_orbit`'s second round).
+    chord : bool
+        Keep the Jacobian as above; False forms it at every step (Newton's method).
 
     Returns
     -------
@@ -368,10 +377,13 @@ def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter
         log(f"fixed point 0: residual {history[0]:.2e}")
     if keep_closed_guess and history[0] <= tol:
         max_iter = 0
+    A = None
     for it in range(1, max_iter + 1):
         if best[0] <= target:
             break
-        A = jacobian(x, xi) if jacobian is not None else fd_section_jacobian(cl, x, xi)
+        fresh = A is None
+        if fresh:
+            A = jacobian(x, xi) if jacobian is not None else fd_section_jacobian(cl, x, xi)
         dz = np.linalg.solve(A - np.eye(section.DIM), -r)
         for halving in range(HALVINGS + 1):  # the full step, then halves
             x_new = moved(x, dz / 2**halving)
@@ -382,10 +394,15 @@ def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter
                     + (f" (step / {2**halving})" if halving else ""))
             if history[-1] < best[0]:
                 break
-        else:  # no halving lowers it: the integrator's floor
-            break
-        x, r = x_new, r_new
+        else:  # no halving lowers it
+            if not fresh and best[0] > tol:  # a kept Jacobian, far out: the exact one here
+                A = None
+                continue
+            break  # the integrator's floor
+        x, r, previous = x_new, r_new, best[0]
         best = (history[-1], x)
+        if not chord or (best[0] > tol and best[0] > FLOOR_RATIO * previous):
+            A = None  # converging slowly, above tol: the exact Jacobian at the new iterate
     if best[0] > tol:
         raise OrbitError(f"closed-loop fixed point residual {best[0]:.2e} (tolerance "
                          f"{tol:.0e}) after {len(history)} evaluations of the map; history "
