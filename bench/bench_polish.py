@@ -40,10 +40,9 @@ def fd_leg_jacobian(leg, x, step=1e-7):
 def leg_cuts(gait):
     """Phase -> the polished ``(phase time, state)`` at each leg's start (one leg a phase for a
     gait polished on whole phases)."""
-    saved = (gait.metadata.get("polish") or {}).get("leg_starts")
-    if saved:
-        return {i: [(row[0], np.asarray(row[1:], dtype=float)) for row in saved[str(i)]]
-                for i in (1, 2, 3)}
+    legs = gait.leg_starts()
+    if legs is not None:
+        return legs
     return {i: [(0.0, np.concatenate([gait.phases[i]["q"][0], gait.phases[i]["qd"][0]]))]
             for i in (1, 2, 3)}
 

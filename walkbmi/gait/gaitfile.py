@@ -92,6 +92,27 @@ class Gait:
         """Threshold of the heel-lift guard S_{2->3} (phasing variable theta, in m)."""
         return float(self.metadata["heel_lift_theta"])
 
+    def leg_starts(self) -> dict | None:
+        """Where the polish's shooting legs start, for a gait polished on legs.
+
+        Returns
+        -------
+        dict or None
+            Phase -> list of ``(phase time, 28-state)`` of the polished orbit, the phase's start
+            first (``metadata["polish"]["leg_starts"]``); None for a gait polished on whole
+            phases.
+
+        Examples
+        --------
+        >>> gait.leg_starts() is None  # the packaged gait: one leg per phase
+        True
+        """
+        saved = (self.metadata.get("polish") or {}).get("leg_starts")
+        if not saved:
+            return None
+        return {i: [(row[0], np.asarray(row[1:], dtype=float)) for row in saved[str(i)]]
+                for i in (1, 2, 3)}
+
     def input_functions(self) -> dict:
         """The gait's open-loop inputs as functions of phase time.
 

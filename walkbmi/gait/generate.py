@@ -543,7 +543,7 @@ def verify_exact(model, gait: Gait, rtol: float = 1e-11, limits=None) -> dict:
     """
     if limits is None:
         limits = gait_options(gait).limits(model)
-    if (gait.metadata.get("polish") or {}).get("leg_starts"):
+    if gait.leg_starts() is not None:
         return verify_legs(model, gait, limits, rtol)
     hybrid = HybridModel(model, heel_lift_theta=gait.heel_lift_theta, limits=limits)
     traj = hybrid.simulate(gait.x_start, gait.open_loop_controller(), n_steps=1, rtol=rtol,
@@ -636,13 +636,11 @@ def verify_legs(model, gait: Gait, limits, rtol: float = 1e-11) -> dict:
     """
     from walkbmi.hybrid.admissibility import merge_extremes
 
-    saved = (gait.metadata.get("polish") or {}).get("leg_starts")
-    if not saved:
+    legs = gait.leg_starts()
+    if legs is None:
         raise ValueError("the gait was polished on whole phases: verify it with verify_exact")
     hybrid = HybridModel(model, heel_lift_theta=gait.heel_lift_theta, limits=limits)
     physical = Limits.physical(hybrid.mu)
-    legs = {i: [(row[0], np.asarray(row[1:], dtype=float)) for row in saved[str(i)]]
-            for i in (1, 2, 3)}
     inputs = gait.input_functions()
     violations, physical_violations, extremes, impacts = [], [], {}, {}
     jumps, durations, residuals, losses, t_step = [], [], [], [], 0.0

@@ -322,7 +322,7 @@ def polish_periodic(hybrid, starts, inputs, T2, tol=1e-6, target=1e-9, max_iter=
         if progress is not None:
             progress(it, history[-1])
         if history[-1] > FLOOR_RATIO * history[-2]:  # no longer converging fast
-            if history[-1] < tol and (fresh or not chord or history[-1] <= CHORD_ACCEPT):
+            if history[-1] < tol and (fresh or history[-1] <= CHORD_ACCEPT):
                 break  # accepted, at the floor
             J = None  # a stale Jacobian: the next step takes the exact one
         elif not chord:
