@@ -194,6 +194,84 @@ def test_input_interpolant_is_the_collocation_quadratic():
         assert u(s)[0] == pytest.approx(f(s))
 
 
+def test_between_points_follow_the_collocation_polynomials():
+    """The states and inputs at ``between_checks``' points are Hermite-Simpson's own
+    polynomials: exact for a cubic q (quadratic qd), a linear qdd and a quadratic input, on
+    every interval of a phase."""
+    import casadi as ca
+
+    from walkbmi.gait.nlp import _between, between_fractions
+
+    N, T = 3, 0.6
+    h, t = T / N, np.linspace(0, T, 2 * N + 1)
+    rng = np.random.default_rng(4)
+    c = rng.normal(size=(4, 2))  # two coordinates, cubic positions
+    q = lambda s: c[0] + c[1] * s + c[2] * s**2 + c[3] * s**3  # noqa: E731
+    qd = lambda s: c[1] + 2 * c[2] * s + 3 * c[3] * s**2  # noqa: E731
+    qdd = lambda s: 2 * c[2] + 6 * c[3] * s  # noqa: E731
+    u = lambda s: np.array([1.0 - s + 4 * s**2])  # noqa: E731
+    v = {key: ca.DM(np.array([f(s) for s in t]).T)
+         for key, f in (("q", q), ("qd", qd), ("qdd", qdd), ("uv", u))}
+    fr = between_fractions(2)
+    np.testing.assert_allclose(fr, [1 / 6, 1 / 3, 2 / 3, 5 / 6])
+    got = [np.asarray(x) for x in _between(v, h, fr)]
+    s_at = np.concatenate([k * h + f * h + np.zeros(1) for f in fr for k in range(N)])
+    for value, f in zip(got, (q, qd, u)):
+        np.testing.assert_allclose(value, np.array([f(s) for s in s_at]).T, rtol=0,
+                                   atol=1e-12)
+
+
+def _between_extremes(model, sol, per_half=1):
+    """The least admissible force conditions, per phase, at ``between_checks``' points of a
+    solution, with the forces of the constrained dynamics (4) at the collocation polynomials'
+    state and the replayed input (not the NLP's own force variables)."""
+    from walkbmi.gait.nlp import _quadratic_basis, between_fractions
+    from walkbmi.hybrid.domains import walking_domains
+
+    domains = walking_domains(model)
+    out = {}
+    for i in (1, 2, 3):
+        ph = sol.phases[i]
+        t, q, qd, qdd = ph["t"] - ph["t"][0], ph["q"], ph["qd"], ph["qdd"]
+        n_int = (len(t) - 1) // 2
+        h, u = t[-1] / n_int, input_interpolant(t, ph["u"])
+        ts, xs, lams = [], [], []
+        for k in range(n_int):
+            for s in between_fractions(per_half):
+                integral = _quadratic_basis(s)[1]
+                qs = q[2 * k] + h * sum(b * qd[2 * k + j] for j, b in enumerate(integral))
+                qds = qd[2 * k] + h * sum(b * qdd[2 * k + j] for j, b in enumerate(integral))
+                ts.append(t[2 * k] + s * h)
+                xs.append(np.concatenate([qs, qds]))
+                lams.append(domains[i].dynamics(qs, qds, u(ts[-1]))[1])
+        out[i] = check_segment(model, i, 0, np.array(ts), np.array(xs), np.array(lams),
+                               sol.options.nlp_limits(model))[1]
+    return out
+
+
+def test_between_checks_keep_the_conditions_between_the_collocation_points(model):
+    """``between_checks``: the forces of the dynamics between the collocation points keep the
+    NLP's limits there too, where without the checks they break them (coarse collocation:
+    the CoP margin in the flat-foot and toe roll phases)."""
+    import dataclasses
+
+    from walkbmi.gait.nlp import GaitNLP
+
+    opts = GaitOptions(intervals=(2, 4, 2))
+    lim = opts.nlp_limits(model)
+    plain = _between_extremes(model, GaitNLP(model, opts).solve())
+    assert min(plain[i]["cop_margin_m"] for i in (2, 3)) < lim.cop_margin_m - 5e-5
+    checked_sol = GaitNLP(model, dataclasses.replace(opts, between_checks=1)).solve()
+    checked = _between_extremes(model, checked_sol)
+    for i in (1, 2, 3):
+        ext = checked[i]
+        assert ext["min_normal_force_N"] >= lim.normal_force_N - 1e-6
+        assert ext["friction_ratio"] <= lim.friction_ratio + 1e-7
+        if i > 1:  # phase 1 rests on a point (no CoP)
+            assert ext["cop_margin_m"] >= lim.cop_margin_m - 1e-7
+    assert checked_sol.options.between_checks == 1
+
+
 def test_leg_jacobians_are_the_finite_difference_ones(gait, model):
     """The polish's exact leg Jacobians (variational equation, saltation at the guard, impact)
     against central differences of the legs themselves, on the last legs of phases 1 and 3
@@ -325,7 +403,9 @@ def test_margin_reserve_comes_from_the_warm_start_and_grows_by_at_least_the_floo
         gait, model, monkeypatch):
     """make_gait's margin asks: the first solve asks at least the warm start's last extra
     margins (for each margin, the larger of the options' and the neighbour's); a re-solve adds
-    1.5 times a shortfall, and at least MARGIN_STEP_FLOOR of that margin."""
+    1.5 times a shortfall, and at least MARGIN_STEP_FLOOR of that margin, and checks the
+    conditions between the collocation points too (RESOLVE_BETWEEN_CHECKS), on an NLP built
+    for that."""
     import copy
 
     import walkbmi.gait.generate as generate
@@ -340,12 +420,14 @@ def test_margin_reserve_comes_from_the_warm_start_and_grows_by_at_least_the_floo
 
     def fake(model, nlp, opts, progress, log, start=None, only_start=False, max_iter=None):
         asked.append(dict(opts.extra_margins))
+        assert nlp == opts.between_checks  # solved on the NLP built for its options
         made = Gait(gait.phases, gait.inputs, gait.x_start, copy.deepcopy(gait.metadata))
         made.metadata["polish"]["leg_intervals"] = None
         return made
 
     monkeypatch.setattr(generate, "_solve_and_polish", fake)
-    monkeypatch.setattr(generate, "gait_nlp", lambda model, opts, guess=None: None)
+    monkeypatch.setattr(generate, "gait_nlp", lambda model, opts, guess=None:
+                        opts.between_checks)
     monkeypatch.setattr(generate, "margin_shortfall", lambda report, limits: next(shortfalls))
     made = generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=neighbour)
     floor = generate.MARGIN_STEP_FLOOR
@@ -355,6 +437,8 @@ def test_margin_reserve_comes_from_the_warm_start_and_grows_by_at_least_the_floo
                                       "impulse_cop_margin_m": 0.001,
                                       "separation_mps": 2e-5 + floor["separation_mps"]})
     assert [a["extra_margins"] for a in made.metadata["margin_attempts"]] == asked
+    assert [a["between_checks"] for a in made.metadata["margin_attempts"]] == [
+        0, generate.RESOLVE_BETWEEN_CHECKS]
     # a neighbour on another mesh lends nothing
     asked.clear()
     shortfalls = iter([{}])

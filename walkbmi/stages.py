@@ -191,7 +191,9 @@ def gait_summary(gait, path) -> dict:
         ``physically_admissible`` (the ground's own limits kept), ``verification_method``
         (``"one step"`` or ``"legs"``, :func:`walkbmi.gait.verify_exact`), ``polish_legs``,
         ``polish_jacobians`` (formed by the polish; None for a gait made before they were
-        counted), ``margin_attempts`` (NLP solves it took to keep them through the polish).
+        counted), ``margin_attempts`` (NLP solves it took to keep them through the polish),
+        ``between_checks`` (the kept solve's :attr:`GaitOptions.between_checks
+        <walkbmi.gait.GaitOptions>`: 0 but for a margin re-solve).
 
     Examples
     --------
@@ -236,6 +238,7 @@ def gait_summary(gait, path) -> dict:
             "polish_legs": md["polish"].get("legs", 3),
             "margins": v.get("limits"),
             "margin_attempts": len(md.get("margin_attempts", [])),
+            "between_checks": md.get("options", {}).get("between_checks", 0),
             "admissibility_violations": v["violations"],
             "total_seconds": md.get("total_seconds"), "gait_file": str(path)}
 

@@ -112,22 +112,25 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     exact periodic orbit of the hybrid model under the collocation's inputs, dense samples of
     that orbit, and its re-simulation by :func:`verify_exact` against the design margins
     (:meth:`GaitOptions.limits`). The polish moves the forces and impulses by the collocation's
-    discretization error; if a margin is lost, the NLP is solved again (warm-started) with 1.5
-    times the shortfall added to it, and at least :data:`MARGIN_STEP_FLOOR`, up to
-    :data:`MARGIN_ATTEMPTS` solves, with the solver built for the first
-    (:func:`walkbmi.gait.nlp.gait_nlp`: the margins are parameters of the built NLP, and so are
-    the speed and the step bounds). A :class:`Gait` warm start on the same collocation mesh
-    also lends its reserve (:func:`inherited_margins`): the first solve asks, for each margin,
-    at least the extra the warm start's last polished solve asked for, since a neighbouring
-    speed's polish loses about as much. If IPOPT or the polish fails on a first solve with a
+    discretization error, and between the collocation points the exact orbit's forces follow
+    the input the points do not see; if a margin is lost, the NLP is solved again
+    (warm-started) with 1.5 times the shortfall added to it, and at least
+    :data:`MARGIN_STEP_FLOOR`, and with the conditions checked between the points too
+    (:data:`RESOLVE_BETWEEN_CHECKS`), up to :data:`MARGIN_ATTEMPTS` solves. The re-solves share
+    one solver, built for the first of them (:func:`walkbmi.gait.nlp.gait_nlp`: the margins
+    are parameters of the built NLP, and so are the speed and the step bounds). A
+    :class:`Gait` warm start on the same collocation mesh also lends its reserve
+    (:func:`inherited_margins`): the first solve asks, for each margin, at least the extra
+    the warm start's last polished solve asked for, since a neighbouring speed's polish loses
+    about as much. If IPOPT or the polish fails on a first solve with a
     lent reserve, the NLP is solved again with the options' own margins; a margin re-solve is
     polished only as the first solve was, and may take :data:`MARGIN_RESOLVE_MAX_ITER` IPOPT
     iterations; if IPOPT, that polish or the re-simulation fails, the attempts end there. Of
     the solves that polished, the one with the smallest :func:`relative_shortfall` is
     returned, among those that keep the ground's own limits
     (``verification["physically_admissible"]``) if any do. The attempts are recorded in
-    ``metadata["margin_attempts"]`` (each with its ``seconds``; a failed one with its ``error``
-    and no ``shortfall``;
+    ``metadata["margin_attempts"]`` (each with its ``extra_margins``, ``between_checks`` and
+    ``seconds``; a failed one with its ``error`` and no ``shortfall``;
     ``metadata["margin_attempt_kept"]`` is the index of the one returned); a gait that still
     lacks a margin is returned with ``verification["admissible"]`` false and its violations
     listed.
@@ -201,7 +204,8 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
         t_attempt = time.perf_counter()
 
         def record(**entry):  # what this solve asked, what it lacks, and what it cost
-            attempts.append({"extra_margins": dict(opts.extra_margins), **entry,
+            attempts.append({"extra_margins": dict(opts.extra_margins),
+                             "between_checks": opts.between_checks, **entry,
                              "seconds": time.perf_counter() - t_attempt})
 
         try:  # a re-solve is polished only as the first solve was (legs of one interval
@@ -256,7 +260,11 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
         extra = dict(opts.extra_margins)
         for name, short in lost.items():
             extra[name] = extra.get(name, 0.0) + max(1.5 * short, MARGIN_STEP_FLOOR[name])
-        opts = dataclasses.replace(opts, extra_margins=extra)
+        # and the conditions checked between the collocation points too (another NLP, built
+        # once: the later re-solves reuse it)
+        opts = dataclasses.replace(opts, extra_margins=extra, between_checks=max(
+            opts.between_checks, RESOLVE_BETWEEN_CHECKS))
+        nlp = gait_nlp(model, opts, guess=guess)
     _, gait, kept = best
     gait.metadata["margin_attempts"] = attempts
     gait.metadata["margin_attempt_kept"] = kept
@@ -267,6 +275,14 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
 #: the most NLP solves of one gait: the first and the re-solves with the margins the polish
 #: lost added (see :func:`make_gait`)
 MARGIN_ATTEMPTS = 3
+
+#: :attr:`GaitOptions.between_checks <walkbmi.gait.GaitOptions>` of the margin re-solves: the
+#: polish's exact orbit follows the input between the collocation points, and there it broke
+#: the margins the points kept. The human-like 0.5 m/s gait's first solve kept a CoP margin of
+#: 14.4 mm at the points of its toe roll and 9.4 mm between them; a re-solve with 1.5 times that
+#: shortfall reached a friction ratio of 0.76 between points where the points held 0.485 (the
+#: input swings from 150 to -45 N m in the heel roll's first interval).
+RESOLVE_BETWEEN_CHECKS = 1
 
 #: IPOPT iterations a margin re-solve may take (the first solve has the options' ``max_iter``):
 #: a re-solve starts from the first solve's initial guess with a few millimetres more margin.

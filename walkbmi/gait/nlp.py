@@ -24,9 +24,14 @@ same rule on their post-impact supports (normal impulse, friction ratio, CoP ins
 the toe strike); old stance toes lifting at heel strike. Cost: integrated squared torque (plus a
 small acceleration regularization).
 
+Optionally (``between_checks``) the contact and clearance conditions hold at points between the
+collocation points as well, with the dynamics solved there: the exact orbit's forces follow the
+replayed input between the points, where the points alone do not constrain them.
+
 The polish to an exact orbit moves forces and impulses a little (the collocation's
-discretization error); :func:`walkbmi.gait.make_gait` re-solves with the margins it lost added on
-top, so that the polished gait keeps the margins asked for. The margins are parameters of the
+discretization error, and what happens between the points); :func:`walkbmi.gait.make_gait`
+re-solves with the margins it lost added on top, and with ``between_checks``, so that the
+polished gait keeps the margins asked for. The margins are parameters of the
 built problem (:class:`GaitNLP`), so a re-solve reuses the solver.
 """
 from __future__ import annotations
@@ -128,6 +133,14 @@ class GaitOptions:
         IPOPT print level (0: silent).
     regularization : float
         Weight of the squared accelerations added to the integrated squared torques.
+    between_checks : int
+        Points in each half of every collocation interval (between node and midpoint) where
+        the contact and clearance conditions are imposed too, with the dynamics solved there
+        (new ``qdd`` and force variables; the state from the collocation polynomials, the input
+        from the quadratic the polish replays): 0 checks the collocation points only. The
+        exact orbit's forces follow the input between the points, and at 0.5 m/s they broke
+        the margins there: a friction ratio of 0.76 between points held at 0.485, a CoP
+        margin of 9.4 mm between points at 14.4 mm (see :func:`walkbmi.gait.make_gait`).
 
     Examples
     --------
@@ -164,6 +177,7 @@ class GaitOptions:
     tol: float = 1e-8
     print_level: int = 0
     regularization: float = 1e-4
+    between_checks: int = 0
 
     def limits(self, model) -> Limits:
         """The design margins as :class:`walkbmi.hybrid.admissibility.Limits` (without
@@ -329,6 +343,62 @@ def _phase_functions(model, domain, ID, opts: GaitOptions):
             ca.Function(f"cost{domain.index}", args, [cost], names, ["c"]))
 
 
+def between_fractions(per_half: int) -> np.ndarray:
+    """Where :attr:`GaitOptions.between_checks` puts its points: fractions of a collocation
+    interval, ``per_half`` evenly inside each half (node to midpoint, midpoint to node).
+
+    Parameters
+    ----------
+    per_half : int
+        Points in each half.
+
+    Returns
+    -------
+    ndarray, shape (2 per_half,)
+
+    Examples
+    --------
+    >>> from walkbmi.gait.nlp import between_fractions
+    >>> between_fractions(1)
+    array([0.25, 0.75])
+    """
+    inner = np.arange(1, per_half + 1) / (2 * (per_half + 1))
+    return np.concatenate([inner, 0.5 + inner])
+
+
+def _quadratic_basis(s):
+    """The quadratics through node, midpoint and node (s = 0, 1/2, 1) at ``s``, and their
+    integrals from 0: the Hermite-Simpson interpolants of the input and the accelerations, and
+    of the velocities and positions they integrate to."""
+    L = (2 * s**2 - 3 * s + 1, 4 * s - 4 * s**2, 2 * s**2 - s)
+    I = (2 * s**3 / 3 - 3 * s**2 / 2 + s, 2 * s**2 - 4 * s**3 / 3, 2 * s**3 / 3 - s**2 / 2)
+    return L, I
+
+
+def _between(v, h, fractions):
+    """``q, qd, uv`` at ``fractions`` of every interval of a phase's variables ``v`` (columns:
+    the intervals at the first fraction, then at the next, ...)."""
+    def at(X, s, basis):
+        Xn = X[:, 0::2]
+        return basis[0] * Xn[:, :-1] + basis[1] * X[:, 1::2] + basis[2] * Xn[:, 1:]
+
+    cols = {"q": [], "qd": [], "uv": []}
+    for s in fractions:
+        L, I = _quadratic_basis(s)
+        cols["q"].append(v["q"][:, 0::2][:, :-1] + h * at(v["qd"], s, I))
+        cols["qd"].append(v["qd"][:, 0::2][:, :-1] + h * at(v["qdd"], s, I))
+        cols["uv"].append(at(v["uv"], s, L))
+    return [ca.horzcat(*cols[key]) for key in ("q", "qd", "uv")]
+
+
+def _between_values(points, fractions):
+    """The quadratics through node, midpoint, node of ``points`` (P x d) at ``fractions``, as
+    (d x intervals * fractions) in :func:`_between`'s column order."""
+    points = np.asarray(points)
+    return np.hstack([sum(b * points[j::2][:(len(points) - 1) // 2].T
+                          for j, b in enumerate(_quadratic_basis(s)[0])) for s in fractions])
+
+
 def _bounds(opts: GaitOptions):
     lo, hi = np.full(N_Q, -np.inf), np.full(N_Q, np.inf)
     for name, (a, b) in opts.joint_limits.items():
@@ -461,6 +531,22 @@ class GaitNLP:
             con(f"dynamics {i}", res.map(P)(*args) == 0)
             con(f"contact/clearance {i}",
                 ca.vec(ineq.map(P)(*args, ca.repmat(margins[:3], 1, P))) >= 0)
+            if opts.between_checks:
+                fr = between_fractions(opts.between_checks)
+                E = N * len(fr)
+                # the points' own variables, tied to the polynomials by linear constraints:
+                # the nonlinear conditions then see one point each, and the Lagrangian's
+                # Hessian stays as sparse as at the collocation points (with the polynomials
+                # inside them, IPOPT's setup took 5 times as long)
+                bv = {key: opti.variable(n, E) for key, n in
+                      (("q", N_Q), ("qd", N_Q), ("uv", N_U), ("qdd", N_Q), ("lv", k))}
+                for key, poly in zip(("q", "qd", "uv"), _between(v, h, fr)):
+                    con(f"collocation {i} between points", bv[key] == poly)
+                v["between"] = bv
+                bargs = [bv[key] for key in ("q", "qd", "qdd", "uv", "lv")]
+                con(f"dynamics {i} between points", res.map(E)(*bargs) == 0)
+                con(f"contact/clearance {i} between points",
+                    ca.vec(ineq.map(E)(*bargs, ca.repmat(margins[:3], 1, E))) >= 0)
             for j in range(N_Q):
                 if np.isfinite(lo[j]):
                     opti.subject_to(opti.bounded(lo[j], v["q"][j, :], hi[j]))
@@ -625,6 +711,12 @@ class GaitNLP:
             opti.set_initial(V[i]["uv"], _resample(gi["u"], nodes[i]).T / U_SCALE)
             opti.set_initial(V[i]["lv"], _resample(gi["lam"], nodes[i]).T / Mg)
             opti.set_initial(V[i]["T"], durations[i - 1])
+            if "between" in V[i]:  # the quadratics through the guess's points
+                fr = between_fractions(opts.between_checks)
+                for key, gkey, scale in (("q", "q", 1.0), ("qd", "qd", 1.0), ("qdd", "qdd", 1.0),
+                                         ("uv", "u", U_SCALE), ("lv", "lam", Mg)):
+                    opti.set_initial(V[i]["between"][key], _between_values(
+                        _resample(gi[gkey], nodes[i]), fr) / scale)
         opti.set_initial(self._qdp, g[1]["qd"][0] @ np.asarray(self._S))
         opti.set_value(self._speed, opts.speed)
         opti.set_value(self._step_bounds, list(opts.step_length_bounds))
