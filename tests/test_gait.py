@@ -403,9 +403,9 @@ def test_margin_reserve_comes_from_the_warm_start_and_grows_by_at_least_the_floo
         gait, model, monkeypatch):
     """make_gait's margin asks: the first solve asks at least the warm start's last extra
     margins (for each margin, the larger of the options' and the neighbour's); a re-solve adds
-    1.5 times a shortfall, and at least MARGIN_STEP_FLOOR of that margin, and checks the
-    conditions between the collocation points too (RESOLVE_BETWEEN_CHECKS), on an NLP built
-    for that."""
+    1.5 times a shortfall, and at least MARGIN_STEP_FLOOR of that margin, and, after a force
+    margin inside a phase was lost, checks the conditions between the collocation points too
+    (RESOLVE_BETWEEN_CHECKS), on an NLP built for that."""
     import copy
 
     import walkbmi.gait.generate as generate
@@ -445,6 +445,11 @@ def test_margin_reserve_comes_from_the_warm_start_and_grows_by_at_least_the_floo
     generate.make_gait(model, GaitOptions(intervals=(9, 10, 6)), log=lambda line: None,
                        guess=neighbour)
     assert asked == [GaitOptions().extra_margins]
+    # only a force margin inside a phase asks for the points between
+    shortfalls = iter([{"separation_mps": 1e-5, "impulse_cop_margin_m": 1e-3}, {}])
+    made = generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=neighbour)
+    assert [a["between_checks"] for a in made.metadata["margin_attempts"]] == [0, 0]
+    assert set(generate.PHASE_MARGINS) <= set(floor)
     # every margin a shortfall can name has a floor
     assert set(floor) >= {"normal_force_N", "friction_ratio", "cop_margin_m",
                           "impulse_friction_ratio", "impulse_cop_margin_m", "separation_mps"}

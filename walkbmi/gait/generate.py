@@ -115,16 +115,17 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     discretization error, and between the collocation points the exact orbit's forces follow
     the input the points do not see; if a margin is lost, the NLP is solved again
     (warm-started) with 1.5 times the shortfall added to it, and at least
-    :data:`MARGIN_STEP_FLOOR`, and with the conditions checked between the points too
-    (:data:`RESOLVE_BETWEEN_CHECKS`), up to :data:`MARGIN_ATTEMPTS` solves. The re-solves share
-    one solver, built for the first of them (:func:`walkbmi.gait.nlp.gait_nlp`: the margins
-    are parameters of the built NLP, and so are the speed and the step bounds). A
-    :class:`Gait` warm start on the same collocation mesh also lends its reserve
-    (:func:`inherited_margins`): the first solve asks, for each margin, at least the extra
-    the warm start's last polished solve asked for, since a neighbouring speed's polish loses
-    about as much. If IPOPT or the polish fails on a first solve with a
-    lent reserve, the NLP is solved again with the options' own margins; a margin re-solve is
-    polished only as the first solve was, and may take :data:`MARGIN_RESOLVE_MAX_ITER` IPOPT
+    :data:`MARGIN_STEP_FLOOR`, and, once a margin of the forces inside a phase was lost
+    (:data:`PHASE_MARGINS`), with the conditions checked between the points too
+    (:data:`RESOLVE_BETWEEN_CHECKS`), up to :data:`MARGIN_ATTEMPTS` solves. The solves share the
+    solver built for the first (:func:`walkbmi.gait.nlp.gait_nlp`: the margins are parameters
+    of the built NLP, and so are the speed and the step bounds), those with the points between
+    one built for them. A :class:`Gait` warm start on the same collocation mesh also lends its
+    reserve (:func:`inherited_margins`): the first solve asks, for each margin, at least the
+    extra the warm start's last polished solve asked for, since a neighbouring speed's polish
+    loses about as much. If IPOPT or the polish fails on a first solve with a lent reserve,
+    the NLP is solved again with the options' own margins; a margin re-solve is polished only
+    as the first solve was, and may take :data:`MARGIN_RESOLVE_MAX_ITER` IPOPT
     iterations; if IPOPT, that polish or the re-simulation fails, the attempts end there. Of
     the solves that polished, the one with the smallest :func:`relative_shortfall` is
     returned, among those that keep the ground's own limits
@@ -260,10 +261,12 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
         extra = dict(opts.extra_margins)
         for name, short in lost.items():
             extra[name] = extra.get(name, 0.0) + max(1.5 * short, MARGIN_STEP_FLOOR[name])
-        # and the conditions checked between the collocation points too (another NLP, built
-        # once: the later re-solves reuse it)
-        opts = dataclasses.replace(opts, extra_margins=extra, between_checks=max(
-            opts.between_checks, RESOLVE_BETWEEN_CHECKS))
+        # and, once a force margin inside a phase was lost, the conditions checked between the
+        # collocation points too (another NLP, built once: the later re-solves reuse it)
+        between = opts.between_checks
+        if set(lost) & set(PHASE_MARGINS):
+            between = max(between, RESOLVE_BETWEEN_CHECKS)
+        opts = dataclasses.replace(opts, extra_margins=extra, between_checks=between)
         nlp = gait_nlp(model, opts, guess=guess)
     _, gait, kept = best
     gait.metadata["margin_attempts"] = attempts
@@ -283,6 +286,13 @@ MARGIN_ATTEMPTS = 3
 #: shortfall reached a friction ratio of 0.76 between points where the points held 0.485 (the
 #: input swings from 150 to -45 N m in the heel roll's first interval).
 RESOLVE_BETWEEN_CHECKS = 1
+
+#: the margins of the forces inside a phase, which a re-solve checks between the collocation
+#: points once one of them was lost (the impulses' and the release's are taken at the impacts:
+#: the human-like 0.8 m/s gait lacked 1.2e-5 m/s of the released toes' separation speed, and
+#: its re-solve with the points between, from the built-in guess, did not converge in
+#: :data:`MARGIN_RESOLVE_MAX_ITER` iterations)
+PHASE_MARGINS = ("normal_force_N", "friction_ratio", "cop_margin_m")
 
 #: IPOPT iterations a margin re-solve may take (the first solve has the options' ``max_iter``):
 #: a re-solve starts from the first solve's initial guess with a few millimetres more margin.
