@@ -149,9 +149,10 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     guess : Gait or GaitSolution, optional
         Warm start, e.g. the gait of a nearby speed (:func:`walkbmi.gait.guess.guess_from_gait`
         makes a :class:`Gait` one); the built-in kinematic guess otherwise. Every solve,
-        the margin re-solves included, starts from it; a :class:`Gait`'s polish on shooting
-        legs (``metadata["polish"]["leg_intervals"]``) is tried first, and its margin reserve
-        is the first solve's (above).
+        the margin re-solves included, starts from it, but those with the points between,
+        which start from the exact orbit polished before the first of them; a
+        :class:`Gait`'s polish on shooting legs (``metadata["polish"]["leg_intervals"]``) is
+        tried first, and its margin reserve is the first solve's (above).
 
     Returns
     -------
@@ -266,6 +267,13 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
         between = opts.between_checks
         if set(lost) & set(PHASE_MARGINS):
             between = max(between, RESOLVE_BETWEEN_CHECKS)
+        if between > opts.between_checks:
+            # from the exact orbit just polished: from the initial guess, the human-like 0.9 m/s
+            # gait's re-solve with the points between ran out of its 400 iterations (307 s);
+            # from its polished orbit it converged in 67
+            from walkbmi.gait.guess import guess_from_gait
+
+            guess = guess_from_gait(gait)
         opts = dataclasses.replace(opts, extra_margins=extra, between_checks=between)
         nlp = gait_nlp(model, opts, guess=guess)
     _, gait, kept = best
