@@ -2,7 +2,8 @@
 
 Run with ``python bench/bench_gait_nlp.py`` (about 6 minutes on 2 cores). On the human-like
 library's warm-started solves (each speed from a neighbour's packaged gait, as the library's
-continuation makes them; 0.7 m/s from 0.6 m/s runs the chain backwards):
+continuation makes them; 0.6 m/s from 0.7 m/s, 0.7 m/s from 0.6 m/s before e2a73ee packaged
+0.7 instead of 0.6):
 
 * **ordering**: IPOPT with MUMPS's automatic ordering (``mumps_pivot_order`` 7, before) and with
   the approximate minimum fill ordering (2, :data:`walkbmi.gait.nlp.IPOPT_LINEAR_SOLVER`):
@@ -25,7 +26,7 @@ import time
 import numpy as np
 
 #: (speed, the packaged human-like gait it starts from)
-CASES = ((0.7, 0.6), (0.9, 0.8), (1.0, 0.8))
+CASES = ((0.6, 0.7), (0.9, 0.8), (1.0, 0.8))
 #: the margins of the re-solve (what a polish typically lost on the human-like gaits, with the
 #: 50 % reserve make_gait adds)
 EXTRA = {"cop_margin_m": 0.006, "impulse_friction_ratio": 0.003, "separation_mps": 3e-5}

@@ -2,17 +2,16 @@
 
 Run with ``python bench/bench_orbit.py`` (about 3 minutes on 2 cores, warm compile cache). On the
 packaged plain 0.8 m/s gait (``walkbmi design``'s orbit stage, outputs' time constant 0.2 s) and
-the packaged human-like 0.6 m/s gait (the library's, 0.05 s) it builds the invariant orbit
-(:func:`walkbmi.poincare.orbit.build_orbit`, two rounds of Newton on the closed-loop Poincare map
-with the exact Jacobian, as the orbit stage does) twice, side by side: with the Jacobian formed
-at every Newton step (Newton's method, before) and kept while the residual is below tolerance
-or falls tenfold a step (the chord method, now, :func:`walkbmi.poincare.orbit.fixed_point`). It
-reports the seconds, their ratio (now / before), the Jacobians formed, the map's evaluations,
-the fixed point's residual, its invariance error at one random xi near xi0
-(:func:`walkbmi.poincare.orbit.invariance_error`) and how far apart the two x* are. Below the
-tolerance both walk on the integrator's noise (1e-8), so the two runs end at different points
-of it. The last line of stdout is one JSON object with every number.
-"""
+the packaged human-like 0.7 m/s gait (the library's, 0.05 s; the 0.6 m/s one before e2a73ee) it
+builds the invariant orbit (:func:`walkbmi.poincare.orbit.build_orbit`, two rounds of Newton on the
+closed-loop Poincare map with the exact Jacobian, as the orbit stage does) twice, side by side: with
+the Jacobian formed at every Newton step (Newton's method, before) and kept while the residual is
+below tolerance or falls tenfold a step (the chord method, now,
+:func:`walkbmi.poincare.orbit.fixed_point`). It reports the seconds, their ratio (now / before), the
+Jacobians formed, the map's evaluations, the fixed point's residual, its invariance error at one
+random xi near xi0 (:func:`walkbmi.poincare.orbit.invariance_error`) and how far apart the two x*
+are. Below the tolerance both walk on the integrator's noise (1e-8), so the two runs end at
+different points of it. The last line of stdout is one JSON object with every number."""
 from __future__ import annotations
 
 import functools
@@ -62,7 +61,7 @@ def main() -> list:
 
     model = BipedModel()
     cases = [("plain 0.8 m/s", load_gait(default_gait_path(), model), 0.2),
-             ("human-like 0.6 m/s", load_gait(example_paths(0.6, human_like=True)["gait"],
+             ("human-like 0.7 m/s", load_gait(example_paths(0.7, human_like=True)["gait"],
                                                model), HUMAN_LIKE_EPS)]
     build(cases[0][1], model, cases[0][2], True)  # compiles (or loads) the closed loop first
     rows = []

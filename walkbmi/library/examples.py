@@ -36,7 +36,7 @@ def example_speeds(human_like: bool = False) -> tuple:
     --------
     >>> from walkbmi.library.examples import example_speeds
     >>> 0.8 in example_speeds(), example_speeds(human_like=True)
-    (True, (0.6, 0.8))
+    (True, (0.7, 0.8))
     """
     prefix = _prefix(human_like)
     return tuple(sorted(float(p.name[len(prefix):]) for p in _data().glob(f"{prefix}*")
