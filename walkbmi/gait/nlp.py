@@ -537,7 +537,8 @@ class GaitNLP:
                 # the points' own variables, tied to the polynomials by linear constraints:
                 # the nonlinear conditions then see one point each, and the Lagrangian's
                 # Hessian stays as sparse as at the collocation points (with the polynomials
-                # inside them, IPOPT's setup took 5 times as long)
+                # inside them a coarse-mesh solve took 29.9 s, against 13.9 s; 5.6 s without
+                # the points between)
                 bv = {key: opti.variable(n, E) for key, n in
                       (("q", N_Q), ("qd", N_Q), ("uv", N_U), ("qdd", N_Q), ("lv", k))}
                 for key, poly in zip(("q", "qd", "uv"), _between(v, h, fr)):
