@@ -10,6 +10,7 @@ from walkbmi.jsonable import jsonable
 
 from walkbmi.coordinates import N_Q
 from walkbmi.gait.gaitfile import FORMAT, Gait
+from walkbmi.gait.guess import guess_from_gait
 from walkbmi.gait.nlp import GaitOptions, GaitSolveError, gait_nlp
 from walkbmi.gait.polish import (PolishError, guard_time, leg_flows, nlp_inputs, phase_flow,
                                  polish_periodic, segment_cuts)
@@ -192,8 +193,6 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     start = None
     own = opts
     if isinstance(guess, Gait):
-        from walkbmi.gait.guess import guess_from_gait
-
         start = (guess.metadata.get("polish") or {}).get("leg_intervals")
         opts = dataclasses.replace(opts, extra_margins=inherited_margins(opts, guess))
         guess = guess_from_gait(guess)
@@ -271,8 +270,6 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
             # from the exact orbit just polished: from the initial guess, the human-like 0.9 m/s
             # gait's re-solve with the points between ran out of its 400 iterations (307 s);
             # from its polished orbit it converged in 67
-            from walkbmi.gait.guess import guess_from_gait
-
             guess = guess_from_gait(gait)
         opts = dataclasses.replace(opts, extra_margins=extra, between_checks=between)
         nlp = gait_nlp(model, opts, guess=guess)

@@ -375,28 +375,31 @@ def _quadratic_basis(s):
     return L, I
 
 
+def _combine(X, basis):
+    """``basis`` (of :func:`_quadratic_basis`) applied to the columns node, midpoint, node of
+    every interval of ``X`` (d x 2N+1, CasADi or numpy): d x N. Slices without a negative
+    stop, which CasADi reads otherwise than numpy."""
+    Xn = X[:, 0::2]
+    return basis[0] * Xn[:, :-1] + basis[1] * X[:, 1::2] + basis[2] * Xn[:, 1:]
+
+
 def _between(v, h, fractions):
     """``q, qd, uv`` at ``fractions`` of every interval of a phase's variables ``v`` (columns:
     the intervals at the first fraction, then at the next, ...)."""
-    def at(X, s, basis):
-        Xn = X[:, 0::2]
-        return basis[0] * Xn[:, :-1] + basis[1] * X[:, 1::2] + basis[2] * Xn[:, 1:]
-
     cols = {"q": [], "qd": [], "uv": []}
     for s in fractions:
         L, I = _quadratic_basis(s)
-        cols["q"].append(v["q"][:, 0::2][:, :-1] + h * at(v["qd"], s, I))
-        cols["qd"].append(v["qd"][:, 0::2][:, :-1] + h * at(v["qdd"], s, I))
-        cols["uv"].append(at(v["uv"], s, L))
+        cols["q"].append(v["q"][:, 0::2][:, :-1] + h * _combine(v["qd"], I))
+        cols["qd"].append(v["qd"][:, 0::2][:, :-1] + h * _combine(v["qdd"], I))
+        cols["uv"].append(_combine(v["uv"], L))
     return [ca.horzcat(*cols[key]) for key in ("q", "qd", "uv")]
 
 
 def _between_values(points, fractions):
     """The quadratics through node, midpoint, node of ``points`` (P x d) at ``fractions``, as
     (d x intervals * fractions) in :func:`_between`'s column order."""
-    points = np.asarray(points)
-    return np.hstack([sum(b * points[j::2][:(len(points) - 1) // 2].T
-                          for j, b in enumerate(_quadratic_basis(s)[0])) for s in fractions])
+    X = np.asarray(points).T
+    return np.hstack([_combine(X, _quadratic_basis(s)[0]) for s in fractions])
 
 
 def _bounds(opts: GaitOptions):
