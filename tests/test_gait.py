@@ -58,6 +58,31 @@ def test_default_gait_margins_are_independent_of_the_check(gait, model):
         assert ext["min_normal_force_N"] >= lim.normal_force_N
 
 
+def test_verification_names_the_phases_that_break_a_margin(gait, model):
+    """``violation_phases``: with the CoP margin and the friction ratio asked halfway between
+    two phases' extremes on the gait file's samples (check_segment), the re-simulation names
+    exactly the phases below them (make_gait's re-solves check between the points there)."""
+    import dataclasses
+
+    lim = gait_options(gait).limits(model)
+    ext = {}
+    for i in (1, 2, 3):
+        ph = gait.phases[i]
+        ext[i] = check_segment(model, i, 0, ph["t"], np.hstack([ph["q"], ph["qd"]]), ph["lam"],
+                               lim)[1]
+    cop = sorted(ext[i]["cop_margin_m"] for i in (2, 3))
+    fr = sorted(ext[i]["friction_ratio"] for i in (1, 2, 3))
+    tight = dataclasses.replace(lim, cop_margin_m=float(np.mean(cop)),
+                                friction_ratio=float(np.mean(fr[:2])))
+    named = verify_exact(model, gait, limits=tight)["violation_phases"]
+    assert named["cop_margin_m"] == [i for i in (2, 3)
+                                     if ext[i]["cop_margin_m"] < tight.cop_margin_m]
+    assert named["friction_ratio"] == sorted(i for i in (1, 2, 3)
+                                             if ext[i]["friction_ratio"] > tight.friction_ratio)
+    assert len(named["cop_margin_m"]) == 1 and len(named["friction_ratio"]) == 2
+    assert verify_exact(model, gait)["violation_phases"] == {}
+
+
 def test_default_gait_walks_at_the_requested_speed(gait, model):
     md = gait.metadata
     assert md["speed_mps"] == 0.8
@@ -133,6 +158,32 @@ def test_built_nlp_resolved_at_other_margins_and_speed_matches_a_fresh_build(mod
     with pytest.raises(ValueError, match="need another NLP"):
         nlp.set_problem(dataclasses.replace(opts, clearance=0.05))
     assert gait_nlp(model, dataclasses.replace(opts, clearance=0.05)) is not nlp
+
+
+def test_a_thread_keeps_its_plain_and_its_between_points_nlp(model):
+    """A library speed's margin re-solve with the points between and its neighbour's first
+    solve alternate two structures: both stay built, the least recently used goes first when a
+    third comes, and release frees them all (coarse collocation: seconds)."""
+    import dataclasses
+
+    from walkbmi.gait.nlp import KEPT_NLPS, gait_nlp, release_gait_nlp
+
+    assert KEPT_NLPS == 2
+    release_gait_nlp()
+    plain = GaitOptions(intervals=(2, 4, 2))
+    between = dataclasses.replace(plain, between_checks=1)
+    other = dataclasses.replace(plain, clearance=0.05)
+    a, b = gait_nlp(model, plain), gait_nlp(model, between)
+    assert a is not b
+    assert gait_nlp(model, dataclasses.replace(plain, speed=0.85)) is a
+    assert a.opts.speed == 0.85
+    assert gait_nlp(model, between) is b
+    c = gait_nlp(model, other)  # a was used least recently: dropped
+    assert gait_nlp(model, between) is b and gait_nlp(model, other) is c
+    assert gait_nlp(model, plain) is not a
+    release_gait_nlp()
+    assert gait_nlp(model, other) is not c
+    release_gait_nlp()
 
 
 def test_toe_strike_impulse_floor_binds_in_the_nlp(model):
@@ -405,7 +456,8 @@ def test_margin_reserve_comes_from_the_warm_start_and_grows_by_at_least_the_floo
     margins (for each margin, the larger of the options' and the neighbour's); a re-solve adds
     1.5 times a shortfall, and at least MARGIN_STEP_FLOOR of that margin, and, after a force
     margin inside a phase was lost, checks the conditions between the collocation points too
-    (RESOLVE_BETWEEN_CHECKS), on an NLP built for that."""
+    (RESOLVE_BETWEEN_CHECKS), in the phases the verification names (all when it names none),
+    on an NLP built for that."""
     import copy
 
     import walkbmi.gait.generate as generate
@@ -417,12 +469,15 @@ def test_margin_reserve_comes_from_the_warm_start_and_grows_by_at_least_the_floo
         {"extra_margins": {"cop_margin_m": 0.001}, "shortfall": {"cop_margin_m": 0.004}},
         {"extra_margins": {"cop_margin_m": 0.007, "separation_mps": 2e-5}, "shortfall": {}}]
     asked, shortfalls = [], iter([{"separation_mps": 1e-5, "cop_margin_m": 0.002}, {}])
+    named = {}  # the verification's violation_phases (none: the packaged gait keeps them all)
 
     def fake(model, nlp, opts, progress, log, start=None, only_start=False, max_iter=None):
         asked.append(dict(opts.extra_margins))
         assert nlp == opts.between_checks  # solved on the NLP built for its options
         made = Gait(gait.phases, gait.inputs, gait.x_start, copy.deepcopy(gait.metadata))
         made.metadata["polish"]["leg_intervals"] = None
+        if named:
+            made.metadata["verification"]["violation_phases"] = dict(named)
         return made
 
     monkeypatch.setattr(generate, "_solve_and_polish", fake)
@@ -437,8 +492,17 @@ def test_margin_reserve_comes_from_the_warm_start_and_grows_by_at_least_the_floo
                                       "impulse_cop_margin_m": 0.001,
                                       "separation_mps": 2e-5 + floor["separation_mps"]})
     assert [a["extra_margins"] for a in made.metadata["margin_attempts"]] == asked
+    on = generate.RESOLVE_BETWEEN_CHECKS
     assert [a["between_checks"] for a in made.metadata["margin_attempts"]] == [
-        0, generate.RESOLVE_BETWEEN_CHECKS]
+        [0, 0, 0], [on, on, on]]  # the report named no phase: all of them
+    # the toe roll's CoP and the heel roll's friction: the points between in those phases only
+    named.update(cop_margin_m=[3], friction_ratio=[1], min_normal_force_N=[2])
+    asked.clear()
+    shortfalls = iter([{"cop_margin_m": 0.002, "friction_ratio": 0.01}, {}])
+    made = generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=neighbour)
+    assert [a["between_checks"] for a in made.metadata["margin_attempts"]] == [
+        [0, 0, 0], [on, 0, on]]
+    named.clear()
     # a neighbour on another mesh lends nothing
     asked.clear()
     shortfalls = iter([{}])
@@ -448,7 +512,7 @@ def test_margin_reserve_comes_from_the_warm_start_and_grows_by_at_least_the_floo
     # only a force margin inside a phase asks for the points between
     shortfalls = iter([{"separation_mps": 1e-5, "impulse_cop_margin_m": 1e-3}, {}])
     made = generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=neighbour)
-    assert [a["between_checks"] for a in made.metadata["margin_attempts"]] == [0, 0]
+    assert [a["between_checks"] for a in made.metadata["margin_attempts"]] == [[0, 0, 0]] * 2
     assert set(generate.PHASE_MARGINS) <= set(floor)
     # every margin a shortfall can name has a floor
     assert set(floor) >= {"normal_force_N", "friction_ratio", "cop_margin_m",

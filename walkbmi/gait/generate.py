@@ -15,7 +15,7 @@ from walkbmi.gait.nlp import GaitOptions, GaitSolveError, gait_nlp
 from walkbmi.gait.polish import (PolishError, guard_time, leg_flows, nlp_inputs, phase_flow,
                                  polish_periodic, segment_cuts)
 from walkbmi.gait.verify import verify_gait
-from walkbmi.hybrid.admissibility import Limits, check_segment
+from walkbmi.hybrid.admissibility import Limits, Violation, check_segment
 from walkbmi.hybrid.impulses import impulsive_wrench
 from walkbmi.hybrid.simulator import HybridModel
 
@@ -117,9 +117,9 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     the input the points do not see; if a margin is lost, the NLP is solved again
     (warm-started) with 1.5 times the shortfall added to it, and at least
     :data:`MARGIN_STEP_FLOOR`, and, once a margin of the forces inside a phase was lost
-    (:data:`PHASE_MARGINS`), with the conditions checked between the points too
-    (:data:`RESOLVE_BETWEEN_CHECKS`), up to :data:`MARGIN_ATTEMPTS` solves. The solves share the
-    solver built for the first (:func:`walkbmi.gait.nlp.gait_nlp`: the margins are parameters
+    (:data:`PHASE_MARGINS`), with the conditions checked between the points too, in the phases
+    that lost it (:func:`resolve_between_checks`), up to :data:`MARGIN_ATTEMPTS` solves. The
+    solves share the solver built for the first (:func:`walkbmi.gait.nlp.gait_nlp`: the margins are parameters
     of the built NLP, and so are the speed and the step bounds), those with the points between
     one built for them. A :class:`Gait` warm start on the same collocation mesh also lends its
     reserve (:func:`inherited_margins`): the first solve asks, for each margin, at least the
@@ -131,7 +131,8 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     the solves that polished, the one with the smallest :func:`relative_shortfall` is
     returned, among those that keep the ground's own limits
     (``verification["physically_admissible"]``) if any do. The attempts are recorded in
-    ``metadata["margin_attempts"]`` (each with its ``extra_margins``, ``between_checks`` and
+    ``metadata["margin_attempts"]`` (each with its ``extra_margins``, ``between_checks`` per
+    phase and
     ``seconds``; a failed one with its ``error`` and no ``shortfall``;
     ``metadata["margin_attempt_kept"]`` is the index of the one returned); a gait that still
     lacks a margin is returned with ``verification["admissible"]`` false and its violations
@@ -206,7 +207,7 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
 
         def record(**entry):  # what this solve asked, what it lacks, and what it cost
             attempts.append({"extra_margins": dict(opts.extra_margins),
-                             "between_checks": opts.between_checks, **entry,
+                             "between_checks": list(opts.between_per_phase()), **entry,
                              "seconds": time.perf_counter() - t_attempt})
 
         try:  # a re-solve is polished only as the first solve was (legs of one interval
@@ -262,11 +263,10 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
         for name, short in lost.items():
             extra[name] = extra.get(name, 0.0) + max(1.5 * short, MARGIN_STEP_FLOOR[name])
         # and, once a force margin inside a phase was lost, the conditions checked between the
-        # collocation points too (another NLP, built once: the later re-solves reuse it)
-        between = opts.between_checks
-        if set(lost) & set(PHASE_MARGINS):
-            between = max(between, RESOLVE_BETWEEN_CHECKS)
-        if between > opts.between_checks:
+        # collocation points too, in the phases that lost it (another NLP, built once: the
+        # later re-solves reuse it)
+        between = resolve_between_checks(opts, v, lost)
+        if between != opts.between_per_phase():
             # from the exact orbit just polished: from the initial guess, the human-like 0.9 m/s
             # gait's re-solve with the points between ran out of its 400 iterations (307 s);
             # from its polished orbit it converged in 67
@@ -292,6 +292,16 @@ MARGIN_ATTEMPTS = 3
 #: input swings from 150 to -45 N m in the heel roll's first interval).
 RESOLVE_BETWEEN_CHECKS = 1
 
+#: a phase margin (:data:`PHASE_MARGINS`) -> the quantity that :func:`check_segment
+#: <walkbmi.hybrid.admissibility.check_segment>` names when a phase's forces break it
+PHASE_MARGIN_QUANTITY = {"normal_force_N": "min_normal_force_N",
+                         "friction_ratio": "friction_ratio", "cop_margin_m": "cop_margin_m"}
+
+#: the quantities of a phase's samples whose violations the verification reports by phase
+#: (``verification["violation_phases"]``)
+SEGMENT_QUANTITIES = (*PHASE_MARGIN_QUANTITY.values(), "swing_clearance_m",
+                      "stance_heel_clearance_m")
+
 #: the margins of the forces inside a phase, which a re-solve checks between the collocation
 #: points once one of them was lost (the impulses' and the release's are taken at the impacts:
 #: the human-like 0.8 m/s gait lacked 1.2e-5 m/s of the released toes' separation speed, and
@@ -314,6 +324,55 @@ MARGIN_RESOLVE_MAX_ITER = 400
 MARGIN_STEP_FLOOR = {"normal_force_N": 3.0, "friction_ratio": 0.015, "cop_margin_m": 0.0005,
                      "impulse_friction_ratio": 0.015, "impulse_cop_margin_m": 0.0005,
                      "separation_mps": 0.0006}
+
+
+def resolve_between_checks(opts: GaitOptions, report: dict, lost: dict) -> tuple:
+    """The per-phase :attr:`GaitOptions.between_checks` of the re-solve after a polish that
+    lost ``lost`` (:func:`margin_shortfall`): at least :data:`RESOLVE_BETWEEN_CHECKS` in every
+    phase whose forces broke a lost :data:`PHASE_MARGINS` margin (``report["violation_phases"]``;
+    every phase if the report does not say which), the solve's own elsewhere.
+
+    In the phases that lost nothing the points between are left out: the human-like 0.7 m/s
+    gait lost 6.3 mm of CoP margin in its toe roll only, and its re-solve with the points
+    between in every phase took 316 IPOPT iterations (222-267 s, the polish included), against
+    85 (69 s) with them in the toe roll only; at 0.6 m/s, 191 (155 s) against 37 (46 s). Both
+    kept every margin.
+
+    Parameters
+    ----------
+    opts : GaitOptions
+        The options of the solve that was polished.
+    report : dict
+        Its verification (:func:`verify_exact`).
+    lost : dict
+        What it lacks of each margin.
+
+    Returns
+    -------
+    tuple of 3 int
+
+    Examples
+    --------
+    >>> from walkbmi.gait import GaitOptions
+    >>> from walkbmi.gait.generate import resolve_between_checks
+    >>> report = {"violation_phases": {"cop_margin_m": [3]}}
+    >>> resolve_between_checks(GaitOptions(), report, {"cop_margin_m": 0.006})
+    (0, 0, 1)
+    >>> resolve_between_checks(GaitOptions(), report, {"separation_mps": 1e-4})  # at an impact
+    (0, 0, 0)
+    >>> resolve_between_checks(GaitOptions(between_checks=(1, 0, 0)), {},
+    ...                        {"friction_ratio": 0.01})  # phases unknown: all of them
+    (1, 1, 1)
+    """
+    per = list(opts.between_per_phase())
+    named = report.get("violation_phases", None)
+    phases = set()
+    for name in set(lost) & set(PHASE_MARGINS):
+        found = None if named is None else named.get(PHASE_MARGIN_QUANTITY[name])
+        phases |= set(found) if found else {1, 2, 3}
+    for i in phases:
+        per[i - 1] = max(per[i - 1], RESOLVE_BETWEEN_CHECKS)
+    return tuple(per)
 
 
 def relative_shortfall(lost: dict, limits) -> float:
@@ -614,8 +673,13 @@ def _report(method, status, reason, violations, physical_violations, limits, imp
             extremes) -> dict:
     """The verification's admissibility figures (the keys of :func:`verify_exact`)."""
     completed = status == "completed"
+    phases: dict = {}  # quantity -> the phases whose forces or clearances broke it
+    for v in violations:
+        if isinstance(v, Violation) and v.quantity in SEGMENT_QUANTITIES:
+            phases.setdefault(v.quantity, set()).add(int(v.phase))
     return {"method": method, "status": status, "reason": reason,
             "violations": [str(v) for v in violations],
+            "violation_phases": {k: sorted(ph) for k, ph in sorted(phases.items())},
             "admissible": completed and not violations,
             "physically_admissible": completed and not physical_violations,
             "limits": dataclasses.asdict(limits), "impacts": impacts,

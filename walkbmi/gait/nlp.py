@@ -39,6 +39,7 @@ from __future__ import annotations
 import dataclasses
 import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -133,14 +134,15 @@ class GaitOptions:
         IPOPT print level (0: silent).
     regularization : float
         Weight of the squared accelerations added to the integrated squared torques.
-    between_checks : int
+    between_checks : int or tuple of 3 int
         Points in each half of every collocation interval (between node and midpoint) where
         the contact and clearance conditions are imposed too, with the dynamics solved there
         (new ``qdd`` and force variables; the state from the collocation polynomials, the input
-        from the quadratic the polish replays): 0 checks the collocation points only. The
-        exact orbit's forces follow the input between the points, and at 0.5 m/s they broke
-        the margins there: a friction ratio of 0.76 between points held at 0.485, a CoP
-        margin of 9.4 mm between points at 14.4 mm (see :func:`walkbmi.gait.make_gait`).
+        from the quadratic the polish replays): 0 checks the collocation points only. A tuple
+        gives phases 1, 2, 3 their own (:meth:`between_per_phase`). The exact orbit's forces
+        follow the input between the points, and at 0.5 m/s they broke the margins there: a
+        friction ratio of 0.76 between points held at 0.485, a CoP margin of 9.4 mm between
+        points at 14.4 mm (see :func:`walkbmi.gait.make_gait`).
 
     Examples
     --------
@@ -177,7 +179,34 @@ class GaitOptions:
     tol: float = 1e-8
     print_level: int = 0
     regularization: float = 1e-4
-    between_checks: int = 0
+    between_checks: int | tuple = 0
+
+    def between_per_phase(self) -> tuple:
+        """:attr:`between_checks` of phases 1, 2, 3.
+
+        Returns
+        -------
+        tuple of 3 int
+
+        Raises
+        ------
+        ValueError
+            If it is neither an int nor three of them, or one is negative.
+
+        Examples
+        --------
+        >>> from walkbmi.gait import GaitOptions
+        >>> GaitOptions(between_checks=1).between_per_phase()
+        (1, 1, 1)
+        >>> GaitOptions(between_checks=(0, 0, 1)).between_per_phase()
+        (0, 0, 1)
+        """
+        b = self.between_checks
+        per = (b,) * 3 if isinstance(b, (int, np.integer)) else tuple(b)
+        if len(per) != 3 or not all(isinstance(n, (int, np.integer)) and n >= 0 for n in per):
+            raise ValueError("between_checks must be an int >= 0 or three of them (phases 1, "
+                             f"2, 3), got {b!r}")
+        return tuple(int(n) for n in per)
 
     def limits(self, model) -> Limits:
         """The design margins as :class:`walkbmi.hybrid.admissibility.Limits` (without
@@ -534,8 +563,8 @@ class GaitNLP:
             con(f"dynamics {i}", res.map(P)(*args) == 0)
             con(f"contact/clearance {i}",
                 ca.vec(ineq.map(P)(*args, ca.repmat(margins[:3], 1, P))) >= 0)
-            if opts.between_checks:
-                fr = between_fractions(opts.between_checks)
+            if opts.between_per_phase()[i - 1]:
+                fr = between_fractions(opts.between_per_phase()[i - 1])
                 E = N * len(fr)
                 # the points' own variables, tied to the polynomials by linear constraints:
                 # the nonlinear conditions then see one point each, and the Lagrangian's
@@ -666,6 +695,7 @@ class GaitNLP:
         False
         """
         fields = dataclasses.asdict(opts)
+        fields["between_checks"] = opts.between_per_phase()  # 1 builds what (1, 1, 1) does
         return repr(sorted((k, v) for k, v in fields.items() if k not in PROBLEM_FIELDS))
 
     def set_problem(self, opts: GaitOptions, guess=None) -> None:
@@ -716,7 +746,7 @@ class GaitNLP:
             opti.set_initial(V[i]["lv"], _resample(gi["lam"], nodes[i]).T / Mg)
             opti.set_initial(V[i]["T"], durations[i - 1])
             if "between" in V[i]:  # the quadratics through the guess's points
-                fr = between_fractions(opts.between_checks)
+                fr = between_fractions(opts.between_per_phase()[i - 1])
                 for key, gkey, scale in (("q", "q", 1.0), ("qd", "qd", 1.0), ("qdd", "qdd", 1.0),
                                          ("uv", "u", U_SCALE), ("lv", "lam", Mg)):
                     opti.set_initial(V[i]["between"][key], _between_values(
@@ -831,15 +861,23 @@ class _IterationCap(Exception):
 
 _BUILT = threading.local()  # per thread: a built NLP and its solver are not thread-safe
 
+#: the built NLPs :func:`gait_nlp` keeps per thread: the plain one and the one with the points
+#: between (a human-like library speed whose margins were lost inside a phase uses both, and its
+#: neighbour both again; rebuilding them took 15-24 s and 32-54 s each time)
+KEPT_NLPS = 2
+
 
 def gait_nlp(model, opts: GaitOptions, guess=None) -> GaitNLP:
-    """The gait NLP for ``opts`` and ``guess``: the last one this thread built when it has the
-    same model and :meth:`GaitNLP.structure` (the library's next speed, the margin re-solves),
-    a new one otherwise.
+    """The gait NLP for ``opts`` and ``guess``: one this thread built when it has the same
+    model and :meth:`GaitNLP.structure` (the library's next speed, the margin re-solves), a new
+    one otherwise.
 
-    One is kept at a time: a built NLP holds IPOPT's solver and its expanded Hessian, 0.6 GB on
-    the default mesh (:func:`release_gait_nlp` frees it). A solve on a kept NLP gives the gait a
-    new one would (the same problem, the same initial guess).
+    :data:`KEPT_NLPS` are kept, the least recently used dropped first: a library speed whose
+    margin re-solve checks the conditions between the collocation points
+    (:attr:`GaitOptions.between_checks`) uses two structures, and the next speed both again.
+    A built NLP holds IPOPT's solver and its expanded Hessian, 0.6 GB on the default mesh
+    (:func:`release_gait_nlp` frees them). A solve on a kept NLP gives the gait a new one would
+    (the same problem, the same initial guess).
 
     Parameters
     ----------
@@ -869,18 +907,26 @@ def gait_nlp(model, opts: GaitOptions, guess=None) -> GaitNLP:
     (True, 0.9)
     """
     key = (model.hash, GaitNLP.structure(opts))
-    kept = getattr(_BUILT, "nlp", None)
-    if kept is not None and getattr(_BUILT, "key", None) == key:
-        kept.set_problem(opts, guess)
-        return kept
-    release_gait_nlp()  # free the old one before building
-    nlp = GaitNLP(model, opts, guess=guess)
-    _BUILT.nlp, _BUILT.key = nlp, key
-    return nlp
+    kept = _kept()
+    if key in kept:
+        kept.move_to_end(key)
+        kept[key].set_problem(opts, guess)
+        return kept[key]
+    while len(kept) >= KEPT_NLPS:  # free the least recently used before building
+        kept.popitem(last=False)
+    kept[key] = GaitNLP(model, opts, guess=guess)
+    return kept[key]
+
+
+def _kept() -> OrderedDict:
+    """This thread's built NLPs by (model hash, structure), least recently used first."""
+    if not hasattr(_BUILT, "nlps"):
+        _BUILT.nlps = OrderedDict()
+    return _BUILT.nlps
 
 
 def release_gait_nlp() -> None:
-    """Drop this thread's kept gait NLP (:func:`gait_nlp`) and the memory its solver holds.
+    """Drop this thread's kept gait NLPs (:func:`gait_nlp`) and the memory their solvers hold.
 
     Examples
     --------
@@ -891,13 +937,14 @@ def release_gait_nlp() -> None:
     >>> gait_nlp(model, GaitOptions()) is a
     False
     """
-    _BUILT.nlp = _BUILT.key = None
+    _kept().clear()
 
 
 def _check_request(opts: GaitOptions) -> None:
     """Refuse requests that the bounds make infeasible before IPOPT spends minutes on them."""
     if not opts.speed > 0:
         raise GaitSolveError(f"speed must be positive, got {opts.speed}")
+    opts.between_per_phase()  # a malformed between_checks names itself before the build
     if not 0 < opts.friction_ratio <= opts.mu:
         raise GaitSolveError(f"friction_ratio must be in (0, mu = {opts.mu}], got "
                              f"{opts.friction_ratio}")
