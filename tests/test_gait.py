@@ -502,6 +502,10 @@ def test_margin_reserve_comes_from_the_warm_start_and_grows_by_at_least_the_floo
     made = generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=neighbour)
     assert [a["between_checks"] for a in made.metadata["margin_attempts"]] == [
         [0, 0, 0], [on, 0, on]]
+    # lost where the solve did not look and the re-solve does: the floor only
+    assert asked[1] == pytest.approx({**asked[0],
+                                      "cop_margin_m": 0.007 + floor["cop_margin_m"],
+                                      "friction_ratio": floor["friction_ratio"]})
     named.clear()
     # a neighbour on another mesh lends nothing
     asked.clear()

@@ -116,7 +116,8 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     discretization error, and between the collocation points the exact orbit's forces follow
     the input the points do not see; if a margin is lost, the NLP is solved again
     (warm-started) with 1.5 times the shortfall added to it, and at least
-    :data:`MARGIN_STEP_FLOOR`, and, once a margin of the forces inside a phase was lost
+    :data:`MARGIN_STEP_FLOOR` (:func:`resolve_extra_margins`), and, once a margin of the forces
+    inside a phase was lost
     (:data:`PHASE_MARGINS`), with the conditions checked between the points too, in the phases
     that lost it (:func:`resolve_between_checks`), up to :data:`MARGIN_ATTEMPTS` solves. The
     solves share the solver built for the first (:func:`walkbmi.gait.nlp.gait_nlp`: the margins are parameters
@@ -256,16 +257,13 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
             break
         log(f"the polish lost margins {lost}: re-solving with them added (attempt "
             f"{attempt + 1})")
-        # add what was lost with a 50 % reserve, and at least the floor; from the same initial
-        # guess (a warm start from this solution converged to a gait whose polish stalled at
-        # 7e-3)
-        extra = dict(opts.extra_margins)
-        for name, short in lost.items():
-            extra[name] = extra.get(name, 0.0) + max(1.5 * short, MARGIN_STEP_FLOOR[name])
-        # and, once a force margin inside a phase was lost, the conditions checked between the
+        # once a force margin inside a phase was lost, the conditions checked between the
         # collocation points too, in the phases that lost it (another NLP, built once: the
-        # later re-solves reuse it)
+        # later re-solves reuse it); and what was lost added with a 50 % reserve, from the
+        # same initial guess (a warm start from this solution converged to a gait whose
+        # polish stalled at 7e-3)
         between = resolve_between_checks(opts, v, lost)
+        extra = resolve_extra_margins(opts, v, lost, between)
         if between != opts.between_per_phase():
             # from the exact orbit just polished: from the initial guess, the human-like 0.9 m/s
             # gait's re-solve with the points between ran out of its 400 iterations (307 s);
@@ -373,6 +371,61 @@ def resolve_between_checks(opts: GaitOptions, report: dict, lost: dict) -> tuple
     for i in phases:
         per[i - 1] = max(per[i - 1], RESOLVE_BETWEEN_CHECKS)
     return tuple(per)
+
+
+def resolve_extra_margins(opts: GaitOptions, report: dict, lost: dict, between) -> dict:
+    """The extra margins of the re-solve after a polish that lost ``lost``
+    (:func:`margin_shortfall`): each lost margin grows by 1.5 times its shortfall, and at
+    least its :data:`MARGIN_STEP_FLOOR`; a force margin inside a phase lost only in phases
+    that the solve did not check between the collocation points, and that the re-solve does
+    (``between``, :func:`resolve_between_checks`), grows by its floor only.
+
+    A loss between the points is not the collocation's discretization error, which the 50 %
+    reserve is for: the points between take it. The human-like 0.5 m/s gait's first re-solve
+    with them in its toe roll only reached a friction ratio of 0.763 in its heel roll, and the
+    next re-solve, asking 1.5 times that shortfall (a friction ratio of 0.105 where the
+    design's is 0.5), did not converge in 400 iterations.
+
+    Parameters
+    ----------
+    opts : GaitOptions
+        The options of the solve that was polished (its ``extra_margins``).
+    report : dict
+        Its verification (:func:`verify_exact`): ``violation_phases``.
+    lost : dict
+        What it lacks of each margin.
+    between : tuple of 3 int
+        The re-solve's per-phase :attr:`GaitOptions.between_checks`.
+
+    Returns
+    -------
+    dict
+        The re-solve's ``extra_margins``.
+
+    Examples
+    --------
+    >>> from walkbmi.gait import GaitOptions
+    >>> from walkbmi.gait.generate import resolve_extra_margins
+    >>> opts = GaitOptions(extra_margins={"cop_margin_m": 0.001})
+    >>> report = {"violation_phases": {"cop_margin_m": [3]}}
+    >>> lost = {"cop_margin_m": 0.006, "impulse_cop_margin_m": 0.002}
+    >>> extra = resolve_extra_margins(opts, report, lost, (0, 0, 1))  # the toe roll: checked now
+    >>> round(extra["cop_margin_m"], 4), round(extra["impulse_cop_margin_m"], 4)
+    (0.0015, 0.003)
+    >>> again = GaitOptions(extra_margins=extra, between_checks=(0, 0, 1))
+    >>> round(resolve_extra_margins(again, report, lost, (0, 0, 1))["cop_margin_m"], 4)
+    0.0105
+    """
+    before = opts.between_per_phase()
+    named = report.get("violation_phases") or {}
+    extra = dict(opts.extra_margins)
+    for name, short in lost.items():
+        grow = max(1.5 * short, MARGIN_STEP_FLOOR[name])
+        phases = named.get(PHASE_MARGIN_QUANTITY[name], []) if name in PHASE_MARGINS else []
+        if phases and all(before[i - 1] == 0 < between[i - 1] for i in phases):
+            grow = MARGIN_STEP_FLOOR[name]
+        extra[name] = extra.get(name, 0.0) + grow
+    return extra
 
 
 def relative_shortfall(lost: dict, limits) -> float:
