@@ -121,8 +121,8 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     points too, in the phases that lost it (:func:`resolve_between_checks`), up to
     :data:`MARGIN_ATTEMPTS` solves. The solves share the solver built for the first
     (:func:`walkbmi.gait.nlp.gait_nlp`: the margins are parameters of the built NLP, and so are
-    the speed and the step bounds), those with the points between one built for them. A :class:`Gait` warm start on the same collocation mesh also lends its
-    reserve (:func:`inherited_margins`): the first solve asks, for each margin, at least the
+    the speed and the step bounds), those with the points between one built for them. A
+    :class:`Gait` warm start on the same collocation mesh also lends its reserve (:func:`inherited_margins`): the first solve asks, for each margin, at least the
     extra the warm start's last polished solve asked for, since a neighbouring speed's polish
     loses about as much. If IPOPT or the polish fails on a first solve with a lent reserve,
     the NLP is solved again with the options' own margins; a margin re-solve is polished only
