@@ -113,30 +113,28 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
     exact periodic orbit of the hybrid model under the collocation's inputs, dense samples of
     that orbit, and its re-simulation by :func:`verify_exact` against the design margins
     (:meth:`GaitOptions.limits`). The polish moves the forces and impulses by the collocation's
-    discretization error, and between the collocation points the exact orbit's forces follow
-    the input the points do not see; if a margin is lost, the NLP is solved again
-    (warm-started) with 1.5 times the shortfall added to it, and at least
-    :data:`MARGIN_STEP_FLOOR` (:func:`resolve_extra_margins`), and, once a margin of the forces
-    inside a phase was lost (:data:`PHASE_MARGINS`), with the conditions checked between the
-    points too, in the phases that lost it (:func:`resolve_between_checks`), up to
-    :data:`MARGIN_ATTEMPTS` solves. The solves share the solver built for the first
-    (:func:`walkbmi.gait.nlp.gait_nlp`: the margins are parameters of the built NLP, and so are
-    the speed and the step bounds), those with the points between one built for them. A
-    :class:`Gait` warm start on the same collocation mesh also lends its reserve (:func:`inherited_margins`): the first solve asks, for each margin, at least the
-    extra the warm start's last polished solve asked for, since a neighbouring speed's polish
-    loses about as much. If IPOPT or the polish fails on a first solve with a lent reserve,
-    the NLP is solved again with the options' own margins; a margin re-solve is polished only
-    as the first solve was, and may take :data:`MARGIN_RESOLVE_MAX_ITER` IPOPT
-    iterations; if IPOPT, that polish or the re-simulation fails, the attempts end there. Of
-    the solves that polished, the one with the smallest :func:`relative_shortfall` is
-    returned, among those that keep the ground's own limits
-    (``verification["physically_admissible"]``) if any do. The attempts are recorded in
-    ``metadata["margin_attempts"]`` (each with its ``extra_margins``, ``between_checks`` per
-    phase and
-    ``seconds``; a failed one with its ``error`` and no ``shortfall``;
-    ``metadata["margin_attempt_kept"]`` is the index of the one returned); a gait that still
-    lacks a margin is returned with ``verification["admissible"]`` false and its violations
-    listed.
+    discretization error, and between the collocation points the exact orbit's forces follow the
+    input the points do not see; if a margin is lost, the NLP is solved again (warm-started)
+    with 1.5 times the shortfall added to it, and at least :data:`MARGIN_STEP_FLOOR`
+    (:func:`resolve_extra_margins`), and, once a margin of the forces inside a phase was lost
+    (:data:`PHASE_MARGINS`), with the conditions checked between the points too, in the phases
+    that lost it (:func:`resolve_between_checks`), up to :data:`MARGIN_ATTEMPTS` solves. The
+    solves share the solver built for the first (:func:`walkbmi.gait.nlp.gait_nlp`: the margins
+    are parameters of the built NLP, and so are the speed and the step bounds), those with the
+    points between one built for them. A :class:`Gait` warm start on the same collocation mesh
+    also lends its reserve (:func:`inherited_margins`): the first solve asks, for each margin,
+    at least the extra the warm start's last polished solve asked for, since a neighbouring
+    speed's polish loses about as much. If IPOPT or the polish fails on a first solve with a
+    lent reserve, the NLP is solved again with the options' own margins; a margin re-solve is
+    polished only as the first solve was, and may take :data:`MARGIN_RESOLVE_MAX_ITER` IPOPT
+    iterations; if IPOPT, that polish or the re-simulation fails, the attempts end there. Of the
+    solves that polished, the one with the smallest :func:`relative_shortfall` is returned,
+    among those that keep the ground's own limits (``verification["physically_admissible"]``) if
+    any do. The attempts are recorded in ``metadata["margin_attempts"]`` (each with its
+    ``extra_margins``, ``between_checks`` per phase and ``seconds``; a failed one with its
+    ``error`` and no ``shortfall``; ``metadata["margin_attempt_kept"]`` is the index of the one
+    returned); a gait that still lacks a margin is returned with ``verification["admissible"]``
+    false and its violations listed.
 
     Parameters
     ----------
