@@ -502,10 +502,31 @@ def test_margin_reserve_comes_from_the_warm_start_and_grows_by_at_least_the_floo
     made = generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=neighbour)
     assert [a["between_checks"] for a in made.metadata["margin_attempts"]] == [
         [0, 0, 0], [on, 0, on]]
-    # lost where the solve did not look and the re-solve does: the floor only
-    assert asked[1] == pytest.approx({**asked[0],
-                                      "cop_margin_m": 0.007 + floor["cop_margin_m"],
-                                      "friction_ratio": floor["friction_ratio"]})
+    # the first loss between the points: 1.5 times, as any
+    assert asked[1] == pytest.approx({**asked[0], "cop_margin_m": 0.007 + 1.5 * 0.002,
+                                      "friction_ratio": 1.5 * 0.01})
+    # lost where a solve that checks some phases did not look, and the re-solve does: the floor
+    named.clear()
+    named.update(cop_margin_m=[3])
+    asked.clear()
+    shortfalls = iter([{"cop_margin_m": 0.002}, {"friction_ratio": 0.2}, {}])
+    first = iter([None, {"friction_ratio": [1]}])
+    real_fake = generate._solve_and_polish
+
+    def second_names_the_heel(*args, **kwargs):
+        made = real_fake(*args, **kwargs)
+        later = next(first, None)
+        if later:
+            made.metadata["verification"]["violation_phases"] = later
+        return made
+
+    monkeypatch.setattr(generate, "_solve_and_polish", second_names_the_heel)
+    made = generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=neighbour)
+    assert [a["between_checks"] for a in made.metadata["margin_attempts"]] == [
+        [0, 0, 0], [0, 0, on], [on, 0, on]]
+    assert asked[2]["friction_ratio"] == pytest.approx(floor["friction_ratio"])
+    assert asked[2]["cop_margin_m"] == pytest.approx(asked[1]["cop_margin_m"])
+    monkeypatch.setattr(generate, "_solve_and_polish", real_fake)
     named.clear()
     # a neighbour on another mesh lends nothing
     asked.clear()

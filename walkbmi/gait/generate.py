@@ -276,8 +276,10 @@ def make_gait(model, opts: GaitOptions | None = None, progress=None, log=print,
 
 
 #: the most NLP solves of one gait: the first and the re-solves with the margins the polish
-#: lost added (see :func:`make_gait`)
-MARGIN_ATTEMPTS = 3
+#: lost added (see :func:`make_gait`). Four since the re-solves check between the points only
+#: in the phases that lost a margin: the human-like 0.7 m/s gait's third solve was 0.14 mm short
+#: of the toe strike's impulse CoP margin, its fourth kept every margin
+MARGIN_ATTEMPTS = 4
 
 #: :attr:`GaitOptions.between_checks <walkbmi.gait.GaitOptions>` of the margin re-solves: the
 #: polish's exact orbit follows the input between the collocation points, and there it broke
@@ -373,15 +375,18 @@ def resolve_between_checks(opts: GaitOptions, report: dict, lost: dict) -> tuple
 def resolve_extra_margins(opts: GaitOptions, report: dict, lost: dict, between) -> dict:
     """The extra margins of the re-solve after a polish that lost ``lost``
     (:func:`margin_shortfall`): each lost margin grows by 1.5 times its shortfall, and at
-    least its :data:`MARGIN_STEP_FLOOR`; a force margin inside a phase lost only in phases
-    that the solve did not check between the collocation points, and that the re-solve does
-    (``between``, :func:`resolve_between_checks`), grows by its floor only.
+    least its :data:`MARGIN_STEP_FLOOR`; but once a solve checked some phases between the
+    collocation points, a force margin it lost only in phases it did not check there, and that
+    the re-solve does (``between``, :func:`resolve_between_checks`), grows by its floor only.
 
-    A loss between the points is not the collocation's discretization error, which the 50 %
-    reserve is for: the points between take it. The human-like 0.5 m/s gait's first re-solve
-    with them in its toe roll only reached a friction ratio of 0.763 in its heel roll, and the
-    next re-solve, asking 1.5 times that shortfall (a friction ratio of 0.105 where the
-    design's is 0.5), did not converge in 400 iterations.
+    That loss is not the collocation's discretization error, which the 50 % reserve is for: the
+    points between take it, and the first loss's reserve already holds the gait back. The
+    human-like 0.5 m/s gait's first re-solve with them in its toe roll only reached a friction
+    ratio of 0.763 in its heel roll, and the next re-solve, asking 1.5 times that shortfall (a
+    friction ratio of 0.105 where the design's is 0.5), did not converge in 400 iterations. The
+    first loss keeps its 1.5 times: with the floor only there too, the human-like library kept
+    every margin at 7 of 10 speeds against 8 (the neighbours inherit smaller reserves,
+    :func:`inherited_margins`, and lost the toe strike's impulse margins).
 
     Parameters
     ----------
@@ -406,12 +411,15 @@ def resolve_extra_margins(opts: GaitOptions, report: dict, lost: dict, between) 
     >>> opts = GaitOptions(extra_margins={"cop_margin_m": 0.001})
     >>> report = {"violation_phases": {"cop_margin_m": [3]}}
     >>> lost = {"cop_margin_m": 0.006, "impulse_cop_margin_m": 0.002}
-    >>> extra = resolve_extra_margins(opts, report, lost, (0, 0, 1))  # the toe roll: checked now
+    >>> extra = resolve_extra_margins(opts, report, lost, (0, 0, 1))  # the first loss
     >>> round(extra["cop_margin_m"], 4), round(extra["impulse_cop_margin_m"], 4)
-    (0.0015, 0.003)
-    >>> again = GaitOptions(extra_margins=extra, between_checks=(0, 0, 1))
-    >>> round(resolve_extra_margins(again, report, lost, (0, 0, 1))["cop_margin_m"], 4)
-    0.0105
+    (0.01, 0.003)
+    >>> checked = GaitOptions(extra_margins=extra, between_checks=(0, 0, 1))
+    >>> heel = {"violation_phases": {"friction_ratio": [1]}}
+    >>> resolve_extra_margins(checked, heel, {"friction_ratio": 0.26}, (1, 0, 1))["friction_ratio"]
+    0.015
+    >>> round(resolve_extra_margins(checked, report, lost, (0, 0, 1))["cop_margin_m"], 4)
+    0.019
     """
     before = opts.between_per_phase()
     named = report.get("violation_phases") or {}
@@ -419,7 +427,7 @@ def resolve_extra_margins(opts: GaitOptions, report: dict, lost: dict, between) 
     for name, short in lost.items():
         grow = max(1.5 * short, MARGIN_STEP_FLOOR[name])
         phases = named.get(PHASE_MARGIN_QUANTITY[name], []) if name in PHASE_MARGINS else []
-        if phases and all(before[i - 1] == 0 < between[i - 1] for i in phases):
+        if phases and any(before) and all(before[i - 1] == 0 < between[i - 1] for i in phases):
             grow = MARGIN_STEP_FLOOR[name]
         extra[name] = extra.get(name, 0.0) + grow
     return extra
