@@ -40,7 +40,7 @@ ROW_FILE = "row.json"
 
 #: The human-like gaits' output time constant (s). Their longer, faster-swinging steps leave
 #: the default 0.2 s outputs unconverged at the impacts: rho(A(xi0)) 2.3-4.6 across the
-#: library at 0.2 s (the orbits of 0.5 and 0.6 m/s not found), 0.60-1.65 at 0.05 s, where 10 of
+#: library at 0.2 s (the orbits of 0.5 and 0.6 m/s not found), 0.53-1.65 at 0.05 s, where 10 of
 #: 10 speeds end at rho <= 0.8 and every speed's basin at 1 mrad is 4-13 of 16 starts (at
 #: 0.2 s: 0 of 16 but at 1.2 m/s; README).
 HUMAN_LIKE_EPS = 0.05
