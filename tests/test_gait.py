@@ -125,6 +125,14 @@ def test_infeasible_speed_fails_clearly(model):
         solve_gait(model, GaitOptions(speed=3.0))
 
 
+def test_malformed_between_checks_fail_before_the_build(model):
+    from walkbmi.gait.nlp import GaitNLP
+
+    for bad in ((1, 2), (0, -1, 1), 1.5, -1):
+        with pytest.raises(ValueError, match="between_checks must be an int >= 0 or three"):
+            GaitNLP(model, GaitOptions(between_checks=bad))
+
+
 def test_built_nlp_resolved_at_other_margins_and_speed_matches_a_fresh_build(model):
     """The margins, the speed and the step bounds are parameters of the built NLP: re-solves
     with more margin (make_gait's) and at the library's next speed build nothing, move the

@@ -202,7 +202,8 @@ class GaitOptions:
         (0, 0, 1)
         """
         b = self.between_checks
-        per = (b,) * 3 if isinstance(b, (int, np.integer)) else tuple(b)
+        per = (b,) * 3 if isinstance(b, (int, np.integer)) else (
+            tuple(b) if isinstance(b, (tuple, list)) else ())
         if len(per) != 3 or not all(isinstance(n, (int, np.integer)) and n >= 0 for n in per):
             raise ValueError("between_checks must be an int >= 0 or three of them (phases 1, "
                              f"2, 3), got {b!r}")
