@@ -193,7 +193,8 @@ def gait_summary(gait, path) -> dict:
         ``polish_jacobians`` (formed by the polish; None for a gait made before they were
         counted), ``margin_attempts`` (NLP solves it took to keep them through the polish),
         ``between_checks`` (the kept solve's :attr:`GaitOptions.between_checks
-        <walkbmi.gait.GaitOptions>`: 0 but for a margin re-solve).
+        <walkbmi.gait.GaitOptions>`: 0 but for a margin re-solve, which sets one count per
+        phase).
 
     Examples
     --------
