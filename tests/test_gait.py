@@ -628,17 +628,19 @@ def test_a_polish_that_fails_falls_back_to_the_own_margins_or_the_previous_gait(
     made = generate.make_gait(model, GaitOptions(), log=lambda line: None, guess=gait)
     assert made.metadata["tag"] == 1
     assert made.metadata["margin_attempts"][-1]["error"].startswith("GaitSolveError")
-    # three solves that each lack a margin: the one that lacks least, relative to the margin
+    # four solves (MARGIN_ATTEMPTS) that each lack a margin: the one that lacks least,
+    # relative to the margin
+    assert generate.MARGIN_ATTEMPTS == 4
     asked.clear()
     shortfalls = iter([{"cop_margin_m": 0.002}, {"friction_ratio": 0.25},
-                       {"cop_margin_m": 0.001}])
-    outcomes[:] = ["ok", "ok", "ok"]
+                       {"cop_margin_m": 0.001}, {"cop_margin_m": 0.0015}])
+    outcomes[:] = ["ok"] * 4
     lines = []
     made = generate.make_gait(model, GaitOptions(), log=lines.append, guess=gait)
     assert made.metadata["tag"] == 3 and made.metadata["margin_attempt_kept"] == 2
-    assert len(made.metadata["margin_attempts"]) == 3
-    # the log says the third solve was the last, and announces no fourth
-    assert "last of 3 solves" in lines[-1] and not any("attempt 4" in x for x in lines)
+    assert len(made.metadata["margin_attempts"]) == 4
+    # the log says the fourth solve was the last, and announces no fifth
+    assert "last of 4 solves" in lines[-1] and not any("attempt 5" in x for x in lines)
     # a solve past the ground's own limits ranks after one within them, even when it lacks
     # less of its margins (the human-like 0.5 m/s gait: 0.25 of its friction ratio's margin,
     # relatively, against 0.54 of the impulse's CoP margin)
