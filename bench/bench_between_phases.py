@@ -67,9 +67,9 @@ def main() -> dict:
     model = BipedModel()
     t = time.perf_counter()
     gait = first_solve(model)
-    v = gait.metadata["verification"]
-    lost = gen.margin_shortfall(v, gen.gait_options(gait).limits(model))
-    now = gen.resolve_between_checks(gen.gait_options(gait), v, lost)
+    v, opts = gait.metadata["verification"], gen.gait_options(gait)
+    lost = gen.margin_shortfall(v, opts.limits(model))
+    now = gen.resolve_between_checks(opts, v, lost)
     result = {"machine": platform.processor() or platform.machine(),
               "first_solve_seconds": time.perf_counter() - t, "first_solve_lost": lost,
               "violation_phases": v.get("violation_phases")}

@@ -362,11 +362,9 @@ def resolve_between_checks(opts: GaitOptions, report: dict, lost: dict) -> tuple
     (1, 1, 1)
     """
     per = list(opts.between_per_phase())
-    named = report.get("violation_phases", None)
     phases = set()
     for name in set(lost) & set(PHASE_MARGINS):
-        found = None if named is None else named.get(PHASE_MARGIN_QUANTITY[name])
-        phases |= set(found) if found else {1, 2, 3}
+        phases |= _phases_that_lost(report, name) or {1, 2, 3}
     for i in phases:
         per[i - 1] = max(per[i - 1], RESOLVE_BETWEEN_CHECKS)
     return tuple(per)
@@ -422,15 +420,22 @@ def resolve_extra_margins(opts: GaitOptions, report: dict, lost: dict, between) 
     0.019
     """
     before = opts.between_per_phase()
-    named = report.get("violation_phases") or {}
     extra = dict(opts.extra_margins)
     for name, short in lost.items():
         grow = max(1.5 * short, MARGIN_STEP_FLOOR[name])
-        phases = named.get(PHASE_MARGIN_QUANTITY[name], []) if name in PHASE_MARGINS else []
+        phases = _phases_that_lost(report, name)
         if phases and any(before) and all(before[i - 1] == 0 < between[i - 1] for i in phases):
             grow = MARGIN_STEP_FLOOR[name]
         extra[name] = extra.get(name, 0.0) + grow
     return extra
+
+
+def _phases_that_lost(report: dict, name: str) -> set:
+    """The phases whose forces broke the :data:`PHASE_MARGINS` margin ``name`` by a verification
+    ``report``'s ``violation_phases`` (empty: another margin, or a report that names none)."""
+    if name not in PHASE_MARGINS:
+        return set()
+    return set((report.get("violation_phases") or {}).get(PHASE_MARGIN_QUANTITY[name], ()))
 
 
 def relative_shortfall(lost: dict, limits) -> float:

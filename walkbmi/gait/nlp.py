@@ -541,6 +541,7 @@ class GaitNLP:
             groups.setdefault(group, []).append(expr)
 
         cost = 0
+        between = opts.between_per_phase()
         for i in (1, 2, 3):
             N = opts.intervals[i - 1]
             P = 2 * N + 1
@@ -564,8 +565,8 @@ class GaitNLP:
             con(f"dynamics {i}", res.map(P)(*args) == 0)
             con(f"contact/clearance {i}",
                 ca.vec(ineq.map(P)(*args, ca.repmat(margins[:3], 1, P))) >= 0)
-            if opts.between_per_phase()[i - 1]:
-                fr = between_fractions(opts.between_per_phase()[i - 1])
+            if between[i - 1]:
+                fr = between_fractions(between[i - 1])
                 E = N * len(fr)
                 # the points' own variables, tied to the polynomials by linear constraints:
                 # the nonlinear conditions then see one point each, and the Lagrangian's
@@ -739,6 +740,7 @@ class GaitNLP:
             durations = opts.durations_guess
         else:
             g, durations = guess.phases, guess.durations
+        between = opts.between_per_phase()
         for i in (1, 2, 3):
             gi = g[i]
             for key in ("q", "qd", "qdd"):
@@ -747,7 +749,7 @@ class GaitNLP:
             opti.set_initial(V[i]["lv"], _resample(gi["lam"], nodes[i]).T / Mg)
             opti.set_initial(V[i]["T"], durations[i - 1])
             if "between" in V[i]:  # the quadratics through the guess's points
-                fr = between_fractions(opts.between_per_phase()[i - 1])
+                fr = between_fractions(between[i - 1])
                 for key, gkey, scale in (("q", "q", 1.0), ("qd", "qd", 1.0), ("qdd", "qdd", 1.0),
                                          ("uv", "u", U_SCALE), ("lv", "lam", Mg)):
                     opti.set_initial(V[i]["between"][key], _between_values(
