@@ -58,6 +58,37 @@ def test_orbit_is_invariant_for_random_xi(orbit):
         assert e["control_error"] <= 1e-3  # N m, against torques of tens of N m
 
 
+def test_invariance_error_agrees_with_the_reference_integrator(orbit):
+    """The check's rollout step (walkbmi.poincare.orbit.INVARIANCE_STEP) against DOP853: one
+    closed-loop step from x* under a random xi lands on the same section state."""
+    from walkbmi.control.rollout import Rollout
+    from walkbmi.poincare.map import poincare_map
+    from walkbmi.poincare.orbit import INVARIANCE_STEP
+
+    xi = xi0() + 0.1 * np.random.default_rng(7).normal(size=N_XI)
+    sections = []
+    Rollout(orbit.closed_loop, h=INVARIANCE_STEP).simulate(
+        orbit.x_star, xi, 2, check_admissibility=False,
+        on_section=lambda _k, x: sections.append(x))
+    reference = poincare_map(orbit.closed_loop, orbit.x_star, xi, rtol=1e-13)
+    assert np.max(np.abs(sections[1] - reference)) <= 2e-8
+
+
+def test_invariance_error_names_a_walk_that_ends(orbit, monkeypatch):
+    from walkbmi.control.rollout import Rollout
+    from walkbmi.hybrid import Trajectory
+    from walkbmi.poincare.orbit import OrbitError, invariance_error
+
+    def fell(self, x0, xi, n_steps, **options):
+        traj = Trajectory()
+        traj.status, traj.reason = "fell", "step 0 phase 2: torso below its limit"
+        return traj
+
+    monkeypatch.setattr(Rollout, "simulate", fell)
+    with pytest.raises(OrbitError, match="ended before the next section: fell"):
+        invariance_error(orbit, xi0())
+
+
 def test_orbit_lies_on_the_section(orbit, model):
     section.check_on_section(model, orbit.x_star)
     z = section.to_coordinates(orbit.x_star)

@@ -485,6 +485,12 @@ def build_orbit(hybrid, gait, gains: GainSettings = GainSettings(), jacobian=Non
 def invariance_error(orbit: Orbit, xi) -> dict:
     """How far the orbit moves when xi changes (Assumption 3).
 
+    One step from ``x*`` under ``xi`` by the compiled 8th-order rollout
+    (:class:`walkbmi.control.rollout.Rollout`) at the step :data:`INVARIANCE_STEP`: on the
+    human-like 0.5 m/s orbit (outputs' time constant 0.05 s) it lands within 1.1e-8 of the
+    section state that DOP853 at ``rtol = 1e-13`` reaches, where DOP853 at ``1e-12`` (the
+    check's former integrator) is 8.9e-8 from it, in 0.18 s instead of 1.8-3.3 s.
+
     Parameters
     ----------
     orbit : Orbit
@@ -498,26 +504,46 @@ def invariance_error(orbit: Orbit, xi) -> dict:
         ``fixed_point_error`` = max |P(x*, xi) - x*| and ``control_error`` = max over 15
         samples per phase of the orbit of |Gamma_i(x, xi) - Gamma_i(x, xi0)| (N m).
 
+    Raises
+    ------
+    OrbitError
+        If the walk from ``x*`` under ``xi`` ends (falls, misses a guard) before the next
+        section: the orbit is then not invariant at all.
+
     Examples
     --------
     >>> from walkbmi.control import default_xi_path, load_xi
     >>> from walkbmi.poincare import invariance_error
     >>> err = invariance_error(orbit, load_xi(default_xi_path(), orbit))
-    >>> err["fixed_point_error"] < 1e-6, err["control_error"] < 1e-4
+    >>> err["fixed_point_error"] < 1e-7, err["control_error"] < 1e-4
     (True, True)
     """
+    from walkbmi.control.rollout import Rollout
+
     cl = orbit.closed_loop
-    # rtol 1e-12: at 1e-11 DOP853's error alone reached 1.7e-7 for some xi (1.3e-8 at 1e-12 and
-    # 1.2e-8 at 1e-13, the precision of x* itself), larger than the invariance being checked
-    x_next, rec = poincare_map(cl, orbit.x_star, xi, rtol=1e-12, record=True)
+    sections = []
+    # two steps: the walk counts steps from heel strike to heel strike, so the section state
+    # after x* (the toe strike at its start) ends the second one's heel roll
+    traj = Rollout(cl, h=INVARIANCE_STEP).simulate(
+        orbit.x_star, xi, 2, check_admissibility=False,
+        on_section=lambda _step, x: sections.append(x))
+    if len(sections) < 2:
+        raise OrbitError(f"the walk from x* under this xi ended before the next section: "
+                         f"{traj.status} ({traj.reason})")
     err_u = 0.0
     for i in (1, 2, 3):
-        sol = rec["sol"][i]
-        for t in np.linspace(0, rec["duration"][i], 15):
-            x = sol.sol(t)
-            err_u = max(err_u, float(np.max(np.abs(cl.control(i, x, xi) - cl.control(i, x, xi0())))))
-    return {"fixed_point_error": float(np.max(np.abs(x_next - orbit.x_star))),
+        seg = next(s for s in traj.segments if s.phase == i and len(s.t) > 1)
+        for k in np.linspace(0, len(seg.t) - 1, 15).round().astype(int):
+            du = cl.control(i, seg.x[k], xi) - cl.control(i, seg.x[k], xi0())
+            err_u = max(err_u, float(np.max(np.abs(du))))
+    return {"fixed_point_error": float(np.max(np.abs(sections[1] - orbit.x_star))),
             "control_error": err_u}
+
+
+#: the rollout's step (s) of :func:`invariance_error`: its error below the invariance it checks
+#: (10 ms, the rollout's default, is 3.4e-5 from DOP853 on the 0.5 m/s human-like orbit, 5 ms
+#: 1.5e-7, 2.5 ms 1.1e-8, 1.25 ms 8.4e-9)
+INVARIANCE_STEP = 2.5e-3
 
 
 ORBIT_FORMAT = "walkbmi-orbit/1"
