@@ -89,6 +89,21 @@ def test_invariance_error_names_a_walk_that_ends(orbit, monkeypatch):
         invariance_error(orbit, xi0())
 
 
+def test_the_fd_check_takes_dop853_when_a_perturbed_walk_falls(orbit, jac, monkeypatch):
+    """A rollout walk that ends (here: made to) does not end the check: DOP853's map, which does
+    not check falls, takes its place, and the result says so."""
+    import walkbmi.poincare.orbit as orbit_module
+    from walkbmi.poincare import OrbitError, fd_check
+
+    def falls(*args, **kw):
+        raise OrbitError("the walk ended before the next section: fell (step 1 phase 1)")
+
+    monkeypatch.setattr(orbit_module, "rollout_step", falls)
+    check = fd_check(orbit.closed_loop, orbit.x_star, xi0(), jac.jacobian(xi0()), directions=1)
+    assert check["integrator"] == "dop853" and "fell" in check["fallback"]
+    assert check["relative_error"] < 1e-5
+
+
 def test_orbit_lies_on_the_section(orbit, model):
     section.check_on_section(model, orbit.x_star)
     z = section.to_coordinates(orbit.x_star)
@@ -111,16 +126,17 @@ def test_the_fd_check_finds_one_wrong_entry(orbit, jac, monkeypatch):
     simulated = {}
     richardson = orbit_module.richardson_section_jacobian
 
-    def once(cl, x, xi, directions):
+    def once(cl, x, xi, directions, **kw):
         key = (id(cl), np.asarray(x).tobytes(), np.asarray(xi).tobytes(), directions.tobytes())
         if key not in simulated:
-            simulated[key] = richardson(cl, x, xi, directions=directions)
+            simulated[key] = richardson(cl, x, xi, directions=directions, **kw)
         return simulated[key].copy()
 
     monkeypatch.setattr(orbit_module, "richardson_section_jacobian", once)
     A = jac.jacobian(xi0())
     good = fd_check(orbit.closed_loop, orbit.x_star, xi0(), A, directions=2, seed=3)
     assert good["relative_error"] < 1e-5 and good["directions"] == 2
+    assert good["integrator"] == "rollout"
     rng = np.random.default_rng(4)
     for _ in range(2):
         bad = A.copy()

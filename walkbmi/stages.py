@@ -435,8 +435,8 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
         Check A against Richardson-extrapolated central finite differences of the map and
         report the relative error (:func:`walkbmi.poincare.fd_check`).
     fd_directions : int
-        Random directions of that check (four map evaluations each, about 2 s); 0: the whole
-        matrix, all 21 coordinates (84 evaluations, about 60 s).
+        Random directions of that check (four map evaluations each, about 0.3 s on the
+        rollout); 0: the whole matrix, all 21 coordinates (84 evaluations, about 5 s).
 
     Returns
     -------
@@ -444,7 +444,9 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
         ``section_dim``, ``spectral_radius``, ``eigenvalues`` ([re, im] pairs, largest modulus
         first), ``jacobian_seconds`` (including the once-per-orbit setup),
         ``jacobian_seconds_per_xi``; with finite differences also ``fd_relative_error``,
-        ``fd_directions``, ``fd_seed`` and ``finite_difference_seconds``.
+        ``fd_directions``, ``fd_seed``, ``fd_integrator`` (``"rollout"``, or ``"dop853"``
+        when a perturbed rollout walk fell, :func:`walkbmi.poincare.fd_check`) and
+        ``finite_difference_seconds``.
 
     Raises
     ------
@@ -489,6 +491,7 @@ def poincare_stage(out: Path, data=None, xi_file=None, finite_differences: bool 
         check = fd_check(orbit.closed_loop, orbit.x_star, xi, A, directions=fd_directions)
         summary.update(fd_relative_error=check["relative_error"],
                        fd_directions=check["directions"], fd_seed=check["seed"],
+                       fd_integrator=check["integrator"],
                        finite_difference_seconds=check["seconds"])
     write_npy(out / JACOBIAN_FILE, A)
     write_json(out / summary_file("poincare"), summary)

@@ -120,7 +120,7 @@ def desired_from_gait(hybrid, gait) -> tuple[DesiredEvolution, dict]:
     return fit_desired(samples, breaks, ANKLE_INPUT), t_nodes
 
 
-def fd_section_jacobian(cl, x, xi, h=1e-4, rtol=1e-12, directions=None):
+def fd_section_jacobian(cl, x, xi, h=1e-4, rtol=1e-12, directions=None, step_map=None):
     """Central finite differences of P in section coordinates: the Jacobian's reference.
 
     The variational Jacobian (:mod:`walkbmi.poincare.variational`) is tested against it, and
@@ -141,6 +141,9 @@ def fd_section_jacobian(cl, x, xi, h=1e-4, rtol=1e-12, directions=None):
     directions : ndarray, shape (21, k), optional
         Differentiate along these columns only: ``dP/dz @ directions`` (two evaluations of
         the map per column). Default: the 21 coordinates, the whole Jacobian.
+    step_map : callable, optional
+        ``step_map(x) -> P(x, xi)`` (28-state to 28-state) in place of
+        :func:`walkbmi.poincare.poincare_map` at ``rtol``, e.g. :func:`rollout_step`'s.
 
     Returns
     -------
@@ -175,12 +178,15 @@ def fd_section_jacobian(cl, x, xi, h=1e-4, rtol=1e-12, directions=None):
     V = np.eye(section.DIM) if directions is None else np.asarray(directions, dtype=float)
     if V.ndim != 2 or V.shape[0] != section.DIM:
         raise ValueError(f"directions must be a ({section.DIM}, k) array, got shape {V.shape}")
+    if step_map is None:
+        def step_map(y):
+            return poincare_map(cl, y, xi, rtol)
     cols = []
     for e in V.T * h:
         xp = section.from_coordinates(cl.model, z + e, ankle)
         xm = section.from_coordinates(cl.model, z - e, ankle)
-        cols.append((section.to_coordinates(poincare_map(cl, xp, xi, rtol))
-                     - section.to_coordinates(poincare_map(cl, xm, xi, rtol))) / (2 * h))
+        cols.append((section.to_coordinates(step_map(xp))
+                     - section.to_coordinates(step_map(xm))) / (2 * h))
     return np.array(cols).T
 
 
@@ -188,7 +194,8 @@ def fd_section_jacobian(cl, x, xi, h=1e-4, rtol=1e-12, directions=None):
 FD_CHECK_STEP = 1e-3
 
 
-def richardson_section_jacobian(cl, x, xi, h=FD_CHECK_STEP, rtol=1e-12, directions=None):
+def richardson_section_jacobian(cl, x, xi, h=FD_CHECK_STEP, rtol=1e-12, directions=None,
+                                step_map=None):
     """``(4 D(h) - D(2h)) / 3`` of the central differences ``D`` of
     :func:`fd_section_jacobian`: the ``h^2`` term removed, so ``h`` can be large next to the
     map's integration noise (twice the map evaluations).
@@ -207,6 +214,8 @@ def richardson_section_jacobian(cl, x, xi, h=FD_CHECK_STEP, rtol=1e-12, directio
         Tolerance of the map's integration.
     directions : ndarray, shape (21, k), optional
         Directions in section coordinates (default: the 21 coordinates).
+    step_map : callable, optional
+        The map ``x -> P(x, xi)`` (:func:`fd_section_jacobian`).
 
     Returns
     -------
@@ -220,8 +229,9 @@ def richardson_section_jacobian(cl, x, xi, h=FD_CHECK_STEP, rtol=1e-12, directio
     >>> richardson_section_jacobian(orbit.closed_loop, orbit.x_star, xi0(), directions=v).shape
     (21, 1)
     """
-    return (4 * fd_section_jacobian(cl, x, xi, h=h, rtol=rtol, directions=directions)
-            - fd_section_jacobian(cl, x, xi, h=2 * h, rtol=rtol, directions=directions)) / 3
+    kw = {"rtol": rtol, "directions": directions, "step_map": step_map}
+    return (4 * fd_section_jacobian(cl, x, xi, h=h, **kw)
+            - fd_section_jacobian(cl, x, xi, h=2 * h, **kw)) / 3
 
 
 def fd_check(cl, x, xi, A, directions: int = 4, seed: int = 0) -> dict:
@@ -238,6 +248,12 @@ def fd_check(cl, x, xi, A, directions: int = 4, seed: int = 0) -> dict:
     integrated at 1e-13, and its direction disagreed with ``A`` by 8.5e-5 where ``h`` = 0.9e-4
     and 1.1e-4 gave 3e-6 and 4e-6. The extrapolated difference at 1e-3 agreed to 1.8e-6-2.5e-6
     on that orbit and on the one before it (two seeds each).
+
+    The map is the compiled rollout's (:func:`rollout_step`), an integrator independent of the
+    variational equations: on the packaged orbit at four directions it agreed with ``A`` to
+    1.3e-6 in 1.0 s where DOP853 at rtol 1e-12 agreed to 1.5e-6 in 7.5 s. The rollout checks
+    falls, the plain map does not: when a perturbed walk falls (an unstable orbit, ``2 h``
+    off), the check takes DOP853's map instead and says so (``integrator``).
 
     Parameters
     ----------
@@ -258,7 +274,8 @@ def fd_check(cl, x, xi, A, directions: int = 4, seed: int = 0) -> dict:
     -------
     dict
         ``relative_error`` (``||A V - FD|| / ||FD||``, Frobenius), ``directions`` (21 for the
-        whole matrix), ``seed`` and ``seconds``.
+        whole matrix), ``seed``, ``seconds`` and ``integrator`` (``"rollout"``, or
+        ``"dop853"`` with the rollout's walk that ended in ``fallback``).
 
     Raises
     ------
@@ -285,10 +302,20 @@ def fd_check(cl, x, xi, A, directions: int = 4, seed: int = 0) -> dict:
     else:
         V = np.random.default_rng(seed).normal(size=(section.DIM, int(directions)))
         V /= np.linalg.norm(V, axis=0)
-    fd = richardson_section_jacobian(cl, x, xi, directions=V)
+    from walkbmi.control.rollout import Rollout
+
+    rollout = Rollout(cl, h=INVARIANCE_STEP)
+    out = {"integrator": "rollout"}
+    try:
+        fd = richardson_section_jacobian(
+            cl, x, xi, directions=V,
+            step_map=lambda y: rollout_step(cl, y, xi, rollout=rollout)[0])
+    except OrbitError as exc:  # a perturbed walk fell: the map that does not check falls
+        fd = richardson_section_jacobian(cl, x, xi, directions=V)
+        out = {"integrator": "dop853", "fallback": str(exc)}
     return {"relative_error": float(np.linalg.norm(A @ V - fd) / np.linalg.norm(fd)),
             "directions": int(V.shape[1]), "seed": int(seed),
-            "seconds": time.perf_counter() - t0}
+            "seconds": time.perf_counter() - t0, **out}
 
 
 #: halvings of a Newton step of :func:`fixed_point` that does not lower the residual
@@ -482,6 +509,13 @@ def build_orbit(hybrid, gait, gains: GainSettings = GainSettings(), jacobian=Non
     return Orbit(x_star, dict(rec["duration"]), desired, cl, info)
 
 
+#: the rollout's step (s) of :func:`rollout_step` (:func:`invariance_error`, :func:`fd_check`):
+#: its error below the invariance it checks
+#: (10 ms, the rollout's default, is 3.4e-5 from DOP853 on the 0.5 m/s human-like orbit, 5 ms
+#: 1.5e-7, 2.5 ms 1.1e-8, 1.25 ms 8.4e-9)
+INVARIANCE_STEP = 2.5e-3
+
+
 def invariance_error(orbit: Orbit, xi) -> dict:
     """How far the orbit moves when xi changes (Assumption 3).
 
@@ -518,32 +552,69 @@ def invariance_error(orbit: Orbit, xi) -> dict:
     >>> err["fixed_point_error"] < 1e-7, err["control_error"] < 1e-4
     (True, True)
     """
-    from walkbmi.control.rollout import Rollout
-
     cl = orbit.closed_loop
-    sections = []
-    # two steps: the walk counts steps from heel strike to heel strike, so the section state
-    # after x* (the toe strike at its start) ends the second one's heel roll
-    traj = Rollout(cl, h=INVARIANCE_STEP).simulate(
-        orbit.x_star, xi, 2, check_admissibility=False,
-        on_section=lambda _step, x: sections.append(x))
-    if len(sections) < 2:
-        raise OrbitError(f"the walk from x* under this xi ended before the next section: "
-                         f"{traj.status} ({traj.reason})")
+    x_next, traj = rollout_step(cl, orbit.x_star, xi)
     err_u = 0.0
     for i in (1, 2, 3):
         seg = next(s for s in traj.segments if s.phase == i and len(s.t) > 1)
         for k in np.linspace(0, len(seg.t) - 1, 15).round().astype(int):
             du = cl.control(i, seg.x[k], xi) - cl.control(i, seg.x[k], xi0())
             err_u = max(err_u, float(np.max(np.abs(du))))
-    return {"fixed_point_error": float(np.max(np.abs(sections[1] - orbit.x_star))),
+    return {"fixed_point_error": float(np.max(np.abs(x_next - orbit.x_star))),
             "control_error": err_u}
 
 
-#: the rollout's step (s) of :func:`invariance_error`: its error below the invariance it checks
-#: (10 ms, the rollout's default, is 3.4e-5 from DOP853 on the 0.5 m/s human-like orbit, 5 ms
-#: 1.5e-7, 2.5 ms 1.1e-8, 1.25 ms 8.4e-9)
-INVARIANCE_STEP = 2.5e-3
+def rollout_step(cl, x, xi, h=INVARIANCE_STEP, rollout=None):
+    """P(x, xi) by the compiled 8th-order rollout: one closed-loop step from the section state.
+
+    Parameters
+    ----------
+    cl : walkbmi.control.virtual.ClosedLoop
+        The closed loop.
+    x : ndarray, shape (28,)
+        A state on the section S_{1->2} (heel roll, just before the toe strike).
+    xi : ndarray, shape (275,)
+        Controller parameters.
+    h : float
+        The rollout's step (s), :data:`INVARIANCE_STEP` by default.
+    rollout : walkbmi.control.rollout.Rollout, optional
+        A rollout of ``cl`` to reuse (its steppers are built once); ``h`` is then its own.
+
+    Returns
+    -------
+    x_next : ndarray, shape (28,)
+        The next section state.
+    trajectory : walkbmi.hybrid.Trajectory
+        The walk (its segments: the flat foot and toe roll of the step from ``x``, then the
+        next heel roll; more after it, which the walk counts as its second step).
+
+    Raises
+    ------
+    OrbitError
+        If the walk ends (falls, misses a guard) before the next section.
+
+    Examples
+    --------
+    >>> from walkbmi.control import xi0
+    >>> from walkbmi.poincare.orbit import rollout_step
+    >>> x_next, _ = rollout_step(orbit.closed_loop, orbit.x_star, xi0())
+    >>> bool(np.max(np.abs(x_next - orbit.x_star)) < 1e-7)
+    True
+    """
+    from walkbmi.control.rollout import Rollout
+
+    rollout = Rollout(cl, h=h) if rollout is None else rollout
+    sections = []
+    # two steps: the walk counts steps from heel strike to heel strike, so the section state
+    # after x (the toe strike at its start) ends the second one's heel roll
+    traj = rollout.simulate(x, xi, 2, check_admissibility=False,
+                            on_section=lambda _step, y: sections.append(y))
+    if len(sections) < 2:
+        raise OrbitError(f"the walk from this section state under this xi ended before the next "
+                         f"section: {traj.status} ({traj.reason})")
+    return sections[1], traj
+
+
 
 
 ORBIT_FORMAT = "walkbmi-orbit/1"
