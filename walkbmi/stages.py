@@ -1109,7 +1109,7 @@ STAGES = {s.name: s for s in (
                           action="store_false"),
                    Option("--fd-directions", "fd_directions", "random directions of the "
                           "finite-difference check (default %(default)s; 0: all 21 "
-                          "coordinates, about 30 s)", type=int))),
+                          "coordinates, about 5 s)", type=int))),
     Stage("bmi", "iterative BMI: from xi0 to rho(A(xi)) <= --rho-target", bmi_stage,
           inputs=(ORBIT_FILE, BMI_CHECKPOINT_FILE),
           outputs=(summary_file("bmi"), XI_FILE, BMI_CHECKPOINT_FILE, "figures/bmi_rho.png"),

@@ -615,8 +615,6 @@ def rollout_step(cl, x, xi, h=INVARIANCE_STEP, rollout=None):
     return sections[1], traj
 
 
-
-
 ORBIT_FORMAT = "walkbmi-orbit/1"
 
 
