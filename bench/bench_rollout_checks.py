@@ -1,6 +1,6 @@
-"""Benchmark of the orbit's two checks on the compiled rollout against DOP853, side by side.
+"""Benchmark of the orbit and its two checks on the compiled rollout against DOP853, side by side.
 
-Run with ``python bench/bench_rollout_checks.py`` (about 3 minutes on 2 cores, warm compile
+Run with ``python bench/bench_rollout_checks.py`` (about 4 minutes on 2 cores, warm compile
 cache). On the packaged default orbit (outputs' time constant 0.2 s) and on the orbit of the
 packaged human-like 0.7 m/s gait at the library's 0.05 s (built here as the orbit stage builds
 it):
@@ -16,7 +16,11 @@ it):
 * the poincare stage's finite-difference check of A(xi0) (:func:`walkbmi.poincare.fd_check`,
   four random directions, Richardson-extrapolated central differences at h = 1e-3) with
   DOP853's map at rtol 1e-12 (before) and the rollout's (now): the seconds, their ratio and
-  the relative error each reads.
+  the relative error each reads;
+* the orbit itself (:func:`walkbmi.poincare.build_orbit`, both rounds of Newton): its fixed
+  points on DOP853's map at rtol 1e-11 (before) and on the rollout's (now,
+  :func:`walkbmi.poincare.fixed_point`), twice each, alternating: the faster seconds of each,
+  their ratio, the maps evaluated and how far each x* is from periodic by DOP853 at 1e-13.
 
 The last line of stdout is one JSON object with every number.
 """
@@ -27,6 +31,53 @@ import platform
 import time
 
 import numpy as np
+
+
+def gaits():
+    """Name -> (gait, outputs' time constant): the packaged default gait and the packaged
+    human-like 0.7 m/s one at the library's 0.05 s."""
+    from walkbmi.gait import load_gait
+    from walkbmi.gait.gaitfile import default_gait_path
+    from walkbmi.library import example_paths
+    from walkbmi.library.build import HUMAN_LIKE_EPS
+
+    return {"default_0.8": (load_gait(default_gait_path()), 0.2),
+            f"human_like_0.7_eps{HUMAN_LIKE_EPS}": (
+                load_gait(example_paths(0.7, human_like=True)["gait"]), HUMAN_LIKE_EPS)}
+
+
+def fixed_points(gait, eps) -> dict:
+    """build_orbit with its Newton on DOP853's map (before) and on the rollout's (now)."""
+    import functools
+
+    import walkbmi.poincare.orbit as orbit_module
+    from walkbmi.control import GainSettings, xi0
+    from walkbmi.hybrid import HybridModel
+    from walkbmi.model import BipedModel
+    from walkbmi.poincare import poincare_map
+    from walkbmi.poincare.variational import PoincareJacobian
+
+    hybrid = HybridModel(BipedModel(), heel_lift_theta=gait.heel_lift_theta)
+    committed, out = orbit_module.fixed_point, {}
+    for name in ("dop853", "rollout", "dop853", "rollout"):  # twice each: the faster counts
+        orbit_module.fixed_point = functools.partial(committed, integrator=name)
+        try:
+            t = time.perf_counter()
+            orbit = orbit_module.build_orbit(
+                hybrid, gait, gains=GainSettings.with_eps(eps),
+                jacobian=lambda cl, x, xi: PoincareJacobian(cl, x).jacobian(xi))
+            seconds = time.perf_counter() - t
+        finally:
+            orbit_module.fixed_point = committed
+        if name in out:
+            out[name]["seconds"] = min(out[name]["seconds"], seconds)
+            continue
+        periodic = poincare_map(orbit.closed_loop, orbit.x_star, xi0(), rtol=1e-13)
+        out[name] = {"seconds": seconds,
+                     "maps": sum(len(orbit.info[f"newton_history_{r}"]) for r in (1, 2)),
+                     "periodic_to": float(np.abs(periodic - orbit.x_star).max())}
+    out["ratio"] = out["rollout"]["seconds"] / out["dop853"]["seconds"]
+    return out
 
 
 def orbits():
@@ -102,9 +153,15 @@ def fd_checks(orbit) -> dict:
 
 def main() -> dict:
     result = {"machine": platform.processor() or platform.machine()}
+    for name, (gait, eps) in gaits().items():
+        fp = result.setdefault(name, {})["fixed_point"] = fixed_points(gait, eps)
+        print(f"{name} orbit: Newton on DOP853 {fp['dop853']['seconds']:.2f} s "
+              f"({fp['dop853']['maps']} maps, periodic to {fp['dop853']['periodic_to']:.1e} by "
+              f"DOP853 1e-13), on the rollout {fp['rollout']['seconds']:.2f} s "
+              f"({fp['rollout']['maps']}, {fp['rollout']['periodic_to']:.1e}), ratio "
+              f"{fp['ratio']:.2f}")
     for name, orbit in orbits().items():
-        rows = result[name] = {"invariance": case(orbit)}
-        rows = rows["invariance"]
+        rows = result[name]["invariance"] = case(orbit)
         for r in rows:
             print(f"{name} xi seed {r['seed']}: DOP853 1e-12 {r['before_seconds']:.2f} s "
                   f"({r['before_to_reference']:.1e} from 1e-13), rollout "

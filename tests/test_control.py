@@ -235,19 +235,34 @@ def test_sensitivity_matches_finite_differences_of_A(jac):
         assert np.linalg.norm(Abar @ v - fd) / np.linalg.norm(fd) <= 1e-4
 
 
-def test_fixed_point_halves_a_newton_step_that_overshoots(orbit, monkeypatch):
+def _linear_map_patch(orbit, monkeypatch, integrator, falls_beyond=None):
+    """P(z) = z* + (z - z*) / 2 in place of the integrator fixed_point uses; with
+    ``falls_beyond`` a walk from farther than that from z* falls (OrbitError)."""
+    import walkbmi.poincare.orbit as orbit_module
+
+    z_star = section.to_coordinates(orbit.x_star)
+
+    def linear_map(cl, x, xi, *args, **kw):
+        z = section.to_coordinates(x)
+        if falls_beyond is not None and np.abs(z - z_star).max() > falls_beyond:
+            raise orbit_module.OrbitError("the walk ended before the next section: fell")
+        x_next = section.from_coordinates(cl.model, z_star + 0.5 * (z - z_star),
+                                          x[section.ELIMINATED])
+        return x_next if integrator == "dop853" else (x_next, None)
+
+    monkeypatch.setattr(orbit_module, "poincare_map" if integrator == "dop853" else "rollout_step",
+                        linear_map)
+    return z_star
+
+
+@pytest.mark.parametrize("integrator", ["rollout", "dop853"])
+def test_fixed_point_halves_a_newton_step_that_overshoots(orbit, monkeypatch, integrator):
     """On a contracting linear map P(z) = z* + (z - z*) / 2, a Jacobian that makes every full
     Newton step three times too long (overshoot: the residual doubles) still converges, by the
     halved steps, to the fixed point."""
     import walkbmi.poincare.orbit as orbit_module
 
-    z_star = section.to_coordinates(orbit.x_star)
-
-    def linear_map(cl, x, xi):
-        z = z_star + 0.5 * (section.to_coordinates(x) - z_star)
-        return section.from_coordinates(cl.model, z, x[section.ELIMINATED])
-
-    monkeypatch.setattr(orbit_module, "poincare_map", linear_map)
+    z_star = _linear_map_patch(orbit, monkeypatch, integrator)
     formed = []
 
     def wrong(x, xi):
@@ -256,7 +271,8 @@ def test_fixed_point_halves_a_newton_step_that_overshoots(orbit, monkeypatch):
 
     start = section.from_coordinates(orbit.closed_loop.model, z_star + 2e-6,
                                      orbit.x_star[section.ELIMINATED])
-    x, history = orbit_module.fixed_point(orbit.closed_loop, start, xi0(), jacobian=wrong)
+    x, history = orbit_module.fixed_point(orbit.closed_loop, start, xi0(), jacobian=wrong,
+                                          integrator=integrator)
     assert history[0] == pytest.approx(1e-6, rel=1e-6) and history[1] > 1.9e-6  # overshoot
     assert history[-1] < 1e-7 and len(history) == 1 + 2 * 6  # each step: full, then halved
     assert np.abs(section.to_coordinates(x) - z_star).max() < 1e-7
@@ -264,3 +280,26 @@ def test_fixed_point_halves_a_newton_step_that_overshoots(orbit, monkeypatch):
     # residual is above tol (1e-6, 5e-7, 2.5e-7, 1.25e-7), and kept below it (6.25e-8, ...):
     # four of the six steps' Jacobians
     assert len(formed) == 4
+
+
+def test_fixed_point_halves_a_newton_step_whose_walk_falls(orbit, monkeypatch):
+    """The overshooting full step lands where the walk falls: that trial counts as no lower
+    residual (inf) and the halved step goes on; a guess whose own walk falls is an error."""
+    import walkbmi.poincare.orbit as orbit_module
+
+    z_star = _linear_map_patch(orbit, monkeypatch, "rollout", falls_beyond=3e-6)
+
+    def wrong(x, xi):
+        return np.eye(section.DIM) - 0.5 / 3 * np.eye(section.DIM)
+
+    def start(e):
+        return section.from_coordinates(orbit.closed_loop.model, z_star + e,
+                                        orbit.x_star[section.ELIMINATED])
+
+    x, history = orbit_module.fixed_point(orbit.closed_loop, start(2e-6), xi0(), jacobian=wrong)
+    assert history[1] == np.inf and history[2] == pytest.approx(5e-7, rel=1e-6)
+    assert history[-1] < 1e-7 and np.abs(section.to_coordinates(x) - z_star).max() < 1e-7
+    with pytest.raises(orbit_module.OrbitError, match="fell"):
+        orbit_module.fixed_point(orbit.closed_loop, start(5e-6), xi0(), jacobian=wrong)
+    with pytest.raises(ValueError, match="integrator"):
+        orbit_module.fixed_point(orbit.closed_loop, start(2e-6), xi0(), integrator="rk4")

@@ -22,6 +22,7 @@ from walkbmi.control.phasing import THETA_INDEX
 from walkbmi.control.virtual import ClosedLoop, GainSettings
 from walkbmi.coordinates import N_Q
 from walkbmi.gait.polish import FLOOR_RATIO
+from walkbmi.hybrid.simulator import MissedGuardError
 from walkbmi.io import write_npz
 from walkbmi.poincare import section
 from walkbmi.poincare.map import poincare_map
@@ -323,21 +324,28 @@ HALVINGS = 2
 
 
 def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter=6,
-                log=None, keep_closed_guess: bool = False, chord: bool = True):
+                log=None, keep_closed_guess: bool = False, chord: bool = True,
+                integrator: str = "rollout"):
     """Newton on P(x, xi) = x in section coordinates.
 
-    Iterates towards ``target`` until the residual stops decreasing (the map is computed to
-    about 1e-9 by the integrator at rtol 1e-11) and accepts the best iterate if it is below
-    ``tol``. A step that does not lower the residual is halved, up to :data:`HALVINGS` times,
-    before the iteration stops: on the human-like gaits, whose orbits are far less stable (rho
-    up to 6), full steps from 2-3e-7 raised the residual and the iteration stopped above
-    ``tol``.
+    Iterates towards ``target`` until the residual stops decreasing and accepts the best
+    iterate if it is below ``tol``. The map is the compiled rollout's (:func:`rollout_step`, a
+    fixed-step method: the same map at every evaluation, no adaptive step selection's noise),
+    or DOP853's at rtol 1e-11 (``integrator="dop853"``, before), whose noise of about 1e-9-1e-8
+    the unstable orbits amplify. On the ten human-like library gaits at the outputs' 0.05 s the
+    rollout's fixed points lie within 1.0e-8 of periodic by DOP853 at rtol 1e-13, against 1.4e-7
+    with DOP853's Newton (0.5 m/s); at 0.2 s it finds the 0.5 and 0.6 m/s orbits, where DOP853's
+    Newton stopped at 1.4e-7 and 1.2e-7, above ``tol``. A step that does not lower the
+    residual is halved, up to :data:`HALVINGS` times, before the iteration stops: on the
+    human-like gaits, whose orbits are far less stable (rho up to 6), full steps from 2-3e-7
+    raised DOP853's residual and the iteration stopped above ``tol``. A walk that falls or
+    misses a guard from a Newton iterate counts as a residual that did not fall.
 
-    The Jacobian (about 1.1 s on the design orbit, seven maps' worth) is kept from step to step
+    The Jacobian (about 1.1 s on the design orbit, 10 rollout maps' worth) is kept from step to step
     (the chord method, as in :func:`walkbmi.gait.polish.polish_periodic`), and formed again at
     the current iterate only while the residual is above ``tol`` and a step lowered it by less
     than :data:`walkbmi.gait.polish.FLOOR_RATIO`, or no halving lowered it. Below ``tol`` the
-    steps move x by the integrator's noise (1e-8), and the Jacobian there by as little.
+    steps move x by the integrator's floor (1e-9-1e-8), and the Jacobian there by as little.
 
     Parameters
     ----------
@@ -364,6 +372,8 @@ def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter
         directions, which the residual does not see; :func:`build_orbit`'s second round).
     chord : bool
         Keep the Jacobian as above; False forms it at every step (Newton's method).
+    integrator : {"rollout", "dop853"}
+        The map's integrator (above).
 
     Returns
     -------
@@ -375,7 +385,9 @@ def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter
     Raises
     ------
     OrbitError
-        If the best residual is above ``tol``.
+        If the best residual is above ``tol``, or the walk from the guess itself ends.
+    ValueError
+        For an unknown ``integrator``.
 
     Examples
     --------
@@ -393,8 +405,27 @@ def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter
         return section.from_coordinates(model, section.to_coordinates(x) + dz,
                                         x[section.ELIMINATED])
 
+    if integrator not in ("rollout", "dop853"):
+        raise ValueError(f"integrator must be 'rollout' or 'dop853', got {integrator!r}")
+    if integrator == "rollout":
+        from walkbmi.control.rollout import Rollout
+
+        rollout = Rollout(cl, h=INVARIANCE_STEP)
+
+        def step_map(y):
+            return rollout_step(cl, y, xi, rollout=rollout)[0]
+    else:
+        def step_map(y):
+            return poincare_map(cl, y, xi)
+
     def residual(x):
-        return section.to_coordinates(poincare_map(cl, x, xi)) - section.to_coordinates(x)
+        return section.to_coordinates(step_map(x)) - section.to_coordinates(x)
+
+    def trial(x):  # a Newton iterate whose walk ends: no lower residual
+        try:
+            return residual(x)
+        except (OrbitError, MissedGuardError):
+            return np.full(section.DIM, np.inf)
 
     x = moved(x_guess, 0.0)
     r = residual(x)
@@ -414,7 +445,7 @@ def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter
         dz = np.linalg.solve(A - np.eye(section.DIM), -r)
         for halving in range(HALVINGS + 1):  # the full step, then halves
             x_new = moved(x, dz / 2**halving)
-            r_new = residual(x_new)
+            r_new = trial(x_new)
             history.append(float(np.max(np.abs(r_new))))
             if log:
                 log(f"fixed point {it}: residual {history[-1]:.2e}"
