@@ -13,7 +13,7 @@ from walkbmi.poincare.map import closed_loop_flow, poincare_map
 from walkbmi.poincare.orbit import (Orbit, OrbitError, build_orbit, default_orbit_path,
                                     fd_check, fd_section_jacobian, fixed_point,
                                     invariance_error, load_orbit, richardson_section_jacobian,
-                                    rollout_step, save_orbit)
+                                    rollout_step, save_orbit, section_step_map)
 from walkbmi.poincare.section import (SectionError, check_on_section, from_coordinates,
                                       tangent_basis, to_coordinates)
 from walkbmi.poincare.sensitivity import Sensitivity, gain_derivatives
@@ -24,4 +24,5 @@ __all__ = ["ContactLinearization", "ContactRows", "Linearization", "Orbit", "Orb
            "closed_loop_factors", "closed_loop_flow", "default_orbit_path", "fd_check",
            "fd_section_jacobian", "fixed_point", "from_coordinates", "gain_derivatives",
            "invariance_error", "load_orbit", "poincare_map", "richardson_section_jacobian",
-           "rollout_step", "save_orbit", "tangent_basis", "to_coordinates"]
+           "rollout_step", "save_orbit", "section_step_map", "tangent_basis",
+           "to_coordinates"]

@@ -144,7 +144,7 @@ def fd_section_jacobian(cl, x, xi, h=1e-4, rtol=1e-12, directions=None, step_map
         the map per column). Default: the 21 coordinates, the whole Jacobian.
     step_map : callable, optional
         ``step_map(x) -> P(x, xi)`` (28-state to 28-state) in place of
-        :func:`walkbmi.poincare.poincare_map` at ``rtol``, e.g. :func:`rollout_step`'s.
+        DOP853's at ``rtol`` (:func:`section_step_map`, which gives the rollout's too).
 
     Returns
     -------
@@ -180,8 +180,7 @@ def fd_section_jacobian(cl, x, xi, h=1e-4, rtol=1e-12, directions=None, step_map
     if V.ndim != 2 or V.shape[0] != section.DIM:
         raise ValueError(f"directions must be a ({section.DIM}, k) array, got shape {V.shape}")
     if step_map is None:
-        def step_map(y):
-            return poincare_map(cl, y, xi, rtol)
+        step_map = section_step_map(cl, xi, "dop853", rtol)
     cols = []
     for e in V.T * h:
         xp = section.from_coordinates(cl.model, z + e, ankle)
@@ -303,14 +302,10 @@ def fd_check(cl, x, xi, A, directions: int = 4, seed: int = 0) -> dict:
     else:
         V = np.random.default_rng(seed).normal(size=(section.DIM, int(directions)))
         V /= np.linalg.norm(V, axis=0)
-    from walkbmi.control.rollout import Rollout
-
-    rollout = Rollout(cl, h=INVARIANCE_STEP)
     out = {"integrator": "rollout"}
     try:
-        fd = richardson_section_jacobian(
-            cl, x, xi, directions=V,
-            step_map=lambda y: rollout_step(cl, y, xi, rollout=rollout)[0])
+        fd = richardson_section_jacobian(cl, x, xi, directions=V,
+                                         step_map=section_step_map(cl, xi))
     except OrbitError as exc:  # a perturbed walk fell: the map that does not check falls
         fd = richardson_section_jacobian(cl, x, xi, directions=V)
         out = {"integrator": "dop853", "fallback": str(exc)}
@@ -405,18 +400,7 @@ def fixed_point(cl, x_guess, xi, jacobian=None, tol=1e-7, target=1e-10, max_iter
         return section.from_coordinates(model, section.to_coordinates(x) + dz,
                                         x[section.ELIMINATED])
 
-    if integrator not in ("rollout", "dop853"):
-        raise ValueError(f"integrator must be 'rollout' or 'dop853', got {integrator!r}")
-    if integrator == "rollout":
-        from walkbmi.control.rollout import Rollout
-
-        rollout = Rollout(cl, h=INVARIANCE_STEP)
-
-        def step_map(y):
-            return rollout_step(cl, y, xi, rollout=rollout)[0]
-    else:
-        def step_map(y):
-            return poincare_map(cl, y, xi)
+    step_map = section_step_map(cl, xi, integrator)
 
     def residual(x):
         return section.to_coordinates(step_map(x)) - section.to_coordinates(x)
@@ -585,11 +569,11 @@ def invariance_error(orbit: Orbit, xi) -> dict:
     """
     cl = orbit.closed_loop
     x_next, traj = rollout_step(cl, orbit.x_star, xi)
-    err_u = 0.0
+    err_u, nominal = 0.0, xi0()
     for i in (1, 2, 3):
         seg = next(s for s in traj.segments if s.phase == i and len(s.t) > 1)
         for k in np.linspace(0, len(seg.t) - 1, 15).round().astype(int):
-            du = cl.control(i, seg.x[k], xi) - cl.control(i, seg.x[k], xi0())
+            du = cl.control(i, seg.x[k], xi) - cl.control(i, seg.x[k], nominal)
             err_u = max(err_u, float(np.max(np.abs(du))))
     return {"fixed_point_error": float(np.max(np.abs(x_next - orbit.x_star))),
             "control_error": err_u}
@@ -644,6 +628,50 @@ def rollout_step(cl, x, xi, h=INVARIANCE_STEP, rollout=None):
         raise OrbitError(f"the walk from this section state under this xi ended before the next "
                          f"section: {traj.status} ({traj.reason})")
     return sections[1], traj
+
+
+def section_step_map(cl, xi, integrator: str = "rollout", rtol: float = 1e-11):
+    """``x -> P(x, xi)`` on the section S_{1->2}: the map that :func:`fixed_point`,
+    :func:`fd_check` and :func:`fd_section_jacobian` evaluate.
+
+    Parameters
+    ----------
+    cl : walkbmi.control.virtual.ClosedLoop
+        The closed loop.
+    xi : ndarray, shape (275,)
+        Controller parameters.
+    integrator : {"rollout", "dop853"}
+        The compiled rollout at :data:`INVARIANCE_STEP` (:func:`rollout_step`, its steppers
+        built once for every call of the map), or :func:`walkbmi.poincare.poincare_map`.
+    rtol : float
+        DOP853's tolerance.
+
+    Returns
+    -------
+    callable
+        28-state to 28-state; the rollout's raises :class:`OrbitError` when its walk ends.
+
+    Raises
+    ------
+    ValueError
+        For an unknown ``integrator``.
+
+    Examples
+    --------
+    >>> from walkbmi.control import xi0
+    >>> from walkbmi.poincare.orbit import section_step_map
+    >>> P = section_step_map(orbit.closed_loop, xi0())
+    >>> bool(np.max(np.abs(P(orbit.x_star) - orbit.x_star)) < 1e-7)
+    True
+    """
+    if integrator == "dop853":
+        return lambda x: poincare_map(cl, x, xi, rtol)
+    if integrator != "rollout":
+        raise ValueError(f"integrator must be 'rollout' or 'dop853', got {integrator!r}")
+    from walkbmi.control.rollout import Rollout
+
+    rollout = Rollout(cl, h=INVARIANCE_STEP)
+    return lambda x: rollout_step(cl, x, xi, rollout=rollout)[0]
 
 
 ORBIT_FORMAT = "walkbmi-orbit/1"
